@@ -190,7 +190,9 @@ class Scene:
         present = set(np.unique(self.room_map).tolist()) - {-1}
         missing = present - set(ids)
         if missing:
-            raise SceneError(f"scene {self.name}: room_map holds ids {sorted(missing)} with no Room")
+            raise SceneError(
+                f"scene {self.name}: room_map holds ids {sorted(missing)} with no Room"
+            )
         oids = [o.id for o in self.objects]
         if len(set(oids)) != len(oids):
             raise SceneError(f"scene {self.name}: duplicate object ids")
