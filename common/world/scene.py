@@ -48,6 +48,20 @@ class SceneError(ValueError):
     """A scene that is inconsistent, or a scene file that cannot be read."""
 
 
+class SceneRejected(Exception):
+    """A source plan/house that cannot be made into a scene.
+
+    ``reason`` is a short stable code counted by ``python -m common.world stats`` (e.g.
+    ``"scale_inconsistent"``, ``"no_rooms"``, ``"malformed_line"``); ``detail`` says what was
+    wrong, naming the file (and line) where it can.
+    """
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
 @dataclass(frozen=True)
 class Room:
     """A room instance: ``id`` matches ``Scene.room_map``; ``room_type`` indexes ROOM_CLASSES."""
