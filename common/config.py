@@ -66,6 +66,161 @@ class SplitConfig(Strict):
         return self
 
 
+class ProcTHORConfig(Strict):
+    """Loading ProcTHOR houses (``common/world/procthor.py``)."""
+
+    # Outdoor band kept around the house's floor polygons, so that the exterior walls' full
+    # thickness and a ring of outdoor cells lie inside the grid (0.5 m: the world issue's minimum).
+    margin: float = Field(0.5, ge=0.5, le=5.0, description="m of outdoors around the house")
+    # Largest house side accepted; ProcTHOR's 4-room houses are 8-16 m across, so a bigger
+    # extent means corrupt coordinates (rejected as "too_large" instead of a huge grid).
+    max_extent: float = Field(60.0, gt=1.0, le=500.0, description="m, longest house side")
+    # Walls whose heights differ by more than this are "inconsistent": the scene then takes
+    # WorldConfig.ceiling_height instead of the walls' height (ProcTHOR uses one height per house).
+    ceiling_tolerance: float = Field(0.01, ge=0, description="m spread of wall heights")
+
+
+class R2VConfig(Strict):
+    """Loading R2V real floor plans (``common/world/r2v.py``, ``r2v_parse.py``, ``r2v_scale.py``).
+
+    Scale cue sizes are real Japanese apartment sizes, each inside the range the world issue
+    gives, tuned so that no cue is biased against the others over the 1,032 shipped plans
+    (median log deviation of each cue from the rest within ±0.02).
+    """
+
+    # Door cue: a low quantile of the door segment lengths, which skips sliding pairs and
+    # balcony windows; the 25 % quantile matches hinged interior door openings (0.7-0.8 m).
+    door_quantile: float = Field(0.25, ge=0, le=1, description="quantile of door lengths")
+    door_m: float = Field(0.78, gt=0, description="m, that quantile's real length")
+    # Unit-bath tubs: 1.2-1.6 m long (long side of the bathtub box, median over the plan).
+    bathtub_m: float = Field(1.45, gt=0, description="m, bathtub box long side")
+    # Toilet box with its tank: about 0.75 x 0.47 m (cue: sqrt of the box area ratio).
+    toilet_length_m: float = Field(0.75, gt=0, description="m, toilet box long side")
+    toilet_width_m: float = Field(0.47, gt=0, description="m, toilet box short side")
+    # Japanese system kitchens are 0.60-0.65 m deep (short side of the cooking_counter box).
+    counter_depth_m: float = Field(0.62, gt=0, description="m, cooking counter depth")
+    # Bedrooms of 6-8 tatami (1.62 m² each): about 11.5 m² (median over single-label bedrooms).
+    bedroom_area_m2: float = Field(11.5, gt=0, description="m², typical bedroom")
+    # Cues agree when a strict majority of them, at least ``min_cues``, lie within this factor
+    # of each other (1.6: about ±25 % around their middle, 3-4 times a cue's typical scatter).
+    cue_tolerance: float = Field(1.6, gt=1.0, description="max ratio between agreeing cues")
+    min_cues: int = Field(2, ge=1, description="cues needed to trust a scale")
+    # Whole apartments (all enclosed indoor regions): Japanese 1R ~15 m² to large 4LDK ~150 m².
+    min_total_area_m2: float = Field(12.0, gt=0, description="m², smallest apartment")
+    max_total_area_m2: float = Field(200.0, gt=0, description="m², largest apartment")
+    # Median single-label bedroom area: 2.5 to 18 tatami.
+    min_bedroom_area_m2: float = Field(4.0, gt=0, description="m², smallest median bedroom")
+    max_bedroom_area_m2: float = Field(30.0, gt=0, description="m², largest median bedroom")
+    # Outdoor band beyond the walls' outer faces (the world issue's minimum).
+    margin_m: float = Field(0.5, ge=0.5, le=5.0, description="m of outdoors around the plan")
+    # Wall ends that stop this close to another wall/door segment are joined to it: "a few
+    # cm" of annotation slop (the shipped plans' end gaps have a mode below 8 cm).
+    gap_close_m: float = Field(0.10, ge=0, le=0.5, description="m, largest gap closed")
+    # Unlabelled enclosed regions this large are rooms of type None; smaller ones are slivers
+    # (pipe shafts, wall-thickness gaps): merged into the room behind their door, else wall.
+    # 1 m² is below the smallest real room (a toilet room, ~0.8 x 1.3 m).
+    min_room_area_m2: float = Field(1.0, gt=0, description="m², room-sized threshold")
+    # Plans whose largest door-connected group of rooms holds less of the room area than this
+    # are rejected ("disconnected": e.g. the two floors of a maisonette, or a missing door
+    # annotation cutting off most of the flat); others keep their unreachable groups.
+    min_main_group_fraction: float = Field(0.6, ge=0, le=1, description="area share")
+    # The README says balconies are outdoors: balcony-only regions are not floor.
+    balcony_outdoors: bool = True
+    # Openings between a room and the outdoors (a balcony included) stay closed walls, as in
+    # the ProcTHOR loader, since the outdoors is not modelled; R2V's "door" class also holds
+    # the windows (its "opening" primitive): 26 % of door segments lie on the envelope.
+    open_exterior_doors: bool = False
+    # Fixture heights (m, from the floor): Western toilet with tank; washbasin/sink rim with
+    # faucet just above a counter top, so a sink inside a kitchen counter box stays visible;
+    # unit-bath tub rim; JIS kitchen counter height; "special" built-ins (shoe cabinets,
+    # washing-machine places, storage units).
+    toilet_height: float = Field(0.75, gt=0, description="m")
+    sink_height: float = Field(0.88, gt=0, description="m")
+    bathtub_height: float = Field(0.55, gt=0, description="m")
+    counter_height: float = Field(0.85, gt=0, description="m")
+    special_height: float = Field(1.0, gt=0, description="m")
+    # A fixture is kept when this share of its box lies on its room's cells (clipped to them).
+    min_fixture_inside: float = Field(0.5, gt=0, le=1, description="share of the box")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> R2VConfig:
+        if self.min_total_area_m2 >= self.max_total_area_m2:
+            raise ValueError("min_total_area_m2 must be below max_total_area_m2")
+        if self.min_bedroom_area_m2 >= self.max_bedroom_area_m2:
+            raise ValueError("min_bedroom_area_m2 must be below max_bedroom_area_m2")
+        return self
+
+
+class PlacementConfig(Strict):
+    """Seeded furniture placement model (``common/world/placement.py``; spec table in
+    ``common/world/furniture.py``). Distances in metres."""
+
+    max_tries: int = Field(30, ge=1, le=1000,
+                           description="candidate poses per object before it is skipped")
+    wall_gap: float = Field(0.01, ge=0, le=0.04,
+                            description="gap between a wall and the back of an object against "
+                                        "it (\"within a few cm\")")
+    object_gap: float = Field(0.02, ge=0, le=0.3,
+                              description="least gap between two floor-standing objects")
+    door_margin: float = Field(0.0, ge=0, le=1.0,
+                               description="added to the door clearance disc radius, which is "
+                                           "door width/2 + agent diameter around the door centre")
+    goal_reach: float = Field(1.0, gt=0, le=5.0,
+                              description="a goal object keeps a navigable cell of its room this "
+                                          "close (straight line) = success distance (§4.1)")
+    max_fill: float = Field(0.5, gt=0, le=1.0,
+                            description="share of a room's floor that floor-standing objects may "
+                                        "cover (furnished bedrooms reach ~0.4-0.5)")
+
+
+class GeneratorConfig(Strict):
+    """Procedural multi-room houses (``common/world/generator.py``). Areas in m² are room
+    interiors (walls excluded); ranges are (low, high), drawn uniformly unless stated."""
+
+    min_rooms: int = Field(4, ge=4, le=16, description="rooms per house incl. corridor, "
+                                                        "uniform over [min_rooms, max_rooms]")
+    max_rooms: int = Field(12, ge=4, le=16)
+    corridor_width: tuple[float, float] = Field((1.0, 1.6), description="m, hallway spine")
+    strip_depth: tuple[float, float] = Field((2.8, 4.0),
+                                             description="m, rooms on each side of the spine")
+    door_width: tuple[float, float] = Field((0.8, 1.0), description="m, interior doors")
+    bedroom_area: tuple[float, float] = (8.0, 16.0)
+    bathroom_area: tuple[float, float] = (3.0, 7.0)
+    living_area: tuple[float, float] = (15.0, 35.0)
+    kitchen_area: tuple[float, float] = (6.0, 15.0)
+    dining_area: tuple[float, float] = (8.0, 16.0)
+    storage_area: tuple[float, float] = Field((2.5, 6.5), description="closet/utility (None)")
+    dining_prob: float = Field(0.6, ge=0, le=1,
+                               description="P(dining room) where the room count allows; the "
+                                           "generator is the only source of dining rooms")
+    storage_prob: float = Field(0.3, ge=0, le=1, description="P(storage room), >= 4 private")
+    small_corridor_prob: float = Field(0.5, ge=0, le=1,
+                                       description="P(corridor) in 5-room houses; always from 6")
+    extra_door_prob: float = Field(0.5, ge=0, le=1,
+                                   description="P(extra door) between adjacent public rooms "
+                                               "(living/kitchen/dining/corridor): loops")
+    ensuite_prob: float = Field(0.15, ge=0, le=1, description="P(bedroom-bathroom door)")
+    l_shape_prob: float = Field(0.3, ge=0, le=1,
+                                description="P(unequal wings, an L-shaped outline)")
+    front_door: bool = Field(True, description="a door from the living room (or the corridor "
+                                               "end) to outdoors")
+    outdoor_margin: float = Field(0.6, ge=0.5, le=5.0, description="m of outdoors around")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> GeneratorConfig:
+        if self.min_rooms > self.max_rooms:
+            raise ValueError("min_rooms must not exceed max_rooms")
+        for name in ("corridor_width", "strip_depth", "door_width", "bedroom_area",
+                     "bathroom_area", "living_area", "kitchen_area", "dining_area",
+                     "storage_area"):
+            lo, hi = getattr(self, name)
+            if not 0 < lo <= hi:
+                raise ValueError(f"{name}: need 0 < low <= high, got ({lo}, {hi})")
+        if self.door_width[1] > self.corridor_width[0]:
+            raise ValueError("door_width high must not exceed corridor_width low")
+        return self
+
+
 class WorldConfig(Strict):
     """Scene model and scene sources (issue: the world)."""
 
@@ -79,6 +234,10 @@ class WorldConfig(Strict):
     generator_seed: int = Field(0, ge=0)
     furnish_seed: int = Field(0, ge=0, description="seed of the placement model")
     splits: SplitConfig = SplitConfig()
+    procthor: ProcTHORConfig = ProcTHORConfig()
+    r2v: R2VConfig = R2VConfig()
+    placement: PlacementConfig = PlacementConfig()
+    generator: GeneratorConfig = GeneratorConfig()
 
 
 # --------------------------------------------------------------------------------------------
@@ -139,20 +298,22 @@ _NOISE_PRESETS: dict[str, dict[str, float]] = {
     "off": dict(forward_std=0.0, drift_std=0.0, turn_std_deg=0.0, pose_xy_std=0.0,
                 pose_yaw_std_deg=0.0),
     "default": dict(forward_std=0.02, drift_std=0.01, turn_std_deg=1.5, pose_xy_std=0.01,
-                    pose_yaw_std_deg=0.5),
+                    pose_yaw_std_deg=0.1),
     "strong": dict(forward_std=0.05, drift_std=0.03, turn_std_deg=4.0, pose_xy_std=0.03,
-                   pose_yaw_std_deg=1.5),
+                   pose_yaw_std_deg=0.3),
 }
 
 
 class NoiseConfig(Strict):
     """Actuation and pose-sensor noise, Gaussian per step.
 
-    ``preset`` (off / default / strong) fills every field not given explicitly. Defaults are of
-    the order of habitat's LoCoBot actuation model and SemExp's sensor noise: a 0.25 m step
-    lands with 2 cm std along and 1 cm across the heading, a 30° turn with 1.5° std; the pose
-    sensor reports each true motion with 1 cm / 0.5° std, so dead reckoning drifts as a random
-    walk (≈ 0.2 m after 500 steps at the default).
+    ``preset`` (off / default / strong) fills every field not given explicitly. Actuation
+    defaults are of the order of habitat's LoCoBot model: a 0.25 m step lands with 2 cm std
+    along and 1 cm across the heading, a 30° turn with 1.5° std. The pose sensor reports each
+    true motion with 1 cm (x, y) and 0.1° (yaw) std, so dead reckoning drifts as derived in
+    :func:`common.world.noise.predicted_position_errors`: heading errors dominate (each rotates
+    the rest of the path): a 500-step random walk (60 % forward) drifts ≈ 0.45 m RMS at the
+    default and ≈ 1.4 m at ``strong`` (3 cm / 0.3° per step).
     """
 
     preset: NoiseLevel = "default"
@@ -160,7 +321,7 @@ class NoiseConfig(Strict):
     drift_std: float = Field(0.01, ge=0, description="m across heading per FORWARD")
     turn_std_deg: float = Field(1.5, ge=0, description="deg per action (turns and forward)")
     pose_xy_std: float = Field(0.01, ge=0, description="m per step of the odometry reading")
-    pose_yaw_std_deg: float = Field(0.5, ge=0, description="deg per step of the odometry")
+    pose_yaw_std_deg: float = Field(0.1, ge=0, description="deg per step of the odometry")
 
     @model_validator(mode="before")
     @classmethod
@@ -206,6 +367,15 @@ class DetectorConfig(Strict):
     other_confidence_std: float = Field(0.1, ge=0)
     mask_erode_px: int = Field(1, ge=0, le=10, description="mask boundary imprecision")
     confidence_threshold: float = Field(0.9, ge=0, le=1, description="§4.1")
+    # Share of the detection latent's variance that is per instance and persists over an
+    # episode (common/world/detector.py): 0 = independent frames, 1 = the same outcome every
+    # frame at a given mean recall. 0.5 (our choice): real detectors miss the same atypical or
+    # occluded instance over many frames, yet viewpoint changes still matter.
+    difficulty_correlation: float = Field(0.5, ge=0, le=1, description="per-instance persistence")
+    # False-positive blob size (px at 640x480): from a few-cm patch up to about a 50x60 px
+    # region, the range of spurious Mask R-CNN masks on walls and clutter (our choice).
+    fp_min_area_px: float = Field(150.0, gt=0, description="smallest false-positive blob")
+    fp_max_area_px: float = Field(3000.0, gt=0, description="largest false-positive blob")
 
     @model_validator(mode="before")
     @classmethod
@@ -216,16 +386,120 @@ class DetectorConfig(Strict):
                 return {**_DETECTOR_PRESETS[preset], **data}
         return data
 
+    @model_validator(mode="after")
+    def _fp_area_range(self) -> DetectorConfig:
+        if self.fp_min_area_px > self.fp_max_area_px:
+            raise ValueError("fp_min_area_px must not exceed fp_max_area_px")
+        return self
+
+
+class EnvRewardConfig(Strict):
+    """The environment's own reward: the privileged terms of Eq. (10).
+
+    ``r = distance_coef · (D_{t-1} − D_t) − time_penalty (+ success_reward on a successful
+    STOP)`` with ``D_t`` the geodesic distance to the success region. The map-derived terms of
+    Eq. (10) (coverage, room reward of Eq. 9) are added by the agent side, which owns the map.
+    """
+
+    distance_coef: float = Field(0.1, ge=0, description="λ_dist (§4.2, Eq. 10)")
+    time_penalty: float = Field(0.01, ge=0, description="λ_time (§4.2, Eq. 10)")
+    success_reward: float = Field(2.5, ge=0, description="habitat-lab ObjectNav success reward")
+
 
 class EnvConfig(Strict):
     """The ObjectNav gymnasium environment ``SSAG/ObjectNav-v0``."""
 
+    reward: EnvRewardConfig = EnvRewardConfig()
     sensor: SensorConfig = SensorConfig()
     agent: AgentConfig = AgentConfig()
     task: TaskConfig = TaskConfig()
     noise: NoiseConfig = NoiseConfig()
     detector: DetectorConfig = DetectorConfig()
     render_rgb: bool = True
+
+
+# --------------------------------------------------------------------------------------------
+# Perception: semantic map (§3.1), room segmentation (§3.2.1), room graph (§3.2.2–3.2.3)
+# --------------------------------------------------------------------------------------------
+
+
+class MappingConfig(Strict):
+    """The multi-channel semantic map built online from RGB-D and the estimated pose (§3.1).
+
+    Channel layout is fixed in :mod:`common.mapping.channels`. Heights follow SemExp
+    (NOTES.md): obstacle = points between ``obstacle_min_height`` and camera height + margin,
+    explored = any projected point within ``vision_range``.
+    """
+
+    map_size_cells: int = Field(480, ge=32, le=4096, description="480 cells = 24 m (§4.1)")
+    resolution: float = Field(0.05, gt=0, le=0.5, description="m per cell (§4.1)")
+    vision_range: float = Field(5.0, gt=0, description="m; SemExp's 100 cells")
+    obstacle_min_height: float = Field(0.25, ge=0, description="m (SemExp: 25 cm)")
+    obstacle_height_margin: float = Field(0.01, ge=0, description="m above the camera")
+    frame_downscale: int = Field(1, ge=1, le=16, description="SemExp: 4 (640×480 → 160×120)")
+    confidence_threshold: float = Field(0.9, ge=0, le=1, description="§4.1")
+    semantic_min_height: float = Field(0.0, ge=0, description="m; lowest semantic point kept")
+
+
+SegmentationMode = Literal["paper", "iterative", "adaptive"]
+
+
+class SegmentationConfig(Strict):
+    """Online morphological room segmentation (§3.2.1).
+
+    ``paper``: one erosion by a disk of radius ``door_width / 2`` as §3.2.1 reads literally.
+    ``iterative``: Bormann et al.'s morphological idea (erode step by step, keep each region
+    once its area falls in ``[min_room_area, max_room_area]``).
+    """
+
+    mode: SegmentationMode = "paper"
+    door_width: float = Field(0.9, gt=0, description="m, doorway prior (§3.2.1)")
+    closing_size: int = Field(3, ge=1, description="cells, 3×3 closing element K_c (§3.2.1)")
+    min_room_area: float = Field(1.0, gt=0, description="m², S_r: A_min = S_r/δ² (§3.2.1)")
+    max_room_area: float = Field(47.0, gt=0, description="m², iterative mode upper limit")
+    max_erosion: float = Field(1.5, gt=0, description="m, iterative mode's deepest erosion")
+    match_min_iou: float = Field(0.2, ge=0, le=1, description="online identity matching")
+
+
+PriorEvidence = Literal["eq1", "saturating"]
+
+
+class GraphConfig(Strict):
+    """Room node (31-d, §3.2.2) and edge (8-d, §3.2.3) features (``common/ssag/``)."""
+
+    frontier_kernel: int = Field(3, ge=3, description="cells, K of Eq. (4)")
+    adjacency_radius: int = Field(1, ge=1, description="cells, disk K of §3.2.3")
+    area_norm: float = Field(50.0, gt=0, description="m², normalised area = area / area_norm")
+    distance_norm: float = Field(24.0, gt=0, description="m, distances / map size (§4.1)")
+    door_width_norm: float = Field(2.0, gt=0, description="m, door width / door_width_norm")
+    contact_norm: float = Field(40.0, gt=0, description="cells, contact size / contact_norm")
+    # About the perimeter of a square of area_norm (4·√50 = 28.3 m), rounded up; our choice.
+    perimeter_norm: float = Field(30.0, gt=0, description="m, perimeter / perimeter_norm")
+    # Unknown cells this close to a room (geodesically, through non-obstacle unknown space)
+    # count as the room's unexplored part in Eq. (2)-(4): about one agent-diameter-plus-margin
+    # beyond the seen floor, far enough to cover an unseen corner, short of a room's width.
+    extent_distance: float = Field(1.0, ge=0, description="m, room extent into unknown space")
+    # W_k of Eq. (5): "eq1" = S^k of Eq. (1) literally (a mean: nearly uniform softmax);
+    # "saturating" = 1 - exp(-mass_k / typical footprint_k) (common/ssag/node_features.py).
+    prior_evidence: PriorEvidence = Field("saturating", description="W_k of Eq. (5)")
+    # β multiplying u of Eq. (5) before the softmax of Eq. (6); the paper's literal form is
+    # prior_evidence="eq1", prior_scale=1. 5: one fully seen bed gives p(bedroom) ≈ 0.65 for a
+    # bed row putting 0.8 on bedrooms (worked example in common/ssag/node_features.py).
+    prior_scale: float = Field(5.0, gt=0, description="β, u ← β·u before Eq. (6)")
+
+    @model_validator(mode="after")
+    def _odd_frontier_kernel(self) -> GraphConfig:
+        if self.frontier_kernel % 2 != 1:
+            raise ValueError("frontier_kernel must be odd (a centred square element)")
+        return self
+
+
+class PerceptionConfig(Strict):
+    """Everything between the sensors and the room graph."""
+
+    mapping: MappingConfig = MappingConfig()
+    segmentation: SegmentationConfig = SegmentationConfig()
+    graph: GraphConfig = GraphConfig()
 
 
 # --------------------------------------------------------------------------------------------
@@ -238,6 +512,7 @@ class SSAGConfig(Strict):
 
     world: WorldConfig = WorldConfig()
     env: EnvConfig = EnvConfig()
+    perception: PerceptionConfig = PerceptionConfig()
     seed: int = Field(0, ge=0)
 
 
