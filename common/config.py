@@ -111,6 +111,9 @@ class R2VConfig(Strict):
     # Median single-label bedroom area: 2.5 to 18 tatami.
     min_bedroom_area_m2: float = Field(4.0, gt=0, description="m², smallest median bedroom")
     max_bedroom_area_m2: float = Field(30.0, gt=0, description="m², largest median bedroom")
+    # A plan wider than this at its estimated scale is implausible (and its grid too large):
+    # the loaded shipped plans span 5-20 m.
+    max_extent_m: float = Field(60.0, gt=0, description="m, longest plan side")
     # Outdoor band beyond the walls' outer faces (the world issue's minimum).
     margin_m: float = Field(0.5, ge=0.5, le=5.0, description="m of outdoors around the plan")
     # Wall ends that stop this close to another wall/door segment are joined to it: "a few
@@ -162,9 +165,15 @@ class PlacementConfig(Strict):
                                         "it (\"within a few cm\")")
     object_gap: float = Field(0.02, ge=0, le=0.3,
                               description="least gap between two floor-standing objects")
+    door_zone: Literal["box", "disc"] = Field(
+        "box", description="clearance zone kept free at every door, both sides: 'box' = the "
+        "opening's width along the wall x (min(door width/2, 0.5) + agent diameter) to each side "
+        "of the door centre across it; 'disc' = radius door width/2 + agent diameter around the "
+        "centre (bars the wall beside doors too, and R2V's 1.7 m sliding doors reach 1.2 m into "
+        "rooms: ~20 % of R2V bedrooms got no bed)")
     door_margin: float = Field(0.0, ge=0, le=1.0,
-                               description="added to the door clearance disc radius, which is "
-                                           "door width/2 + agent diameter around the door centre")
+                               description="added to the door zone's reach (and, for 'box', to "
+                                           "its half width along the wall)")
     goal_reach: float = Field(1.0, gt=0, le=5.0,
                               description="a goal object keeps a navigable cell of its room this "
                                           "close (straight line) = success distance (§4.1)")
@@ -450,6 +459,9 @@ class SegmentationConfig(Strict):
     ``paper``: one erosion by a disk of radius ``door_width / 2`` as §3.2.1 reads literally.
     ``iterative``: Bormann et al.'s morphological idea (erode step by step, keep each region
     once its area falls in ``[min_room_area, max_room_area]``).
+    ``adaptive`` (ours, ``common/ssag/segmentation_adaptive.py``): doorways of every width found
+    on the component tree of the distance map, furniture ignored; uses the ``opening_*``,
+    ``furniture_*`` and ``wall_gap`` fields instead of ``door_width`` / ``max_*``.
     """
 
     mode: SegmentationMode = "paper"
@@ -459,6 +471,22 @@ class SegmentationConfig(Strict):
     max_room_area: float = Field(47.0, gt=0, description="m², iterative mode upper limit")
     max_erosion: float = Field(1.5, gt=0, description="m, iterative mode's deepest erosion")
     match_min_iou: float = Field(0.2, ge=0, le=1, description="online identity matching")
+    # RoomTracker: a previous room also matches a new region that holds at least this share of
+    # it (a room that grows as it is explored has a small IoU with its earlier self).
+    match_min_containment: float = Field(0.5, gt=0, le=1, description="share of the old room")
+    # adaptive mode. A narrowing of half-width s between two spaces of inscribed radius p is a
+    # doorway when s <= opening_ratio * p on both sides (each side at least 25 % wider than the
+    # opening: rooms are, corridor wiggles and junction bulges are not) ...
+    opening_ratio: float = Field(0.8, gt=0, lt=1, description="max opening / room width")
+    # ... and the part of each side wider than the opening covers at least
+    # opening_extent * (opening width)² (a room extends beyond its door; a bulge does not).
+    opening_extent: float = Field(0.25, ge=0, description="core area / opening width²")
+    # Obstacle blobs (8-connected, after bridging gaps <= wall_gap) no longer than this and not
+    # elongated are furniture (beds ~2 m, sofas, tables, chairs) and ignored when looking for
+    # doorways; walls are longer or thin (side² >= furniture_max_elongation * area).
+    furniture_max_extent: float = Field(2.5, ge=0, description="m; 0 disables")
+    furniture_max_elongation: float = Field(6.0, ge=1, description="side² / area of furniture")
+    wall_gap: float = Field(0.1, ge=0, description="m; wall fragments this close are one wall")
 
 
 PriorEvidence = Literal["eq1", "saturating"]
