@@ -83,20 +83,21 @@ class ProcTHORConfig(Strict):
 class R2VConfig(Strict):
     """Loading R2V real floor plans (``common/world/r2v.py``, ``r2v_parse.py``, ``r2v_scale.py``).
 
-    Scale cue sizes are real Japanese apartment sizes, each inside the range the world issue
-    gives, tuned so that no cue is biased against the others over the 1,032 shipped plans
-    (median log deviation of each cue from the rest within ±0.02).
+    Scale cue sizes are real Japanese apartment sizes, tuned within their real ranges so that
+    no cue is biased against the others over the shipped plans (median over plans of each
+    cue's log deviation from the median of the other cues: within ±0.02).
     """
 
     # Door cue: a low quantile of the door segment lengths, which skips sliding pairs and
     # balcony windows; the 25 % quantile matches hinged interior door openings (0.7-0.8 m).
     door_quantile: float = Field(0.25, ge=0, le=1, description="quantile of door lengths")
     door_m: float = Field(0.78, gt=0, description="m, that quantile's real length")
-    # Unit-bath tubs: 1.2-1.6 m long (long side of the bathtub box, median over the plan).
-    bathtub_m: float = Field(1.45, gt=0, description="m, bathtub box long side")
-    # Toilet box with its tank: about 0.75 x 0.47 m (cue: sqrt of the box area ratio).
-    toilet_length_m: float = Field(0.75, gt=0, description="m, toilet box long side")
-    toilet_width_m: float = Field(0.47, gt=0, description="m, toilet box short side")
+    # Unit-bath tubs: 1.2-1.4 m long (long side of the bathtub box, median over the plan).
+    bathtub_m: float = Field(1.32, gt=0, description="m, bathtub box long side")
+    # Toilet box: the annotators' box encloses the drawn symbol (bowl, tank and outline), a
+    # little more than the toilet itself (0.7-0.8 x 0.4-0.47 m); cue: sqrt of the area ratio.
+    toilet_length_m: float = Field(0.83, gt=0, description="m, toilet box long side")
+    toilet_width_m: float = Field(0.52, gt=0, description="m, toilet box short side")
     # Japanese system kitchens are 0.60-0.65 m deep (short side of the cooking_counter box).
     counter_depth_m: float = Field(0.62, gt=0, description="m, cooking counter depth")
     # Bedrooms of 6-8 tatami (1.62 m² each): about 11.5 m² (median over single-label bedrooms).
@@ -448,6 +449,21 @@ class MappingConfig(Strict):
     frame_downscale: int = Field(1, ge=1, le=16, description="SemExp: 4 (640×480 → 160×120)")
     confidence_threshold: float = Field(0.9, ge=0, le=1, description="§4.1")
     semantic_min_height: float = Field(0.0, ge=0, description="m; lowest semantic point kept")
+    # Radius of the CURRENT_LOCATION / PAST_LOCATIONS disk: the agent's body, habitat's
+    # 0.18 m (= AgentConfig.radius; the map is built without the env config, so it is repeated).
+    location_radius: float = Field(0.18, gt=0, le=2.0, description="m, agent marker disk")
+    # Largest odometry translation (|dx| or |dy|) one step can produce: 4 × the 0.25 m FORWARD
+    # step; a real step, even at the "strong" noise preset (σ ≈ 0.06 m all told), stays below
+    # 0.5 m, so a bigger reading is a pose jump (corrupt reading) and is refused.
+    max_odometry_step: float = Field(1.0, gt=0, description="m per step, |dx| and |dy|")
+    # Largest |dyaw| per step: a 30° turn plus noise never comes near 90° (the brief's π/2).
+    max_odometry_turn_deg: float = Field(90.0, gt=0, le=180, description="deg per step")
+    # Mark the floor between two floor points of consecutive sampled rows of one image column
+    # as explored (they lie on one ray plane through the camera, so the floor between them is
+    # seen). Our addition to SemExp's recipe: it closes the gaps that sparse far floor rows
+    # leave (≈ 4 cells at 4 m with frame_downscale 4), so both scales give the same explored
+    # area; False = SemExp literally (only cells holding a point).
+    fill_floor_gaps: bool = Field(True, description="close gaps between far floor rows")
 
 
 SegmentationMode = Literal["paper", "iterative", "adaptive"]
@@ -504,8 +520,9 @@ class GraphConfig(Strict):
     # About the perimeter of a square of area_norm (4·√50 = 28.3 m), rounded up; our choice.
     perimeter_norm: float = Field(30.0, gt=0, description="m, perimeter / perimeter_norm")
     # Unknown cells this close to a room (geodesically, through non-obstacle unknown space)
-    # count as the room's unexplored part in Eq. (2)-(4): about one agent-diameter-plus-margin
-    # beyond the seen floor, far enough to cover an unseen corner, short of a room's width.
+    # count as the room's unexplored part in Eq. (2)-(4). Our choice: 1 m covers an unseen strip
+    # or corner of the room, and stays well short of a room's width (3-4 m), so unknown space
+    # is not handed to a room across a whole unseen neighbour.
     extent_distance: float = Field(1.0, ge=0, description="m, room extent into unknown space")
     # W_k of Eq. (5): "eq1" = S^k of Eq. (1) literally (a mean: nearly uniform softmax);
     # "saturating" = 1 - exp(-mass_k / typical footprint_k) (common/ssag/node_features.py).
