@@ -51,3 +51,11 @@ def sources_from_args(args: argparse.Namespace) -> tuple[str, ...]:
     if bad:
         sys.exit(f"error: unknown scene source(s) {bad}; expected some of {list(SOURCES)}")
     return srcs
+
+
+def catalog_from_args(args: argparse.Namespace):
+    """``(config, SceneCatalog)`` for the options of :func:`add_scene_args`."""
+    from common.world.catalog import SceneCatalog
+
+    cfg = config_from_args(args)
+    return cfg, SceneCatalog(cfg.world, cfg.env.agent, sources=sources_from_args(args))

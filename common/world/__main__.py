@@ -16,14 +16,11 @@ import sys
 from pathlib import Path
 
 from common.categories import GOAL_CLASSES
-from common.cli import add_scene_args, config_from_args, sources_from_args
+from common.cli import add_scene_args, catalog_from_args
 
 
 def _catalog(args: argparse.Namespace):
-    from common.world.catalog import SceneCatalog
-
-    cfg = config_from_args(args)
-    return cfg, SceneCatalog(cfg.world, cfg.env.agent, sources=sources_from_args(args))
+    return catalog_from_args(args)
 
 
 def cmd_stats(args: argparse.Namespace) -> int:
