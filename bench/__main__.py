@@ -10,6 +10,9 @@ import sys
 #: benchmark name → module implementing ``add_arguments(parser)`` and ``run(args) -> dict``.
 BENCHMARKS: dict[str, str] = {
     "world": "bench.world",
+    "rooms": "bench.rooms",
+    "mapping": "bench.mapping",
+    "nav": "bench.nav",
 }
 
 

@@ -387,3 +387,31 @@ def test_ipa_freiburg52_adaptive_finds_every_room(ipa_maps):
     s = score_segmentation(segment_rooms(m.free, m.resolution, cfg("adaptive")), m.gt_rooms)
     assert s.n_segments == s.n_gt_rooms == 10
     assert s.precision > 0.98 and s.recall > 0.98
+
+
+def test_adaptive_door_lines_split_open_front_cubicles_but_not_a_corridor():
+    # a 12 m × 1.5 m corridor with a row of four 2.5 m × 2 m cubicles along its south side,
+    # each open to the corridor over 1.9 m between two 0.3 m wall stubs: the openings are about
+    # as wide as the cubicles are deep, so only the door lines separate them
+    m, wall = 5, 3
+    h, w = m + cells(1.5) + wall + cells(2.0) + m, 2 * m + 4 * cells(2.5) + 5 * wall
+    f = np.zeros((h, w), dtype=bool)
+    top = m
+    row = top + cells(1.5) + wall
+    f[top:top + cells(1.5), m:w - m] = True
+    x = m + wall
+    cubicles = []
+    for _ in range(4):
+        f[row:row + cells(2.0), x:x + cells(2.5)] = True
+        f[row - wall:row, x + cells(0.3):x + cells(2.5) - cells(0.3)] = True  # the opening
+        cubicles.append((slice(row, row + cells(2.0)), slice(x, x + cells(2.5))))
+        x += cells(2.5) + wall
+    lab = segment_rooms(f, RES, cfg("adaptive"))
+    ids = [np.unique(lab[c]) for c in cubicles]
+    assert all(len(i) == 1 and i[0] > 0 for i in ids), ids
+    assert len({int(i[0]) for i in ids}) == 4
+    corridor = np.unique(lab[top:top + cells(1.5), m:w - m])
+    assert len(corridor) == 1 and corridor[0] not in {int(i[0]) for i in ids}
+    # without door lines the cubicles are not separated from each other and the corridor
+    off = segment_rooms(f, RES, cfg("adaptive", door_line_max_width=0.0))
+    assert off.max() < 5

@@ -26,6 +26,7 @@ column (x), cell size :data:`IPA_RESOLUTION`.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +40,13 @@ MIN_GT_ROOM_CELLS = 100  #: gt components of at most this many pixels are specks
 
 _GT_SUFFIX = "_gt_segmentation"
 _FURNITURE_SUFFIX = "_furnitures"
+
+
+def default_ipa_dir() -> Path:
+    """``$SSAG_DATA_DIR/ipa_room_maps``, else ``../shared/data/ipa_room_maps`` of the project."""
+    env = os.environ.get("SSAG_DATA_DIR")
+    root = Path(env) if env else Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+    return (root / "ipa_room_maps").resolve()
 
 
 class IpaMapError(ValueError):
