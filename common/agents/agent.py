@@ -1,0 +1,45 @@
+"""The agent interface of the navigation harness.
+
+An agent sees what a robot would: the env's observation dict (RGB-D, detector labels and
+confidences, noisy odometry, goal category). Privileged agents (the oracle baselines) set
+``privileged = True`` and also receive :class:`Truth`: the scene, the goal's ground-truth
+geodesic field and the true pose. The harness gives :class:`Truth` to privileged agents only,
+so a non-privileged agent cannot read the true pose by accident.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Protocol
+
+from common.world.actions import Action
+from common.world.geodesic import GoalField
+from common.world.scene import Scene
+
+
+@dataclass
+class Truth:
+    """Ground truth for privileged agents: the scene, the goal field, the true pose."""
+
+    scene: Scene
+    goal_field: GoalField
+    pose: tuple[float, float, float]
+
+
+@dataclass
+class StepTimings:
+    """Milliseconds spent per stage in the agent's last ``act`` (for ``bench agent``)."""
+
+    parts: dict[str, float] = field(default_factory=dict)
+
+
+class Agent(Protocol):
+    """What the harness drives: ``reset`` once per episode, then ``act`` every step."""
+
+    name: ClassVar[str]
+    privileged: ClassVar[bool]
+
+    def reset(self, obs: Mapping[str, Any], truth: Truth | None) -> None: ...
+
+    def act(self, obs: Mapping[str, Any], truth: Truth | None, collided: bool) -> Action: ...

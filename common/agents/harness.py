@@ -1,0 +1,183 @@
+"""The navigation harness: one episode loop for every agent, run in parallel processes.
+
+* :func:`run_episode` plays one episode of an :class:`~common.agents.agent.Agent` in an
+  :class:`~common.world.env.ObjectNavEnv` and returns an :class:`EpisodeResult` (the env's
+  metrics: success, SPL, DTS, path length, steps; the trajectory; timings);
+* :func:`benchmark_episodes` picks a deterministic episode set of a split, interleaving the
+  sources so that every source is represented in the first episodes;
+* :func:`run_many` runs (agent, episode) jobs in ``spawn`` worker processes. Jobs and results
+  cross the process boundary as JSON text (never pickled objects); each worker loads its
+  scenes from the scene cache and builds agents by name (:mod:`common.agents.registry`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from tqdm import tqdm
+
+from common.agents.agent import Agent, Truth
+from common.config import SSAGConfig
+from common.world.actions import Action
+from common.world.catalog import SceneCatalog
+from common.world.env import ObjectNavEnv
+from common.world.episodes import Episode, generate_episodes
+
+
+@dataclass
+class EpisodeResult:
+    """What one episode of one agent gave."""
+
+    agent: str
+    episode_id: str
+    scene: str
+    source: str
+    goal: str
+    start_distance: float
+    metrics: dict[str, float]
+    collisions: int
+    stopped: bool
+    wall_s: float
+    trajectory: list[tuple[float, float]] = field(default_factory=list)
+    agent_stats: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self))
+
+    @staticmethod
+    def from_json(text: str) -> EpisodeResult:
+        d = json.loads(text)
+        d["trajectory"] = [tuple(p) for p in d.get("trajectory", [])]
+        return EpisodeResult(**d)
+
+
+def run_episode(env: ObjectNavEnv, agent: Agent, episode: Episode,
+                keep_trajectory: bool = True) -> EpisodeResult:
+    """Play ``episode`` to its end (STOP or the step limit) with ``agent``."""
+    t0 = time.perf_counter()
+    obs, info = env.reset(options={"episode": episode})
+    assert env.scene is not None and env.goal_field is not None
+
+    def truth() -> Truth | None:
+        if not agent.privileged:
+            return None
+        return Truth(env.scene, env.goal_field, info["pose"])
+
+    agent.reset(obs, truth())
+    collided, collisions, stopped = False, 0, False
+    traj = [tuple(info["pose"][:2])]
+    while True:
+        action = agent.act(obs, truth(), collided)
+        obs, _, terminated, truncated, info = env.step(action)
+        collided = bool(info["collided"])
+        collisions += int(collided)
+        if keep_trajectory:
+            traj.append(tuple(info["pose"][:2]))
+        if terminated or truncated:
+            stopped = Action(int(action)) == Action.STOP
+            break
+    stats = agent.stats() if hasattr(agent, "stats") else {}
+    return EpisodeResult(agent.name, episode.episode_id, episode.scene, episode.source,
+                         episode.goal_name, episode.start_distance,
+                         {k: float(v) for k, v in info["metrics"].items()}, collisions,
+                         stopped, time.perf_counter() - t0,
+                         [(round(x, 3), round(y, 3)) for x, y in traj], stats)
+
+
+def benchmark_episodes(catalog: SceneCatalog, config: SSAGConfig, split: str, count: int,
+                       seed: int = 0, per_scene: int = 1) -> list[Episode]:
+    """``count`` episodes of ``split``: ``per_scene`` per scene, scenes taken round-robin over
+    the sources (r2v, procthor, generated, r2v, ...) in catalog order, the goal category
+    rotating from scene to scene; rejected scenes and scenes without a valid goal are
+    skipped."""
+    from common.world.scene import SceneRejected
+
+    by_source: dict[str, list] = {}
+    for ref in catalog.refs(split):
+        by_source.setdefault(ref.source, []).append(ref)
+    order = []
+    queues = [list(v) for v in by_source.values()]
+    while any(queues):
+        for q in queues:
+            if q:
+                order.append(q.pop(0))
+    episodes: list[Episode] = []
+    for i, ref in enumerate(order):
+        if len(episodes) >= count:
+            break
+        try:
+            scene = catalog.load(ref)
+        except SceneRejected:
+            continue
+        # episode k of a scene has goal k mod (its goal count): start scene i at k = i mod 6
+        # so that successive scenes ask for different categories
+        k0 = i % 6
+        eps = generate_episodes(scene, ref.split, k0 + per_scene, seed, config.env.agent,
+                                config.env.task, config.world.cache_dir / "geodesic")
+        episodes += eps[k0:]
+    return episodes[:count]
+
+
+# ---- parallel runs -----------------------------------------------------------------------
+
+
+def _episode_to_dict(e: Episode) -> dict[str, Any]:
+    return asdict(e)
+
+
+def _worker(job_json: str) -> str:
+    """One job in a worker process: JSON in (config, catalog folders, agent, episode), JSON
+    result out."""
+    from common.agents.registry import make_agent
+    from common.config import SSAGConfig as _Cfg
+
+    job = json.loads(job_json)
+    cfg = _Cfg.model_validate(job["config"])
+    ep = Episode(**{**job["episode"], "start": tuple(job["episode"]["start"])})
+    cat = SceneCatalog(cfg.world, cfg.env.agent, sources=tuple(job["sources"]))
+    scene = cat.load(cat.find(ep.scene))
+    env = ObjectNavEnv(cfg, scenes=[scene], episodes=[ep])
+    agent = make_agent(job["agent"], cfg, seed=ep.seed)
+    return run_episode(env, agent, ep, keep_trajectory=job["trajectory"]).to_json()
+
+
+def run_many(agent_names: Sequence[str], config: SSAGConfig, episodes: Sequence[Episode],
+             sources: Sequence[str], workers: int = 1, progress: bool = True,
+             trajectories: bool = True) -> dict[str, list[EpisodeResult]]:
+    """Every agent on every episode; ``workers`` spawn processes (1: in this process)."""
+    cfg_dict = config.model_dump(mode="json")
+    jobs = [json.dumps({"config": cfg_dict, "sources": list(sources), "agent": a,
+                        "episode": _episode_to_dict(e), "trajectory": trajectories})
+            for a in agent_names for e in episodes]
+    results: dict[str, list[EpisodeResult]] = {a: [] for a in agent_names}
+    bar = tqdm(total=len(jobs), desc="episodes", unit="ep", disable=not progress)
+    if workers <= 1:
+        for j in jobs:
+            r = EpisodeResult.from_json(_worker(j))
+            results[r.agent].append(r)
+            bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+            futures = [ex.submit(_worker, j) for j in jobs]
+            for f in as_completed(futures):
+                r = EpisodeResult.from_json(f.result())
+                results[r.agent].append(r)
+                bar.update(1)
+                sr = [x.metrics["success"] for x in results[r.agent]]
+                bar.set_postfix_str(f"{r.agent} SR {sum(sr) / len(sr):.2f}")
+    bar.close()
+    order = {e.episode_id: i for i, e in enumerate(episodes)}
+    for a in results:
+        results[a].sort(key=lambda r: order[r.episode_id])
+    return results
+
+
+def finite_or_none(v: float) -> float | None:
+    return v if math.isfinite(v) else None
