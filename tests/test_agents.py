@@ -1,0 +1,78 @@
+"""Navigation harness and agents: episode loop, privileged access, results, the oracle."""
+
+from __future__ import annotations
+
+import pytest
+
+from common.agents.harness import EpisodeResult, benchmark_episodes, run_episode
+from common.agents.oracle_path import OraclePathAgent
+from common.agents.registry import make_agent
+from common.config import load_config
+from common.world.catalog import SceneCatalog
+from tests.test_env import QUIET, episode, make
+
+
+def test_oracle_path_reaches_the_bed_and_stops_with_near_optimal_spl():
+    env = make(QUIET)
+    ep = episode(env, 1.5, 1.0, 3.0, goal="bed")  # far corner of the living room
+    cfg = load_config(overrides=QUIET)
+    r = run_episode(env, OraclePathAgent(cfg.env.agent), ep)
+    assert r.stopped and r.metrics["success"] == 1.0
+    # The noiseless path through the door is at most a few turns longer than the geodesic.
+    assert r.metrics["spl"] > 0.85
+    assert r.collisions == 0
+
+
+def test_oracle_path_with_default_noise_still_succeeds():
+    env = make()
+    ep = episode(env, 1.5, 1.0, 3.0, goal="bed")
+    cfg = load_config()
+    r = run_episode(env, OraclePathAgent(cfg.env.agent), ep)
+    assert r.metrics["success"] == 1.0
+
+
+def test_privileged_agents_need_truth_and_others_never_get_it():
+    cfg = load_config(overrides=QUIET)
+    with pytest.raises(ValueError, match="privileged"):
+        OraclePathAgent(cfg.env.agent).reset({}, None)
+
+    seen = []
+
+    class Spy:
+        name = "spy"
+        privileged = False
+
+        def reset(self, obs, truth):
+            seen.append(truth)
+
+        def act(self, obs, truth, collided):
+            seen.append(truth)
+            return 0  # STOP
+
+    env = make(QUIET)
+    r = run_episode(env, Spy(), episode(env, 2.0, 2.0, 0.0))
+    assert seen == [None, None] and r.stopped and r.metrics["success"] == 0.0
+
+
+def test_episode_result_json_round_trip():
+    env = make(QUIET)
+    cfg = load_config(overrides=QUIET)
+    r = run_episode(env, OraclePathAgent(cfg.env.agent), episode(env, 3.0, 2.5, 0.0))
+    back = EpisodeResult.from_json(r.to_json())
+    assert back == r
+
+
+def test_unknown_agent_names_the_known_ones():
+    with pytest.raises(ValueError, match="oracle-path"):
+        make_agent("no-such-agent", load_config())
+
+
+def test_benchmark_episodes_cover_sources_and_rotate_goals():
+    cfg = load_config()
+    cat = SceneCatalog(cfg.world, cfg.env.agent, sources=("procthor", "generated"))
+    eps = benchmark_episodes(cat, cfg, "val", 6)
+    assert len(eps) == 6
+    assert {e.source for e in eps} == {"procthor", "generated"}
+    assert len({e.goal for e in eps}) >= 3
+    assert all(e.split == "val" for e in eps)
+    assert eps == benchmark_episodes(cat, cfg, "val", 6)  # deterministic
