@@ -1,0 +1,215 @@
+"""Fast Marching planning on a window of the map: the grid half of the local planner (§3.4).
+
+The paper passes the long-term goal ``g_ltg`` "to a local path planner using the Fast Marching
+Method (FMM)" (§3.4) and says nothing more; this follows SemExp's planner (NOTES.md):
+
+* **Traversable cells** (:func:`traversable_window`): not an obstacle after dilating the obstacle
+  map by a disk of the agent radius, not a collision-map cell, and (unless planning
+  optimistically, the default) explored. The dilation is computed on the window padded by the
+  disk radius, so obstacles just outside the window still dilate into it.
+* **Window** (:func:`choose_window`): the bounding box of the agent cell and the goal cells grown
+  by a margin, each side at most ``max_cells``. Along an axis where that box is too long, the
+  window keeps the agent ``margin`` cells from its near edge and extends towards the goal.
+* **Distance field** (:func:`distance_field`): geodesic distance from the goal cells through the
+  traversable cells, by :func:`common.world.geodesic.geodesic_distance` (scikit-fmm, second
+  order, half-cell corrected: metres between cell centres, ``inf`` where unreachable).
+* **Path** (:func:`descend`): steepest descent of that field over the 8 neighbours, never onto
+  an unreachable cell and never cutting a corner (a diagonal step needs both orthogonal
+  neighbours reachable), so the path stays on traversable cells.
+* **Action** (:func:`heading_action`): turn towards the short-term subgoal when the heading
+  error exceeds ``threshold`` (half the 30° turn), else FORWARD.
+
+Cells: ``(r, c)`` covers ``x ∈ [c·res, (c+1)·res)``, ``y ∈ [r·res, (r+1)·res)`` (the map frame of
+:mod:`common.mapping.semantic_map`); yaw runs from +x towards +y and LEFT increases it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from common.world.actions import Action
+from common.world.geodesic import geodesic_distance
+from common.world.noise import wrap_angle
+
+
+@dataclass(frozen=True)
+class Window:
+    """A half-open block ``rows [r0, r1) × cols [c0, c1)`` of the map."""
+
+    r0: int
+    r1: int
+    c0: int
+    c1: int
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.r1 - self.r0, self.c1 - self.c0
+
+    @property
+    def slices(self) -> tuple[slice, slice]:
+        return slice(self.r0, self.r1), slice(self.c0, self.c1)
+
+    def contains(self, r: int, c: int) -> bool:
+        return self.r0 <= r < self.r1 and self.c0 <= c < self.c1
+
+    def local(self, r: int, c: int) -> tuple[int, int]:
+        """Window coordinates of map cell ``(r, c)``."""
+        return r - self.r0, c - self.c0
+
+
+def disk_kernel(radius_cells: float) -> np.ndarray:
+    """uint8 structuring element: the cells whose centre lies within ``radius_cells`` of the
+    centre cell's centre (a single cell for a radius below 1)."""
+    k = int(math.floor(radius_cells))
+    yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
+    return ((xx * xx + yy * yy) <= radius_cells * radius_cells + 1e-9).astype(np.uint8)
+
+
+def _span(a: int, lo: int, hi: int, margin: int, max_cells: int, size: int) -> tuple[int, int]:
+    """Half-open span along one axis holding ``a`` and, if it fits, ``[lo, hi]``."""
+    s0, s1 = min(a, lo) - margin, max(a, hi) + margin + 1
+    if s1 - s0 > max_cells:
+        toward_high = (lo + hi) / 2.0 >= a
+        if toward_high:
+            s0 = a - margin
+            s1 = s0 + max_cells
+        else:
+            s1 = a + margin + 1
+            s0 = s1 - max_cells
+    if s0 < 0:
+        s1, s0 = min(size, s1 - s0), 0
+    if s1 > size:
+        s0, s1 = max(0, s0 - (s1 - size)), size
+    return s0, s1
+
+
+def choose_window(shape: tuple[int, int], agent_rc: tuple[int, int],
+                  goal_bbox: tuple[int, int, int, int], margin: int, max_cells: int) -> Window:
+    """The planning window (module docstring) for the agent cell and the goal cells' bounding box
+    ``(rmin, rmax, cmin, cmax)`` (inclusive)."""
+    rmin, rmax, cmin, cmax = goal_bbox
+    r0, r1 = _span(agent_rc[0], rmin, rmax, margin, max_cells, shape[0])
+    c0, c1 = _span(agent_rc[1], cmin, cmax, margin, max_cells, shape[1])
+    return Window(r0, r1, c0, c1)
+
+
+def clamp_goal_cell(win: Window, agent_rc: tuple[int, int],
+                    goal_rc: tuple[int, int]) -> tuple[int, int]:
+    """The last cell inside ``win`` on the segment from the agent cell to ``goal_rc``: a goal
+    outside the window is clamped towards the agent along the direction to it."""
+    ar, ac = agent_rc
+    dr, dc = goal_rc[0] - ar, goal_rc[1] - ac
+    t = 1.0
+    for d, a, lo, hi in ((dr, ar, win.r0, win.r1 - 1), (dc, ac, win.c0, win.c1 - 1)):
+        if d > 0:
+            t = min(t, (hi - a) / d)
+        elif d < 0:
+            t = min(t, (lo - a) / d)
+    r = int(round(ar + t * dr))
+    c = int(round(ac + t * dc))
+    return min(max(r, win.r0), win.r1 - 1), min(max(c, win.c0), win.c1 - 1)
+
+
+def traversable_window(obstacle: np.ndarray, explored: np.ndarray, collision: np.ndarray,
+                       win: Window, kernel: np.ndarray,
+                       unexplored_traversable: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``(traversable, raw_blocked)`` on ``win``: traversable = not dilated obstacle, not
+    collision, and explored unless ``unexplored_traversable``; raw_blocked = obstacle | collision
+    (undilated). The dilation reads obstacles up to the kernel radius outside the window."""
+    k = kernel.shape[0] // 2
+    h, w = obstacle.shape
+    p0, p1 = max(0, win.r0 - k), min(h, win.r1 + k)
+    q0, q1 = max(0, win.c0 - k), min(w, win.c1 + k)
+    padded = obstacle[p0:p1, q0:q1].astype(np.uint8)
+    dil = cv2.dilate(padded, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0) if k else padded
+    dil = dil[win.r0 - p0:win.r1 - p0, win.c0 - q0:win.c1 - q0].astype(bool)
+    coll = collision[win.slices]
+    trav = ~dil & ~coll
+    if not unexplored_traversable:
+        trav &= explored[win.slices]
+    return trav, obstacle[win.slices] | coll
+
+
+def free_agent_cell(trav: np.ndarray, raw_blocked: np.ndarray, agent: tuple[int, int],
+                    radius_cells: float) -> None:
+    """Make the agent's own cell traversable and, if it lay in the dilation band, the band cells
+    (not raw obstacles or collision cells) within ``radius_cells + 1`` of it, in place: the agent
+    stands there, so it must be able to leave (SemExp clears a 3×3 block the same way)."""
+    r, c = agent
+    if not trav[r, c]:
+        k = int(math.floor(radius_cells)) + 1
+        r0, r1 = max(0, r - k), min(trav.shape[0], r + k + 1)
+        c0, c1 = max(0, c - k), min(trav.shape[1], c + k + 1)
+        yy, xx = np.mgrid[r0:r1, c0:c1]
+        disk = (yy - r) ** 2 + (xx - c) ** 2 <= (k * k)
+        block = trav[r0:r1, c0:c1]
+        block |= disk & ~raw_blocked[r0:r1, c0:c1]
+    trav[r, c] = True
+
+
+def distance_field(trav: np.ndarray, goal: np.ndarray, res: float) -> np.ndarray:
+    """Geodesic distance (m) from the goal cells through ``trav`` (FMM, §3.4)."""
+    return geodesic_distance(trav, goal, res)
+
+
+def nearest_reachable_cell(trav: np.ndarray, goal: np.ndarray,
+                           agent: tuple[int, int]) -> tuple[int, int]:
+    """The cell of the agent's 4-connected component of ``trav`` nearest (Euclidean) to a goal
+    cell: the stand-in target when the goal cannot be reached."""
+    _, labels = cv2.connectedComponents(trav.astype(np.uint8), connectivity=4)
+    comp = labels == labels[agent]
+    to_goal = cv2.distanceTransform((~goal).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    to_goal = np.where(comp, to_goal, np.inf)
+    r, c = np.unravel_index(int(np.argmin(to_goal)), to_goal.shape)
+    return int(r), int(c)
+
+
+_NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
+
+
+def descend(dist: np.ndarray, start: tuple[int, int],
+            max_length_cells: float) -> list[tuple[int, int]]:
+    """Cells of the steepest-descent path of ``dist`` from ``start`` (included) until the path is
+    ``max_length_cells`` long or no neighbour is lower (a source, or a flat/unreachable start).
+
+    Moves go to the lowest finite 8-neighbour; a diagonal move is allowed only if both orthogonal
+    neighbours are finite (no corner cutting), so consecutive path cells are always joined
+    through reachable cells.
+    """
+    h, w = dist.shape
+    path = [start]
+    r, c = start
+    length = 0.0
+    while length < max_length_cells - 1e-9:
+        best, best_rc = dist[r, c], None
+        for dr, dc in _NEIGHBOURS:
+            rr, cc = r + dr, c + dc
+            if not (0 <= rr < h and 0 <= cc < w) or not np.isfinite(dist[rr, cc]):
+                continue
+            if dr and dc and not (np.isfinite(dist[r, cc]) and np.isfinite(dist[rr, c])):
+                continue
+            if dist[rr, cc] < best:
+                best, best_rc = dist[rr, cc], (rr, cc)
+        if best_rc is None:
+            break
+        length += math.hypot(best_rc[0] - r, best_rc[1] - c)
+        r, c = best_rc
+        path.append(best_rc)
+    return path
+
+
+def heading_action(x: float, y: float, yaw: float, target_x: float, target_y: float,
+                   threshold_rad: float) -> tuple[Action, float]:
+    """``(action, heading error)`` towards ``(target_x, target_y)``: LEFT if the error (target
+    bearing − yaw, wrapped) exceeds ``threshold_rad``, RIGHT if below ``−threshold_rad``, else
+    FORWARD (§3.4 low-level control; LEFT increases yaw)."""
+    err = wrap_angle(math.atan2(target_y - y, target_x - x) - yaw)
+    if err > threshold_rad:
+        return Action.LEFT, err
+    if err < -threshold_rad:
+        return Action.RIGHT, err
+    return Action.FORWARD, err
