@@ -1,12 +1,95 @@
-"""Agents by name, as ``bench nav --agents`` and the harness workers build them."""
+"""Agents by name, as ``bench nav --agents`` and the harness workers build them.
+
+``random``, ``frontier``: geometric baselines; ``ssag-prior``: PoE with the heuristic room-type
+prior only (the paper's "w/o GAT"); ``ssag``: PoE with the GAT fused with the prior by Eq. (8)
+(needs a trained reasoner, :mod:`common.reasoning`); ``oracle-rooms``: PoE with the true room
+type under each room (privileged: the ceiling for room reasoning); ``oracle-path``: follows the
+true geodesic (privileged: the SPL ceiling).
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import ClassVar
 
-from common.agents.agent import Agent
+import numpy as np
+
+from common.agents.agent import Agent, Truth
+from common.agents.modular import ModularAgent
 from common.agents.oracle_path import OraclePathAgent
+from common.categories import NUM_ROOM_CLASSES
 from common.config import SSAGConfig
+from common.ssag.cooccurrence import load_cooccurrence
+from common.ssag.room_graph import RoomGraph
+
+
+class RandomAgent(ModularAgent):
+    name: ClassVar[str] = "random"
+
+
+class FrontierAgent(ModularAgent):
+    name: ClassVar[str] = "frontier"
+
+
+class PriorAgent(ModularAgent):
+    name: ClassVar[str] = "ssag-prior"
+
+
+class GATAgent(ModularAgent):
+    name: ClassVar[str] = "ssag"
+
+
+class OracleRoomsAgent(ModularAgent):
+    name: ClassVar[str] = "oracle-rooms"
+    privileged: ClassVar[bool] = True
+
+
+def heuristic_room_probs(graph: RoomGraph, agent: ModularAgent, truth: Truth | None
+                         ) -> np.ndarray:
+    """P(room_c | R_i) = the heuristic prior p^h of Eq. (6)."""
+    return graph.prior.astype(np.float64)
+
+
+def true_room_probs(graph: RoomGraph, agent: ModularAgent, truth: Truth | None) -> np.ndarray:
+    """One-hot true room type under each node (nodes over no true room: the prior)."""
+    from common.mapping.frames import map_from_world
+    from common.reasoning.labels import node_truth
+    from common.world.noise import Pose
+
+    start = agent.start_truth
+    if start is None or truth is None:
+        raise ValueError("oracle-rooms is privileged: it needs the episode's Truth")
+    m = agent.perception.map
+    frame = map_from_world(Pose(*start.pose), m.size, m.resolution)
+    t = node_truth(graph, m.grid, truth.scene, frame)
+    probs = graph.prior.astype(np.float64).copy()
+    ok = t.label >= 0
+    probs[ok] = np.eye(NUM_ROOM_CLASSES)[t.label[ok]]
+    return probs
+
+
+def gat_room_probs_factory() -> Callable[[RoomGraph, ModularAgent, Truth | None], np.ndarray]:
+    """Eq. (8) fusion of the default trained GAT with the prior."""
+    import torch
+
+    from common.reasoning import load_default_reasoner
+
+    model = load_default_reasoner()
+    model.eval()
+
+    def probs(graph: RoomGraph, agent: ModularAgent, truth: Truth | None) -> np.ndarray:
+        with torch.no_grad():
+            return model.fused(graph.to_pyg()).double().numpy()
+
+    return probs
+
+
+def _modular(cls: type[ModularAgent], strategy: str, probs=None):
+    def factory(cfg: SSAGConfig, seed: int) -> Agent:
+        p = probs() if callable(probs) and probs is gat_room_probs_factory else probs
+        return cls(cfg, load_cooccurrence(), strategy, p, seed=seed)
+
+    return factory
 
 
 def _oracle_path(cfg: SSAGConfig, seed: int) -> Agent:
@@ -15,6 +98,11 @@ def _oracle_path(cfg: SSAGConfig, seed: int) -> Agent:
 
 #: name → factory(config, seed).
 AGENTS: dict[str, Callable[[SSAGConfig, int], Agent]] = {
+    "random": _modular(RandomAgent, "random"),
+    "frontier": _modular(FrontierAgent, "frontier"),
+    "ssag-prior": _modular(PriorAgent, "poe", heuristic_room_probs),
+    "ssag": _modular(GATAgent, "poe", gat_room_probs_factory),
+    "oracle-rooms": _modular(OracleRoomsAgent, "poe", true_room_probs),
     "oracle-path": _oracle_path,
 }
 

@@ -1,0 +1,192 @@
+"""The modular ObjectNav agent: one perception, goal logic and planner, several goal strategies.
+
+Every step (``act``): the perception stage integrates the observation (semantic map every
+step; rooms and room graph every ``PerceptionConfig.graph_interval`` steps, §3.1–3.2). Then:
+
+1. **Goal seen** — the goal category's semantic channel holds an accepted blob
+   (:func:`common.goals.detection.detect_goal`): plan to the blob, and STOP once
+   :func:`~common.goals.detection.should_stop` says the estimated position is within the
+   success distance minus the stop margin of it. A false detection therefore ends in a wrong
+   STOP, which the benchmark counts.
+2. **Otherwise, a long-term goal** — chosen by the agent's :class:`GoalStrategy` at the start,
+   whenever the room graph is rebuilt (every ``graph_interval`` = 25 steps, SemExp's global
+   interval), when the goal is reached (within ``ltg_reached`` m), or when the planner reports it
+   unreachable.
+3. **Local navigation** — the FMM planner (:class:`common.planning.LocalPlanner`) turns the
+   target into forward/left/right, with collision marking and stuck recovery.
+
+Strategies (``bench nav --agents``): ``random`` (a uniformly random map cell within
+``random_radius`` m, the planner takes the nearest reachable cell), ``frontier`` (the nearest
+frontier cell, Euclidean, at least ``frontier_min_distance`` m away), and PoE (Eq. 11–13,
+:func:`common.goals.poe.poe_goal`) with the room-type distribution from the heuristic prior
+(``ssag-prior``), the GAT fused with it by Eq. 8 (``ssag``), or the true room types under each
+room (``oracle-rooms``, privileged).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+
+from common.agents.agent import Truth
+from common.config import SSAGConfig
+from common.goals.detection import detect_goal, should_stop
+from common.goals.frontier import frontier_mask
+from common.goals.heatmap import object_given_room
+from common.goals.poe import GoalSelection, poe_goal
+from common.mapping.channels import EXPLORED, OBSTACLE
+from common.planning import LocalPlanner
+from common.ssag.cooccurrence import Cooccurrence
+from common.ssag.perception import SSAGPerception
+from common.ssag.room_graph import RoomGraph
+from common.world.actions import Action
+
+#: (graph, agent, truth) → P(room_c | R_i) (n, 7) for the PoE; None = not a PoE strategy.
+RoomProbs = Callable[[RoomGraph, "ModularAgent", Truth | None], np.ndarray]
+
+
+class ModularAgent:
+    """Map → rooms → graph → goal → FMM; the goal strategy decides the long-term goal."""
+
+    name: ClassVar[str] = "modular"
+    privileged: ClassVar[bool] = False
+
+    #: m: a long-term goal this close counts as reached.
+    ltg_reached: float = 0.5
+    #: m: radius of the random baseline's goals around the agent.
+    random_radius: float = 8.0
+    #: m: the frontier baseline ignores frontier cells closer than this.
+    frontier_min_distance: float = 1.0
+
+    def __init__(self, config: SSAGConfig, cooccurrence: Cooccurrence, strategy: str,
+                 room_probs: RoomProbs | None = None, seed: int = 0) -> None:
+        if strategy not in ("random", "frontier", "poe"):
+            raise ValueError(f"strategy: unknown {strategy!r}; expected random, frontier, poe")
+        if strategy == "poe" and room_probs is None:
+            raise ValueError("strategy 'poe' needs room_probs (the room-type distribution)")
+        self.config = config
+        self.strategy = strategy
+        self.room_probs = room_probs
+        self.perception = SSAGPerception(config.perception, config.env.sensor,
+                                         cooccurrence.matrix)
+        self.p_obj_room = object_given_room(cooccurrence, config.goals.object_given_room)
+        self.res = float(config.perception.mapping.resolution)
+        self.planner = LocalPlanner(config.planning, config.env.agent, self.res)
+        self.seed = int(seed)
+        self.timings: dict[str, list[float]] = {}
+        self.reset_counters()
+
+    def reset_counters(self) -> None:
+        self.steps = 0
+        self.ltg: tuple[int, int] | None = None
+        self.ltg_set_at = 0
+        self.selection: GoalSelection | None = None
+        self.goal_seen_at: int | None = None
+        self.rng = np.random.default_rng(self.seed)
+
+    # ---- episode -----------------------------------------------------------------------
+
+    def reset(self, obs: Mapping[str, Any], truth: Truth | None) -> None:
+        self.goal = int(obs["goal"])
+        self.reset_counters()
+        self.planner.reset()
+        self.start_truth = truth
+        t0 = time.perf_counter()
+        self.perception.reset(obs)
+        self._time("perception", t0)
+
+    def _time(self, part: str, t0: float) -> None:
+        self.timings.setdefault(part, []).append((time.perf_counter() - t0) * 1e3)
+
+    def stats(self) -> dict[str, Any]:
+        """Median ms per stage and call counts (for ``bench agent`` / the harness)."""
+        out: dict[str, Any] = {f"{k}_ms": float(np.median(v)) for k, v in self.timings.items()}
+        out.update({f"{k}_calls": len(v) for k, v in self.timings.items()})
+        out["goal_seen_at"] = self.goal_seen_at
+        return out
+
+    def act(self, obs: Mapping[str, Any], truth: Truth | None, collided: bool) -> Action:
+        per = self.perception
+        if self.steps > 0:
+            t0 = time.perf_counter()
+            rebuilt = per.step(obs)
+            self._time("graph" if rebuilt else "map", t0)
+        else:
+            rebuilt = True
+        self.steps += 1
+        grid = per.map.grid
+        pose = per.map.pose
+        t0 = time.perf_counter()
+        det = detect_goal(grid, self.goal, self.res, self.config.goals)
+        if det.found:
+            if self.goal_seen_at is None:
+                self.goal_seen_at = self.steps
+            if should_stop(pose, det.mask, self.res, self.config.env.task.success_distance,
+                           self.config.goals.stop_margin):
+                return Action.STOP
+            target = det.mask
+        else:
+            if self._needs_new_goal(rebuilt, pose):
+                self.ltg = self._select(truth)
+                self.ltg_set_at = self.steps
+            target = np.zeros(grid.shape[1:], dtype=bool)
+            if self.ltg is not None:
+                target[self.ltg] = True
+            else:
+                target[per.map.agent_cell] = True
+        self._time("goal", t0)
+        t0 = time.perf_counter()
+        plan = self.planner.step(grid[OBSTACLE] > 0.5, grid[EXPLORED] > 0.5,
+                                 (pose.x, pose.y, pose.yaw), target, collided)
+        self._time("plan", t0)
+        if not det.found and not plan.reachable:
+            self.ltg = None  # choose another at the next step
+        return plan.action
+
+    # ---- long-term goals ---------------------------------------------------------------
+
+    def _needs_new_goal(self, rebuilt: bool, pose) -> bool:
+        if self.ltg is None or rebuilt:
+            return True
+        r, c = self.ltg
+        d = math.hypot((c + 0.5) * self.res - pose.x, (r + 0.5) * self.res - pose.y)
+        return d < self.ltg_reached
+
+    def _select(self, truth: Truth | None) -> tuple[int, int] | None:
+        grid = self.perception.map.grid
+        pose = self.perception.map.pose
+        size = grid.shape[1]
+        if self.strategy == "random":
+            return self._random_cell(size, pose)
+        if self.strategy == "frontier":
+            return self._nearest_frontier(grid, pose) or self._random_cell(size, pose)
+        graph = self.perception.graph
+        probs = self.room_probs(graph, self, truth) if graph.num_nodes else np.zeros((0, 7))
+        sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal, pose, self.res,
+                       self.config.goals, room_ids=graph.room_ids, rng=self.rng)
+        self.selection = sel
+        return sel.goal_cell if sel.goal_cell is not None else self._random_cell(size, pose)
+
+    def _random_cell(self, size: int, pose) -> tuple[int, int]:
+        a = self.rng.uniform(-math.pi, math.pi)
+        d = self.random_radius * math.sqrt(self.rng.uniform())
+        c = int(np.clip((pose.x + d * math.cos(a)) / self.res, 0, size - 1))
+        r = int(np.clip((pose.y + d * math.sin(a)) / self.res, 0, size - 1))
+        return r, c
+
+    def _nearest_frontier(self, grid: np.ndarray, pose) -> tuple[int, int] | None:
+        cfg = self.config.goals
+        f = frontier_mask(grid, self.res, cfg.frontier_min_length, cfg.clearance)
+        rr, cc = np.nonzero(f)
+        if rr.size == 0:
+            return None
+        d = np.hypot((cc + 0.5) * self.res - pose.x, (rr + 0.5) * self.res - pose.y)
+        far = d >= self.frontier_min_distance
+        if far.any():
+            rr, cc, d = rr[far], cc[far], d[far]
+        k = int(np.argmin(d))
+        return int(rr[k]), int(cc[k])

@@ -1,0 +1,133 @@
+"""The geometric expert ``M_geo`` of Eq. (13) and its support ``F_frt`` (§3.4), on the semantic
+map ``(19, S, S)`` (channel layout :mod:`common.mapping.channels`).
+
+Cell classes (thresholds at 0.5 of the binary channels):
+
+* explored = ``EXPLORED > 0.5``; obstacle = ``OBSTACLE > 0.5``; unknown = not explored;
+* near-obstacle (``clearance`` m): cells whose centre lies within ``clearance`` of an obstacle
+  cell's centre (a disk of radius ``clearance/res`` cells; 0 = none). The local planner dilates
+  obstacles the same way, so a goal there would be unreachable;
+* traversable = explored, not obstacle, not near-obstacle;
+* FRONTIER ``F_frt`` (:func:`frontier_mask`) = traversable cells with an unknown 4-neighbour
+  (cells beyond the map edge are not unknown), then 8-connected components of fewer than
+  ``ceil(min_length / res)`` cells removed (specks from sensor noise);
+* REACHABLE (:func:`reachable_mask`) = the 4-connected component of non-obstacle,
+  non-near-obstacle cells (unknown cells included: the FMM planner treats unknown as free)
+  that holds the agent's cell; when that cell is itself blocked (an agent hugging a wall, or
+  a pose estimate that drifted into one), the component of the nearest passable cell within
+  1 m of it.
+
+``M_geo(g) = 1`` on ``F_frt``, ``ε`` elsewhere (:func:`geometric_expert`, Eq. 13).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from common.goals.checks import check_grid, check_resolution
+from common.mapping.channels import EXPLORED, OBSTACLE
+
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+#: How far (m) :func:`reachable_mask` looks for a passable cell when the agent's is blocked.
+NEAREST_PASSABLE_SEARCH = 1.0
+
+
+def disk_kernel(radius_cells: float) -> np.ndarray:
+    """uint8 disk: cells ``(dr, dc)`` with ``dr² + dc² <= radius²`` (radius in cells)."""
+    r = int(math.floor(radius_cells + 1e-9))
+    d = np.arange(-r, r + 1)
+    return ((d[:, None] ** 2 + d[None, :] ** 2) <= radius_cells**2 + 1e-9).astype(np.uint8)
+
+
+def near_obstacle(obstacle: np.ndarray, resolution: float, clearance: float) -> np.ndarray:
+    """Cells within ``clearance`` m (centre to centre) of an obstacle cell, obstacles included."""
+    if clearance < 0 or not math.isfinite(clearance):
+        raise ValueError(f"clearance: must be a finite number of m >= 0, got {clearance}")
+    if clearance == 0:
+        return obstacle.copy()
+    k = disk_kernel(clearance / check_resolution(resolution))
+    out = cv2.dilate(obstacle.view(np.uint8), k, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return out.view(bool)
+
+
+def cell_classes(grid: np.ndarray, resolution: float,
+                 clearance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(explored, blocked, traversable)`` bool ``S×S``: blocked = obstacle or near-obstacle
+    (module docstring)."""
+    check_grid(grid)
+    explored = np.ascontiguousarray(grid[EXPLORED] > 0.5)
+    obstacle = np.ascontiguousarray(grid[OBSTACLE] > 0.5)
+    blocked = near_obstacle(obstacle, resolution, clearance)
+    return explored, blocked, explored & ~blocked
+
+
+def min_frontier_cells(min_length: float, resolution: float) -> int:
+    """Smallest kept frontier component, in cells: ``ceil(min_length / res)`` (0 keeps all)."""
+    if min_length < 0 or not math.isfinite(min_length):
+        raise ValueError(f"min_length: must be a finite number of m >= 0, got {min_length}")
+    return max(0, math.ceil(min_length / check_resolution(resolution) - 1e-6))
+
+
+def frontier_mask(grid: np.ndarray, resolution: float, min_length: float = 0.25,
+                  clearance: float = 0.0) -> np.ndarray:
+    """``F_frt`` of Eq. (13): traversable cells next to unknown space, small components
+    removed (module docstring). Returns bool ``S×S``."""
+    explored, _, traversable = cell_classes(grid, resolution, clearance)
+    return frontier_of(explored, traversable, min_frontier_cells(min_length, resolution))
+
+
+def frontier_of(explored: np.ndarray, traversable: np.ndarray, keep: int) -> np.ndarray:
+    """:func:`frontier_mask` from precomputed cell classes; components of >= ``keep`` cells."""
+    unknown = (~explored).view(np.uint8)
+    touches_unknown = cv2.dilate(unknown, _CROSS, borderType=cv2.BORDER_CONSTANT,
+                                 borderValue=0).view(bool)
+    frontier = traversable & touches_unknown
+    if keep > 1:
+        x, y, w, h = cv2.boundingRect(frontier.view(np.uint8))
+        if w and h:  # label only the frontier's bounding box
+            crop = np.ascontiguousarray(frontier[y:y + h, x:x + w])
+            _, lab, stats, _ = cv2.connectedComponentsWithStats(crop.view(np.uint8),
+                                                                connectivity=8)
+            big = stats[:, cv2.CC_STAT_AREA] >= keep
+            big[0] = False
+            frontier[y:y + h, x:x + w] = big[lab]
+    return frontier
+
+
+def geometric_expert(frontier: np.ndarray, eps: float) -> np.ndarray:
+    """``M_geo`` of Eq. (13): float32, 1 on ``frontier`` cells, ``eps`` elsewhere."""
+    if not (isinstance(frontier, np.ndarray) and frontier.ndim == 2):
+        raise ValueError(f"frontier: expected a 2-D boolean mask, got "
+                         f"{getattr(frontier, 'shape', type(frontier).__name__)}")
+    if not (math.isfinite(eps) and 0 < eps <= 1):
+        raise ValueError(f"eps: must be in (0, 1], got {eps}")
+    return np.where(frontier.astype(bool), np.float32(1.0), np.float32(eps))
+
+
+def reachable_mask(blocked: np.ndarray, cell: tuple[int, int], resolution: float) -> np.ndarray:
+    """Cells 4-connected to ``cell`` through non-``blocked`` cells (module docstring).
+
+    ``blocked`` bool ``S×S`` (from :func:`cell_classes`); ``cell`` ``(row, col)`` on the map.
+    All False when no passable cell lies within :data:`NEAREST_PASSABLE_SEARCH` of ``cell``.
+    """
+    h, w = blocked.shape
+    row, col = cell
+    if not (0 <= row < h and 0 <= col < w):
+        raise ValueError(f"cell ({row}, {col}) outside the {h}×{w} map")
+    if blocked[row, col]:
+        r = max(1, math.ceil(NEAREST_PASSABLE_SEARCH / check_resolution(resolution)))
+        r0, c0 = max(0, row - r), max(0, col - r)
+        win = ~blocked[r0:row + r + 1, c0:col + r + 1]
+        rr, cc = np.nonzero(win)
+        if rr.size == 0:
+            return np.zeros_like(blocked)
+        d2 = (rr + r0 - row) ** 2 + (cc + c0 - col) ** 2
+        k = int(np.argmin(d2))
+        if d2[k] > r * r:
+            return np.zeros_like(blocked)
+        row, col = int(rr[k] + r0), int(cc[k] + c0)
+    _, lab = cv2.connectedComponents((~blocked).view(np.uint8), connectivity=4)
+    return lab == lab[row, col]

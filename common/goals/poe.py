@@ -1,0 +1,249 @@
+"""Product-of-Experts long-term goal selection (§3.4, Eq. 11) on a coarse G×G goal grid.
+
+:func:`poe_goal` does, in order (``S×S`` map, ``G = GoalConfig.goal_grid_size``):
+
+1. Cells (:mod:`common.goals.frontier`): traversable, frontier ``F_frt`` and, with
+   ``reachable_only``, both restricted to the agent's reachable component.
+2. Cell experts: ``M_geo`` (Eq. 13, :func:`~common.goals.frontier.geometric_expert`) on the
+   reachable frontier; ``P(o_goal | R_g)`` (Eq. 12, :func:`~common.goals.heatmap.
+   semantic_heatmap`).
+3. Pooling onto the G×G blocks (:func:`block_edges`: block ``i`` spans cells
+   ``edges[i]:edges[i+1]``, ``edges = round(linspace(0, S, G+1))``), ``pooling`` = ``"max"``
+   or ``"mean"`` over the block's cells. The semantic expert, with ``heatmap_rooms_only``,
+   pools over the block's ROOM cells only; a block without any takes the outside value. The
+   policy expert ``π_θ(g|s)`` is given on the G×G grid (uniform when ``None``).
+4. Eq. (11) (:func:`product_of_experts`): each pooled expert is divided by its maximum (so it
+   is scale-free and its best block is 1; an all-zero expert becomes uniform), lower-bounded
+   by ``ε`` (§3.4), multiplied, and normalised by ``Z``.
+5. Selection among SELECTABLE blocks (those holding a candidate cell: a traversable, reachable
+   cell): ``"argmax"`` (ties within 1e-9 relative go to the block whose centre is nearest the
+   agent, then row-major) or ``"sample"`` from ``P`` renormalised over them.
+6. The goal cell: the reachable frontier cell of the chosen block nearest the block centre,
+   else its traversable reachable cell nearest the centre (``source`` says which); ties
+   row-major. No selectable block (nothing explored and reachable) gives ``source = "none"``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from common.config import GoalConfig, PoolingMode
+from common.goals.checks import PositionLike, agent_cell, check_grid, check_resolution
+from common.goals.frontier import (
+    cell_classes,
+    frontier_of,
+    geometric_expert,
+    min_frontier_cells,
+    reachable_mask,
+)
+from common.goals.heatmap import outside_value, semantic_heatmap
+
+#: ``π_θ`` must sum to 1 within this.
+POLICY_SUM_TOL = 1e-4
+_TIE_RTOL = 1e-9
+
+
+def block_edges(size: int, g: int) -> np.ndarray:
+    """Cell boundaries (G+1,) int of the G×G blocks over an ``size``-cell side."""
+    if not 1 <= g <= size:
+        raise ValueError(f"goal_grid_size: must be in 1..{size} (the map side), got {g}")
+    return np.rint(np.linspace(0, size, g + 1)).astype(np.int64)
+
+
+def _block_reduce(v: np.ndarray, g: int, op: str) -> np.ndarray:
+    """``op`` ("max" / "sum") of an ``S×S`` array over each G×G block (:func:`block_edges`)."""
+    size = v.shape[0]
+    if size % g == 0:  # equal blocks: one reshaped reduction
+        b = size // g
+        blocks = v.reshape(g, b, g, b)
+        return blocks.max(axis=(1, 3)) if op == "max" else blocks.sum(axis=(1, 3),
+                                                                       dtype=np.float64)
+    starts = block_edges(size, g)[:-1]
+    ufunc = np.maximum if op == "max" else np.add
+    dtype = None if op == "max" else np.float64
+    return ufunc.reduceat(ufunc.reduceat(v, starts, axis=0, dtype=dtype), starts, axis=1,
+                          dtype=dtype)
+
+
+def pool_to_grid(values: np.ndarray, g: int, mode: PoolingMode, mask: np.ndarray | None = None,
+                 fill: float = 0.0) -> np.ndarray:
+    """Pool an ``S×S`` array onto G×G blocks by ``max`` or ``mean`` over each block's cells
+    (only its ``mask`` cells when given; a block with none takes ``fill``). float64 (G, G)."""
+    if values.ndim != 2 or values.shape[0] != values.shape[1]:
+        raise ValueError(f"values: expected a square S×S array, got shape {values.shape}")
+    block_edges(values.shape[0], g)  # checks g
+    v = values if values.dtype in (np.float32, np.float64) else values.astype(np.float32)
+    if mode == "max":
+        if mask is not None:
+            v = np.where(mask, v, v.dtype.type(-np.inf))
+        out = _block_reduce(v, g, "max").astype(np.float64)
+        return np.where(np.isneginf(out), fill, out)
+    if mode == "mean":
+        if mask is None:
+            total, count = _block_reduce(v, g, "sum"), _block_reduce(np.ones_like(v), g, "sum")
+        else:
+            total = _block_reduce(np.where(mask, v, 0), g, "sum")
+            count = _block_reduce(mask.astype(np.float32), g, "sum")
+        return np.where(count > 0, total / np.maximum(count, 1.0), fill)
+    raise ValueError(f"pooling: unknown {mode!r}; expected 'max' or 'mean'")
+
+
+def product_of_experts(experts: Sequence[np.ndarray], eps: float) -> np.ndarray:
+    """Eq. (11): ``P = (1/Z) Π_e max(E_e / max E_e, ε)`` over same-shape non-negative
+    experts (an all-zero expert counts as uniform). float64, sums to 1."""
+    if not (np.isfinite(eps) and 0 < eps <= 1):
+        raise ValueError(f"eps: must be in (0, 1], got {eps}")
+    if len(experts) == 0:
+        raise ValueError("experts: need at least one expert")
+    shape = np.shape(experts[0])
+    prod = np.ones(shape, dtype=np.float64)
+    for k, e in enumerate(experts):
+        arr = np.asarray(e, dtype=np.float64)
+        if arr.shape != shape or arr.ndim != 2 or arr.size == 0:
+            raise ValueError(f"experts[{k}]: shape {arr.shape}, expected {shape} (2-D, "
+                             "non-empty, all experts alike)")
+        if not np.isfinite(arr).all() or (arr < 0).any():
+            raise ValueError(f"experts[{k}]: values must be finite and >= 0")
+        top = arr.max()
+        scaled = arr / top if top > 0 else np.ones(shape)
+        prod *= np.maximum(scaled, eps)
+    return prod / prod.sum()
+
+
+def check_policy(policy: np.ndarray | None, g: int) -> np.ndarray:
+    """``π_θ(g|s)`` (G, G), a distribution; uniform when ``None``. float64."""
+    if policy is None:
+        return np.full((g, g), 1.0 / (g * g))
+    if not isinstance(policy, np.ndarray) or policy.shape != (g, g):
+        got = getattr(policy, "shape", type(policy).__name__)
+        raise ValueError(f"policy: expected π_θ as an array ({g}, {g}) (goal_grid_size), got "
+                         f"{got}")
+    p = policy.astype(np.float64)
+    if not np.isfinite(p).all() or (p < 0).any():
+        raise ValueError("policy: values must be finite probabilities >= 0")
+    if abs(p.sum() - 1.0) > POLICY_SUM_TOL:
+        raise ValueError(f"policy: must sum to 1, sums to {p.sum():.6g}")
+    return p
+
+
+@dataclass(frozen=True, eq=False)
+class GoalSelection:
+    """The result of :func:`poe_goal` (module docstring). Cells are ``(row, col)``."""
+
+    distribution: np.ndarray  #: float64 (G, G), P(g | s_t) of Eq. (11), sums to 1
+    block: tuple[int, int] | None  #: chosen block (i, j); None when nothing is selectable
+    goal_cell: tuple[int, int] | None  #: the map goal
+    goal_mask: np.ndarray  #: bool (S, S), True at ``goal_cell``
+    source: Literal["frontier", "traversable", "none"]  #: which cells the goal came from
+    edges: np.ndarray  #: int (G+1,) block boundaries in cells (:func:`block_edges`)
+    experts: dict[str, np.ndarray] = field(default_factory=dict)
+    """Pooled (G, G) experts ``policy``, ``semantic``, ``geometric``, before the
+    max-normalisation and ε floor of :func:`product_of_experts`."""
+    cell_experts: dict[str, np.ndarray] = field(default_factory=dict)
+    """(S, S) cell experts: ``semantic`` (Eq. 12), ``geometric`` (Eq. 13), for PNGs."""
+    frontier: np.ndarray | None = None  #: bool (S, S), F_frt as used (reachable part)
+    selectable: np.ndarray | None = None  #: bool (G, G), blocks holding a candidate cell
+
+    def block_slices(self, i: int, j: int) -> tuple[slice, slice]:
+        """Row and column slices of block ``(i, j)``."""
+        e = self.edges
+        return slice(int(e[i]), int(e[i + 1])), slice(int(e[j]), int(e[j + 1]))
+
+
+def _nearest(cells: np.ndarray, r0: int, c0: int, centre: tuple[float, float]) -> tuple[int, int]:
+    rr, cc = np.nonzero(cells)
+    d2 = (rr + r0 - centre[0]) ** 2 + (cc + c0 - centre[1]) ** 2
+    k = int(np.argmin(d2))  # first minimum = row-major tie-break
+    return int(rr[k] + r0), int(cc[k] + c0)
+
+
+def _select_block(p: np.ndarray, selectable: np.ndarray, edges: np.ndarray,
+                  agent: tuple[int, int], mode: str, rng: np.random.Generator) -> tuple[int, int]:
+    g = p.shape[0]
+    if mode == "sample":
+        q = np.where(selectable, p, 0.0).ravel()
+        if q.sum() <= 0:  # unreachable in practice: p > 0 everywhere
+            q = selectable.ravel().astype(np.float64)
+        k = int(rng.choice(g * g, p=q / q.sum()))
+        return divmod(k, g)
+    if mode != "argmax":
+        raise ValueError(f"selection: unknown {mode!r}; expected 'argmax' or 'sample'")
+    best = np.where(selectable, p, -1.0)
+    ties = np.flatnonzero(best.ravel() >= best.max() * (1.0 - _TIE_RTOL))
+    centres = (edges[:-1] + edges[1:] - 1) / 2.0
+    ti, tj = np.divmod(ties, g)
+    d2 = (centres[ti] - agent[0]) ** 2 + (centres[tj] - agent[1]) ** 2
+    k = int(ties[int(np.argmin(d2))])
+    return divmod(k, g)
+
+
+def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
+             object_given_room: np.ndarray, goal: int, agent: PositionLike, resolution: float,
+             config: GoalConfig, *, room_ids: np.ndarray | None = None,
+             policy: np.ndarray | None = None,
+             rng: np.random.Generator | None = None) -> GoalSelection:
+    """Select a long-term goal by Eq. (11) (module docstring).
+
+    ``grid`` (19, S, S); ``labels`` int (S, S) rooms (0 = none) with ``room_probs`` (n, 7)
+    ``P(room_c | R_i)`` for room ids ``room_ids`` (default 1..n); ``object_given_room`` (15, 7)
+    ``P(o | room_c)`` (:func:`~common.goals.heatmap.object_given_room`); ``goal`` 0..5;
+    ``agent`` the estimated map-frame position (``Pose`` or ``(x, y)`` m); ``policy`` π_θ
+    (G, G) or ``None``; ``rng`` for ``selection="sample"`` (default: a generator seeded with
+    ``config.seed`` — pass one generator per episode for independent draws).
+    """
+    size = check_grid(grid)
+    res = check_resolution(resolution)
+    if not isinstance(labels, np.ndarray) or labels.shape != (size, size):
+        got = getattr(labels, "shape", type(labels).__name__)
+        raise ValueError(f"labels: expected shape ({size}, {size}) (the map's), got {got}")
+    g = config.goal_grid_size
+    edges = block_edges(size, g)
+    pi = check_policy(policy, g)
+    cell = agent_cell(agent, res, size)
+
+    explored, blocked, traversable = cell_classes(grid, res, config.clearance)
+    frontier = frontier_of(explored, traversable,
+                           min_frontier_cells(config.frontier_min_length, res))
+    if config.reachable_only:
+        reachable = reachable_mask(blocked, cell, res)
+        traversable &= reachable
+        frontier &= reachable
+
+    geo_cells = geometric_expert(frontier, config.eps)
+    heat_cells = semantic_heatmap(labels, room_probs, object_given_room, goal,
+                                  room_ids=room_ids, outside=config.outside_room,
+                                  eps=config.eps)
+    fill = outside_value(object_given_room, goal, config.outside_room, config.eps)
+    room_cells = labels > 0 if config.heatmap_rooms_only else None
+    experts = {
+        "policy": pi,
+        "semantic": pool_to_grid(heat_cells, g, config.pooling, room_cells, fill),
+        "geometric": pool_to_grid(geo_cells, g, config.pooling),
+    }
+    dist = product_of_experts(list(experts.values()), config.eps)
+    selectable = _block_reduce(traversable, g, "max")
+    common = dict(distribution=dist, edges=edges, experts=experts,
+                  cell_experts={"semantic": heat_cells, "geometric": geo_cells},
+                  frontier=frontier, selectable=selectable)
+    goal_mask = np.zeros((size, size), dtype=bool)
+    if not selectable.any():
+        return GoalSelection(block=None, goal_cell=None, goal_mask=goal_mask, source="none",
+                             **common)
+
+    if rng is None:
+        rng = np.random.default_rng(config.seed)
+    i, j = _select_block(dist, selectable, edges, cell, config.selection, rng)
+    rs, cs = slice(int(edges[i]), int(edges[i + 1])), slice(int(edges[j]), int(edges[j + 1]))
+    centre = ((edges[i] + edges[i + 1] - 1) / 2.0, (edges[j] + edges[j + 1] - 1) / 2.0)
+    in_frontier = frontier[rs, cs]
+    source: Literal["frontier", "traversable"] = "frontier" if in_frontier.any() \
+        else "traversable"
+    cells = in_frontier if source == "frontier" else traversable[rs, cs]
+    goal_cell = _nearest(cells, rs.start, cs.start, centre)
+    goal_mask[goal_cell] = True
+    return GoalSelection(block=(i, j), goal_cell=goal_cell, goal_mask=goal_mask, source=source,
+                         **common)
