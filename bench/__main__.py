@@ -13,6 +13,7 @@ BENCHMARKS: dict[str, str] = {
     "rooms": "bench.rooms",
     "mapping": "bench.mapping",
     "nav": "bench.nav",
+    "agent": "bench.agent",
 }
 
 

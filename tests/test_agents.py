@@ -76,3 +76,34 @@ def test_benchmark_episodes_cover_sources_and_rotate_goals():
     assert len({e.goal for e in eps}) >= 3
     assert all(e.split == "val" for e in eps)
     assert eps == benchmark_episodes(cat, cfg, "val", 6)  # deterministic
+
+
+@pytest.mark.parametrize("name", ["frontier", "ssag-prior", "oracle-rooms"])
+def test_map_based_agents_find_the_bed_in_the_next_room_and_stop(name):
+    """The bed is behind the door, unseen from the start; each agent must explore, detect it
+    on its map and STOP within the success distance (noise off, perfect detector)."""
+    cfg = load_config(overrides=QUIET)
+    env = make(QUIET)
+    ep = episode(env, 1.5, 1.0, 3.0, goal="bed")
+    r = run_episode(env, make_agent(name, cfg), ep)
+    assert r.stopped and r.metrics["success"] == 1.0, r.metrics
+    assert r.agent_stats["goal_seen_at"] is not None
+    assert r.metrics["steps"] < 200
+
+
+def test_agent_stops_wrongly_at_a_false_detection():
+    """A confident false 'bed' blob painted on the map ends in a wrong STOP: the harness must
+    count it as a failure, not hide it."""
+    from common.mapping.channels import semantic_channel
+
+    cfg = load_config(overrides=QUIET)
+    env = make(QUIET)
+    ep = episode(env, 2.0, 2.5, 0.0, goal="bed")
+    agent = make_agent("frontier", cfg)
+    obs, info = env.reset(options={"episode": ep})
+    agent.reset(obs, None)
+    r0, c0 = agent.perception.map.agent_cell
+    agent.perception.map._grid[semantic_channel(3), r0 - 3:r0 + 3, c0 + 8:c0 + 14] = 0.95
+    assert int(agent.act(obs, None, False)) == 0  # STOP: the fake bed is 0.5 m ahead
+    obs, _, terminated, _, info = env.step(0)
+    assert terminated and info["metrics"]["success"] == 0.0

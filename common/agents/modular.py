@@ -131,7 +131,9 @@ class ModularAgent:
             target = det.mask
         else:
             if self._needs_new_goal(rebuilt, pose):
+                t1 = time.perf_counter()
                 self.ltg = self._select(truth)
+                self._time("select", t1)
                 self.ltg_set_at = self.steps
             target = np.zeros(grid.shape[1:], dtype=bool)
             if self.ltg is not None:

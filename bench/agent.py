@@ -1,0 +1,81 @@
+"""Agent speed: milliseconds per env step of a full agent, and its parts, on one core.
+
+``agent_step_ms``: per episode, (time in ``env.step`` — rendering, noise, detector — plus time
+in ``agent.act`` — map update, rooms + graph + room reasoning at the graph interval, goal
+selection, planner) / steps, median over ``--episodes`` episodes of the val split. Parts, each
+the median per call and amortised per env step: ``env_step_ms``, ``map_ms`` (map update on a
+step without a graph rebuild), ``graph_update_ms`` (map update + segmentation + tracking + room
+graph on a rebuild step; amortised = ÷ graph_interval), ``goal_ms`` (detection, and goal
+selection incl. GAT + PoE when due), ``plan_ms``. Must be ≤ 40 ms (25 Hz); goal ≤ 10 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+from bench.timing import pin_one_core
+from common.cli import add_scene_args, catalog_from_args
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_scene_args(p, default_split="val")
+    p.add_argument("--agent", default="ssag")
+    p.add_argument("--episodes", type=int, default=6)
+    p.add_argument("--seed", type=int, default=0)
+
+
+def run(args: argparse.Namespace) -> dict:
+    from common.agents.harness import benchmark_episodes
+    from common.agents.registry import make_agent
+    from common.world.env import ObjectNavEnv
+
+    cfg, cat = catalog_from_args(args)
+    episodes = benchmark_episodes(cat, cfg, args.split, args.episodes, seed=args.seed)
+    core = pin_one_core()
+    agent = make_agent(args.agent, cfg, seed=args.seed)
+    per_episode, env_ms, steps_total = [], [], 0
+    for ep in episodes:
+        scene = cat.load(cat.find(ep.scene))
+        env = ObjectNavEnv(cfg, scenes=[scene], episodes=[ep])
+        obs, info = env.reset(options={"episode": ep})
+        truth = None
+        if agent.privileged:
+            from common.agents.agent import Truth
+            truth = Truth(env.scene, env.goal_field, info["pose"])
+        agent.reset(obs, truth)
+        t_env = t_act = 0.0
+        steps, collided = 0, False
+        while True:
+            t0 = time.perf_counter()
+            action = agent.act(obs, truth, collided)
+            t1 = time.perf_counter()
+            obs, _, term, trunc, info = env.step(action)
+            t2 = time.perf_counter()
+            t_act += t1 - t0
+            t_env += t2 - t1
+            env_ms.append((t2 - t1) * 1e3)
+            steps += 1
+            collided = bool(info["collided"])
+            if agent.privileged:
+                truth = Truth(env.scene, env.goal_field, info["pose"])
+            if term or trunc:
+                break
+        steps_total += steps
+        per_episode.append((t_env + t_act) * 1e3 / steps)
+    stats = agent.stats() if hasattr(agent, "stats") else {}
+    interval = cfg.perception.graph_interval
+    parts = {
+        "env_step_ms": round(statistics.median(env_ms), 3),
+        "map_ms": round(stats.get("map_ms", float("nan")), 3),
+        "graph_update_ms": round(stats.get("graph_ms", float("nan")), 3),
+        "graph_update_ms_amortised": round(stats.get("graph_ms", float("nan")) / interval, 3),
+        "goal_ms": round(stats.get("goal_ms", float("nan")), 3),
+        "plan_ms": round(stats.get("plan_ms", float("nan")), 3),
+    }
+    return {"core": core, "agent": args.agent, "episodes": len(episodes), "steps": steps_total,
+            "agent_step_ms": round(statistics.median(per_episode), 3),
+            "agent_step_ms_per_episode": [round(v, 2) for v in per_episode],
+            "graph_interval": interval, "segmentation_mode": cfg.perception.segmentation.mode,
+            "parts": parts}
