@@ -36,10 +36,11 @@ What a point writes (all channels stay in ``[0, 1]``)
 
 Binary channels are never cleared (SemExp aggregates by max): a spurious obstacle stays.
 
-The kernel is one numba pass over the sampled pixels, column by column, bottom row first (so
-that floor points of a column come in increasing distance), writing the grid in place; no
-allocation per frame. A run of pixels of one column that lands in one cell (a vertical surface
-puts its whole column there) writes it once.
+The kernel (:func:`project_frame`) is one numba pass over the sampled rows, bottom row first
+(so that floor points of a column come in increasing distance), each row in two loops: a
+branch-free one that the compiler vectorises (cells, codes, counts) and a scatter of the
+writes; it reuses per-column buffers (:class:`ProjectionScratch`), so nothing is allocated
+per frame.
 ``fastmath`` is on except for the no-NaN/no-inf assumptions, which would delete the NaN tests.
 """
 
@@ -80,6 +81,11 @@ class PixelTable:
     def shape(self) -> tuple[int, int]:
         """(n_rows, n_cols) of the sampled image."""
         return len(self.rows), len(self.cols)
+
+    @property
+    def col0(self) -> int:
+        """The first sampled column (``cols = col0 + downscale·j``)."""
+        return int(self.cols[0])
 
 
 def pixel_table(sensor: SensorConfig, downscale: int) -> PixelTable:
@@ -151,18 +157,33 @@ def point_cloud(depth: np.ndarray, table: PixelTable, mapping: MappingConfig,
     return out
 
 
+@njit(cache=True, inline="always")
+def _count_bad(row: np.ndarray, n_classes: int) -> int:
+    n_bad = 0
+    for j in range(row.shape[0]):
+        k = row[j]
+        n_bad += np.int64((k < -1) | (k >= n_classes))
+    return n_bad
+
+
 @njit(cache=True)
-def first_bad_label(labels: np.ndarray, rows: np.ndarray, cols: np.ndarray,
-                    n_classes: int) -> int:
-    """Flat index ``v·W + u`` of the first sampled pixel whose label is outside
-    ``-1..n_classes-1``, or ``-1`` if all are valid."""
+def first_bad_label(labels: np.ndarray, rows: np.ndarray, col0: int, step: int,
+                    n_cols: int, n_classes: int) -> int:
+    """Flat index ``v·W + u`` of the first sampled pixel (rows ``rows``, columns
+    ``col0 + step·j``) whose label is outside ``-1..n_classes-1``, or ``-1`` if all are valid.
+    A branch-free count per row (vectorised) finds the bad row; only that row is searched."""
     w = labels.shape[1]
     for i in range(rows.shape[0]):
         v = rows[i]
-        for j in range(cols.shape[0]):
-            k = labels[v, cols[j]]
-            if k < -1 or k >= n_classes:
-                return v * w + cols[j]
+        if step == 1:
+            n_bad = _count_bad(labels[v], n_classes)
+        else:
+            n_bad = _count_bad(labels[v, col0::step][:n_cols], n_classes)
+        if n_bad:
+            for j in range(n_cols):
+                k = labels[v, col0 + step * j]
+                if k < -1 or k >= n_classes:
+                    return v * w + col0 + step * j
     return -1
 
 
@@ -181,149 +202,171 @@ def _mark_segment(grid: np.ndarray, ch: int, r0: int, c0: int, r1: int, c1: int)
             grid[ch, rr, cc] = 1.0
 
 
-#: image columns processed together: one 64-byte cache line of float32 depth per row
-COLUMN_BLOCK = 16
-# rows of the kernel's per-column scratch (column_state)
-C_PREV_R, C_PREV_C, C_LAST_R, C_LAST_C, C_FLAGS = range(5)
-F_PREV_FLOOR, F_LAST_OBSTACLE = 1, 2
+K_INSIDE, K_OBSTACLE, K_FLOOR = 1, 2, 4  # bits of a pixel's code in ProjectionScratch.codes
 
 
-def column_state(table: PixelTable) -> np.ndarray:
-    """The per-column scratch of :func:`project_frame`, int64 ``(5, n_cols)``."""
-    return np.zeros((5, len(table.cols)), dtype=np.int64)
+@dataclass(frozen=True)
+class ProjectionScratch:
+    """Per-column buffers :func:`project_frame` reuses every frame (no allocation per frame)."""
+
+    dirs: np.ndarray  # float64 (2, n_cols): cells per metre of depth along x, y
+    cells: np.ndarray  # int64 (5, n_cols): this row's r, c; previous floor point's r, c;
+    #                    this row's flat cell index r·S + c
+    codes: np.ndarray  # uint8 (2, n_cols): this row's K_* code; previous row was floor
+    counts: np.ndarray  # int64 (7,): pass-1 counts of the frame (see _classify_row)
+
+    @classmethod
+    def for_table(cls, table: PixelTable) -> ProjectionScratch:
+        n = len(table.cols)
+        return cls(np.zeros((2, n)), np.zeros((5, n), dtype=np.int64),
+                   np.zeros((2, n), dtype=np.uint8), np.zeros(7, dtype=np.int64))
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def project_frame(depth: np.ndarray, labels: np.ndarray, conf: np.ndarray,
-                  rows: np.ndarray, yc: np.ndarray, cols: np.ndarray, xc: np.ndarray,
-                  px: float, py: float, yaw: float, params: np.ndarray, grid: np.ndarray,
-                  ch_obstacle: int, ch_explored: int, ch_sem0: int, fill: bool,
-                  state: np.ndarray, stats: np.ndarray) -> None:
-    """Project one frame from pose ``(px, py, yaw)`` into ``grid`` (C, S, S) in place.
-
-    ``depth`` float32, ``labels`` int16 (labels pre-checked by :func:`first_bad_label`),
-    ``conf`` float32, all ``(H, W)``; ``rows/yc``, ``cols/xc`` from :class:`PixelTable`;
-    ``params`` from :func:`kernel_params`; ``state`` scratch from :func:`column_state`;
-    ``stats`` int64 (N_STATS,) is overwritten with this frame's counts.
-
-    Blocks of :data:`COLUMN_BLOCK` image columns, each swept bottom row first (so a column's
-    floor points come in increasing distance, for the gap filling) while the image rows are
-    read in cache-line pieces. Consecutive pixels of a column that land in one cell write it
-    once: a vertical surface puts its whole column into one cell, so this skips most stores,
-    and the result is the same because every write is a max.
-    """
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _classify_row(drow: np.ndarray, ycv: float, dirs: np.ndarray, cells: np.ndarray,
+                  codes: np.ndarray, pxc: float, pyc: float, params: np.ndarray,
+                  fr_max: float, fc_max: float, size: int, counts: np.ndarray) -> None:
+    """Pass 1 of :func:`project_frame` over one sampled row ``drow`` (n_cols,): every pixel's
+    cell and K_* code, and the counts (``counts`` += [nonfinite, no_return, too_near,
+    beyond_range, valid, inside, obstacle]). No branches: the compiler vectorises it (``drow``
+    contiguous at ``frame_downscale`` 1, a strided view otherwise)."""
     cam_h, min_d, max_d = params[P_CAM_H], params[P_MIN_D], params[P_MAX_D]
     vrange, obs_lo, obs_hi = params[P_RANGE], params[P_OBS_LO], params[P_OBS_HI]
-    sem_lo, thr, inv_res = params[P_SEM_LO], params[P_CONF], params[P_INV_RES]
-    size_r, size_c = grid.shape[1], grid.shape[2]
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    pxc, pyc = px * inv_res, py * inv_res  # the camera in cell units
-    n_rows, n_cols = rows.shape[0], cols.shape[0]
     n_nonfinite = 0
     n_no_return = 0
     n_near = 0
     n_far = 0
-    n_out = 0
-    n_proj = 0
+    n_valid = 0
+    n_in = 0
     n_obs = 0
+    for j in range(drow.shape[0]):
+        d = np.float64(drow[j])
+        fin = math.isfinite(d)
+        in_band = fin & (d > min_d) & (d < max_d)
+        valid = in_band & (d <= vrange)
+        dd = d if valid else 0.0
+        fc = math.floor(pxc + dd * dirs[0, j])
+        fr = math.floor(pyc + dd * dirs[1, j])
+        inside = valid & (fc >= 0.0) & (fc < fc_max) & (fr >= 0.0) & (fr < fr_max)
+        z = cam_h + ycv * dd
+        obstacle = inside & (z >= obs_lo) & (z <= obs_hi)
+        floor = valid & (z < obs_lo)
+        ir = np.int64(fr)
+        ic = np.int64(fc)
+        cells[0, j] = ir
+        cells[1, j] = ic
+        cells[4, j] = ir * size + ic
+        codes[0, j] = (np.uint8(inside) * K_INSIDE) | (np.uint8(obstacle) * K_OBSTACLE) \
+            | (np.uint8(floor) * K_FLOOR)
+        n_nonfinite += np.int64(not fin)
+        n_no_return += np.int64(fin & (d >= max_d))
+        n_near += np.int64(fin & (d <= min_d))
+        n_far += np.int64(in_band & (d > vrange))
+        n_valid += np.int64(valid)
+        n_in += np.int64(inside)
+        n_obs += np.int64(obstacle)
+    counts[0] += n_nonfinite
+    counts[1] += n_no_return
+    counts[2] += n_near
+    counts[3] += n_far
+    counts[4] += n_valid
+    counts[5] += n_in
+    counts[6] += n_obs
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _scatter_row(drow: np.ndarray, lrow: np.ndarray, crow: np.ndarray, ycv: float,
+                 cells: np.ndarray, codes: np.ndarray, grid: np.ndarray, ch_obstacle: int,
+                 ch_explored: int, ch_sem0: int, fill: bool, params: np.ndarray) -> int:
+    """Pass 2 of :func:`project_frame` over one sampled row: the writes of the module
+    docstring from the cells and codes of pass 1; returns the semantic points written."""
+    cam_h, sem_lo, thr = params[P_CAM_H], params[P_SEM_LO], params[P_CONF]
+    flat = grid.reshape(grid.shape[0], grid.shape[1] * grid.shape[2])
     n_sem = 0
+    for j in range(drow.shape[0]):
+        code = codes[0, j]
+        r = cells[0, j]
+        c = cells[1, j]
+        if fill:
+            if code & K_FLOOR:
+                if codes[1, j]:
+                    _mark_segment(grid, ch_explored, cells[2, j], cells[3, j], r, c)
+                cells[2, j] = r
+                cells[3, j] = c
+                codes[1, j] = 1
+            else:
+                codes[1, j] = 0
+        if code & K_INSIDE:
+            f = cells[4, j]
+            flat[ch_explored, f] = 1.0
+            if code & K_OBSTACLE:
+                flat[ch_obstacle, f] = 1.0
+            lab = lrow[j]
+            if lab >= 0:
+                cv = np.float32(crow[j])
+                if cv > thr and cam_h + ycv * np.float64(drow[j]) >= sem_lo:
+                    if cv > 1.0:
+                        cv = np.float32(1.0)
+                    ch = ch_sem0 + lab
+                    if cv > flat[ch, f]:
+                        flat[ch, f] = cv
+                    n_sem += 1
+    return n_sem
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def project_frame(depth: np.ndarray, labels: np.ndarray, conf: np.ndarray,
+                  rows: np.ndarray, yc: np.ndarray, col0: int, step: int, xc: np.ndarray,
+                  px: float, py: float, yaw: float, params: np.ndarray, grid: np.ndarray,
+                  ch_obstacle: int, ch_explored: int, ch_sem0: int, fill: bool,
+                  dirs: np.ndarray, cells: np.ndarray, codes: np.ndarray,
+                  counts: np.ndarray, stats: np.ndarray) -> None:
+    """Project one frame from pose ``(px, py, yaw)`` into ``grid`` (C, S, S) in place.
+
+    ``depth`` float32, ``labels`` int16 (pre-checked by :func:`first_bad_label`), ``conf``
+    float32, all ``(H, W)``; sampled rows ``rows`` (their ``yc``), columns ``col0 + step·j``
+    (their ``xc``), from :class:`PixelTable`; ``params`` from :func:`kernel_params`;
+    ``dirs``/``cells``/``codes``/``counts`` from :class:`ProjectionScratch`; ``stats`` int64
+    (N_STATS,) is overwritten with this frame's counts.
+
+    Rows bottom first (a column's floor points then come in increasing distance, for the gap
+    filling), each in two passes: a branch-free pass (SIMD) computes every pixel's cell and
+    code and the counts (:func:`_classify_row`); a scatter pass writes (:func:`_scatter_row`).
+    """
+    inv_res = params[P_INV_RES]
+    fr_max, fc_max = np.float64(grid.shape[1]), np.float64(grid.shape[2])
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    pxc, pyc = px * inv_res, py * inv_res  # the camera in cell units
+    n_rows, n_cols = rows.shape[0], xc.shape[0]
     for j in range(n_cols):
-        state[C_LAST_R, j] = -1
-        state[C_LAST_C, j] = -1
-        state[C_FLAGS, j] = 0
-    for j0 in range(0, n_cols, COLUMN_BLOCK):
-        j1 = min(j0 + COLUMN_BLOCK, n_cols)
-        for ii in range(n_rows):
-            i = n_rows - 1 - ii
-            v = rows[i]
-            ycv = yc[i]
-            for j in range(j0, j1):
-                u = cols[j]
-                d = np.float64(depth[v, u])
-                if not (d > min_d and d < max_d and d <= vrange):
-                    state[C_FLAGS, j] &= ~F_PREV_FLOOR
-                    if not math.isfinite(d):
-                        n_nonfinite += 1
-                    elif d >= max_d:
-                        n_no_return += 1
-                    elif d <= min_d:
-                        n_near += 1
-                    else:
-                        n_far += 1
-                    continue
-                z = cam_h + ycv * d
-                xcj = xc[j]
-                c = int(math.floor(pxc + d * (cy + xcj * sy) * inv_res))
-                r = int(math.floor(pyc + d * (sy - xcj * cy) * inv_res))
-                is_floor = z < obs_lo
-                flags = state[C_FLAGS, j]
-                if fill:
-                    if is_floor and (flags & F_PREV_FLOOR):
-                        _mark_segment(grid, ch_explored, state[C_PREV_R, j],
-                                      state[C_PREV_C, j], r, c)
-                    flags = (flags | F_PREV_FLOOR) if is_floor else (flags & ~F_PREV_FLOOR)
-                    state[C_PREV_R, j] = r
-                    state[C_PREV_C, j] = c
-                if r < 0 or r >= size_r or c < 0 or c >= size_c:
-                    n_out += 1
-                    state[C_FLAGS, j] = flags
-                    continue
-                n_proj += 1
-                if r != state[C_LAST_R, j] or c != state[C_LAST_C, j]:
-                    grid[ch_explored, r, c] = 1.0
-                    state[C_LAST_R, j] = r
-                    state[C_LAST_C, j] = c
-                    flags &= ~F_LAST_OBSTACLE
-                if not is_floor and z <= obs_hi:
-                    n_obs += 1
-                    if not (flags & F_LAST_OBSTACLE):
-                        grid[ch_obstacle, r, c] = 1.0
-                        flags |= F_LAST_OBSTACLE
-                state[C_FLAGS, j] = flags
-                lab = labels[v, u]
-                if lab >= 0 and z >= sem_lo:
-                    cv = np.float32(conf[v, u])
-                    if cv > thr:
-                        if cv > 1.0:
-                            cv = np.float32(1.0)
-                        ch = ch_sem0 + lab
-                        if cv > grid[ch, r, c]:
-                            grid[ch, r, c] = cv
-                        n_sem += 1
+        dirs[0, j] = (cy + xc[j] * sy) * inv_res
+        dirs[1, j] = (sy - xc[j] * cy) * inv_res
+        codes[1, j] = 0
+    counts[:] = 0
+    n_sem = 0
+    for ii in range(n_rows):
+        i = n_rows - 1 - ii
+        v = rows[i]
+        if step == 1:  # contiguous rows: a specialisation the compiler vectorises best
+            drow, lrow, crow = depth[v], labels[v], conf[v]
+            _classify_row(drow, yc[i], dirs, cells, codes, pxc, pyc, params, fr_max, fc_max,
+                          grid.shape[2], counts)
+            n_sem += _scatter_row(drow, lrow, crow, yc[i], cells, codes, grid, ch_obstacle,
+                                  ch_explored, ch_sem0, fill, params)
+        else:
+            sdrow = depth[v, col0::step][:n_cols]
+            slrow = labels[v, col0::step][:n_cols]
+            scrow = conf[v, col0::step][:n_cols]
+            _classify_row(sdrow, yc[i], dirs, cells, codes, pxc, pyc, params, fr_max, fc_max,
+                          grid.shape[2], counts)
+            n_sem += _scatter_row(sdrow, slrow, scrow, yc[i], cells, codes, grid, ch_obstacle,
+                                  ch_explored, ch_sem0, fill, params)
     stats[S_PIXELS] = n_rows * n_cols
-    stats[S_NONFINITE] = n_nonfinite
-    stats[S_NO_RETURN] = n_no_return
-    stats[S_TOO_NEAR] = n_near
-    stats[S_BEYOND_RANGE] = n_far
-    stats[S_OUTSIDE_MAP] = n_out
-    stats[S_PROJECTED] = n_proj
-    stats[S_OBSTACLE] = n_obs
+    stats[S_NONFINITE] = counts[0]
+    stats[S_NO_RETURN] = counts[1]
+    stats[S_TOO_NEAR] = counts[2]
+    stats[S_BEYOND_RANGE] = counts[3]
+    stats[S_OUTSIDE_MAP] = counts[4] - counts[5]
+    stats[S_PROJECTED] = counts[5]
+    stats[S_OBSTACLE] = counts[6]
     stats[S_SEMANTIC] = n_sem
-
-
-@njit(cache=True)
-def stamp_location(grid: np.ndarray, ch_current: int, ch_past: int, x: float, y: float,
-                   radius: float, res: float, box: np.ndarray) -> None:
-    """Clear CURRENT_LOCATION inside the previous disk's box, then mark the disk of cells whose
-    centre lies within ``radius`` of ``(x, y)`` (and always the cell holding it) in CURRENT and
-    PAST_LOCATIONS; ``box`` (r0, r1, c0, c1), inclusive, is read and updated. Clipped to the
-    grid: a disk outside the map marks nothing."""
-    size_r, size_c = grid.shape[1], grid.shape[2]
-    if box[0] <= box[1]:
-        for r in range(max(box[0], 0), min(box[1], size_r - 1) + 1):
-            for c in range(max(box[2], 0), min(box[3], size_c - 1) + 1):
-                grid[ch_current, r, c] = 0.0
-    r0 = int(math.floor((y - radius) / res))
-    r1 = int(math.floor((y + radius) / res))
-    c0 = int(math.floor((x - radius) / res))
-    c1 = int(math.floor((x + radius) / res))
-    box[0], box[1], box[2], box[3] = r0, r1, c0, c1
-    ra, ca = int(math.floor(y / res)), int(math.floor(x / res))
-    r2 = radius * radius
-    for r in range(max(r0, 0), min(r1, size_r - 1) + 1):
-        dy = (r + 0.5) * res - y
-        for c in range(max(c0, 0), min(c1, size_c - 1) + 1):
-            dx = (c + 0.5) * res - x
-            if dx * dx + dy * dy <= r2 or (r == ra and c == ca):
-                grid[ch_current, r, c] = 1.0
-                grid[ch_past, r, c] = 1.0

@@ -44,6 +44,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from common.categories import NUM_OBJECT_CLASSES
 from common.config import MappingConfig, SensorConfig
@@ -57,6 +58,34 @@ from common.mapping.channels import (
     SEMANTIC_START,
 )
 from common.world.noise import Pose, integrate
+
+
+@njit(cache=True)
+def stamp_location(grid: np.ndarray, ch_current: int, ch_past: int, x: float, y: float,
+                   radius: float, res: float, box: np.ndarray) -> None:
+    """Clear CURRENT_LOCATION inside the previous disk's box, then mark the disk of cells whose
+    centre lies within ``radius`` of ``(x, y)`` (and always the cell holding it) in CURRENT and
+    PAST_LOCATIONS; ``box`` (r0, r1, c0, c1), inclusive, is read and updated. Clipped to the
+    grid: a disk outside the map marks nothing."""
+    size_r, size_c = grid.shape[1], grid.shape[2]
+    if box[0] <= box[1]:
+        for r in range(max(box[0], 0), min(box[1], size_r - 1) + 1):
+            for c in range(max(box[2], 0), min(box[3], size_c - 1) + 1):
+                grid[ch_current, r, c] = 0.0
+    r0 = int(math.floor((y - radius) / res))
+    r1 = int(math.floor((y + radius) / res))
+    c0 = int(math.floor((x - radius) / res))
+    c1 = int(math.floor((x + radius) / res))
+    box[0], box[1], box[2], box[3] = r0, r1, c0, c1
+    ra, ca = int(math.floor(y / res)), int(math.floor(x / res))
+    r2 = radius * radius
+    for r in range(max(r0, 0), min(r1, size_r - 1) + 1):
+        dy = (r + 0.5) * res - y
+        for c in range(max(c0, 0), min(c1, size_c - 1) + 1):
+            dx = (c + 0.5) * res - x
+            if dx * dx + dy * dy <= r2 or (r == ra and c == ca):
+                grid[ch_current, r, c] = 1.0
+                grid[ch_past, r, c] = 1.0
 
 
 class MapUpdateError(ValueError):
@@ -81,7 +110,7 @@ class SemanticMap:
         self._view.flags.writeable = False
         self.table = pj.pixel_table(sensor, mapping.frame_downscale)
         self._params = pj.kernel_params(mapping, sensor)
-        self._state = pj.column_state(self.table)
+        self._scratch = pj.ProjectionScratch.for_table(self.table)
         self._stats = np.zeros(pj.N_STATS, dtype=np.int64)
         self._box = np.array([0, -1, 0, -1], dtype=np.int64)  # previous disk box (empty)
         self._max_step = float(mapping.max_odometry_step)
@@ -195,7 +224,8 @@ class SemanticMap:
             arrays.append(arr)
         d, lab, conf = arrays
         t = self.table
-        bad = pj.first_bad_label(lab, t.rows, t.cols, NUM_OBJECT_CLASSES)
+        bad = pj.first_bad_label(lab, t.rows, t.col0, t.downscale, len(t.cols),
+                                  NUM_OBJECT_CLASSES)
         if bad >= 0:
             self._raise_bad_label(lab, int(bad))
         return d, lab, conf
@@ -230,15 +260,16 @@ class SemanticMap:
         return odo
 
     def _project(self, d: np.ndarray, lab: np.ndarray, conf: np.ndarray) -> None:
-        t, p = self.table, self._pose
-        pj.project_frame(d, lab, conf, t.rows, t.yc, t.cols, t.xc, p.x, p.y, p.yaw,
-                         self._params, self._grid, OBSTACLE, EXPLORED, SEMANTIC_START,
-                         bool(self.mapping.fill_floor_gaps), self._state, self._stats)
+        t, p, k = self.table, self._pose, self._scratch
+        pj.project_frame(d, lab, conf, t.rows, t.yc, t.col0, t.downscale, t.xc, p.x, p.y,
+                         p.yaw, self._params, self._grid, OBSTACLE, EXPLORED, SEMANTIC_START,
+                         bool(self.mapping.fill_floor_gaps), k.dirs, k.cells, k.codes,
+                         k.counts, self._stats)
         self.total_nonfinite += int(self._stats[pj.S_NONFINITE])
         self.updates += 1
 
     def _stamp(self) -> None:
-        pj.stamp_location(self._grid, CURRENT_LOCATION, PAST_LOCATIONS, self._pose.x,
+        stamp_location(self._grid, CURRENT_LOCATION, PAST_LOCATIONS, self._pose.x,
                           self._pose.y, float(self.mapping.location_radius), self.resolution,
                           self._box)
 
