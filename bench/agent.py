@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> dict:
     for ep in episodes:
         scene = cat.load(cat.find(ep.scene))
         env = ObjectNavEnv(cfg, scenes=[scene], episodes=[ep])
-        obs, info = env.reset(options={"episode": ep})
+        obs, info = env.reset(seed=ep.seed, options={"episode": ep})
         truth = None
         if agent.privileged:
             from common.agents.agent import Truth

@@ -606,9 +606,23 @@ class GoalConfig(Strict):
     # detection_min_area becomes the goal. The map keeps only confidences > 0.9 (§4.1).
     detection_threshold: float = Field(0.9, gt=0, le=1, description="P_sem of a goal cell")
     detection_min_area: float = Field(0.025, ge=0, description="m², smallest goal blob (ours)")
+    # ... and at least this share of the class's typical footprint (TYPICAL_FOOTPRINT_M2 in
+    # common/ssag/node_features.py): seen at an angle a real object marks much more than
+    # that, a few cells of a confused class on a neighbouring object do not (ours).
+    detection_min_footprint: float = Field(0.1, ge=0, le=1,
+                                           description="share of a typical footprint")
     # STOP when the Euclidean distance from the estimated position to the nearest goal-blob
     # cell centre <= success_distance (§4.1: 1 m) - stop_margin (pose drift, geodesic >= line).
     stop_margin: float = Field(0.25, ge=0, lt=1.0, description="m below the success distance")
+    # Look before STOP (ours; common/agents/modular.py): once within the stop distance, face
+    # the goal and STOP only if the current frame shows the goal class on at least
+    # verify_min_pixels pixels (640×480; a chair 0.75 m away covers ~20,000); after
+    # verify_frames frames without it the blob is rejected as a confusion / false positive.
+    verify_before_stop: bool = Field(True, description="check the current frame before STOP")
+    verify_min_pixels: int = Field(300, ge=1, description="goal pixels in the current frame")
+    verify_frames: int = Field(2, ge=1, description="frames looked at before rejecting")
+    verify_heading_deg: float = Field(20.0, gt=0, le=180, description="deg, facing the goal")
+    verify_depth_slack: float = Field(1.0, ge=0, description="m beyond the blob's distance")
 
 
 # --------------------------------------------------------------------------------------------
@@ -709,10 +723,12 @@ class ReasoningDatasetConfig(Strict):
 class ReasoningTrainingConfig(Strict):
     """Supervised training of the GAT on the data set (cross-entropy of p̂^gnn, Eq. 7)."""
 
-    epochs: int = Field(40, ge=1, le=10_000)
+    # epochs / dropout / weight decay chosen on a held-out part of the TRAIN split (episodes
+    # 100-119 of 120): the val loss rises after ~5-10 epochs (near-duplicate snapshots).
+    epochs: int = Field(10, ge=1, le=10_000)
     batch_size: int = Field(32, ge=1, description="graphs per batch")
     lr: float = Field(3e-3, gt=0, lt=1, description="AdamW learning rate")
-    weight_decay: float = Field(1e-4, ge=0, lt=1, description="AdamW weight decay")
+    weight_decay: float = Field(0.05, ge=0, lt=1, description="AdamW weight decay")
     seed: int = Field(0, ge=0, description="torch / shuffling seed")
 
 
@@ -726,7 +742,7 @@ class ReasoningConfig(Strict):
                              "unstated in the paper)")
     heads: int = Field(4, ge=1, le=64, description="GATv2 attention heads, concatenated to d "
                        "(§3.2.4; unstated in the paper)")
-    dropout: float = Field(0.1, ge=0, lt=1, description="dropout on h and attention (ours)")
+    dropout: float = Field(0.3, ge=0, lt=1, description="dropout on h and attention (ours)")
     fusion_lambda: float = Field(0.6, ge=0, le=1, description="λ of Eq. (8): weight of the "
                                  "GNN term, p* = λ p̂^gnn + (1 - λ) p^h (§3.2.4: 0.6)")
     use_edge_features: bool = Field(True, description="edge-aware attention with e_ij "
@@ -745,6 +761,136 @@ class ReasoningConfig(Strict):
 
 
 # --------------------------------------------------------------------------------------------
+# Policy and learning: the §3.4 network, the Eq. (9-10) reward and PPO (§4.2)
+# --------------------------------------------------------------------------------------------
+
+
+class PolicyConfig(Strict):
+    """The goal-oriented search policy of §3.4 (``common/policy/``): CNN stream over the map,
+    GAT stream over the SSAG, goal and pose embeddings, GRU, actor over the G×G goal grid
+    (G = ``GoalConfig.goal_grid_size``) and critic."""
+
+    # Map input (ours; SemExp feeds its global policy a 240×240 global map + local map): the
+    # whole 480-cell map max-pooled to map_input_size ("global view") and, with local_view, an
+    # agent-centred local_crop-cell window max-pooled to the same size ("local view").
+    map_input_size: int = Field(120, ge=8, le=1024, description="cells per side of each CNN "
+                                "view (ours: 480 -> 120 = 20 cm cells)")
+    local_view: bool = Field(True, description="add the agent-centred local view (SemExp)")
+    local_crop: int = Field(240, ge=8, le=4096, description="cells of the local window "
+                            "(SemExp's 240-cell = 12 m local map)")
+    cnn_channels: tuple[int, ...] = Field((32, 64, 128, 64, 32), min_length=1, max_length=8,
+                                          description="conv widths (SemExp global policy)")
+    hidden_size: int = Field(256, ge=8, le=4096, description="GRU hidden size (§4.2: 256)")
+    cnn_features: int = Field(256, ge=8, le=4096, description="CNN stream output (ours)")
+    goal_embedding: int = Field(32, ge=1, le=1024, description="goal category embedding (ours)")
+    pose_embedding: int = Field(32, ge=1, le=1024, description="pose embedding (ours)")
+    use_graph_stream: bool = Field(True, description="GAT stream over the SSAG (§3.4); False = "
+                                   "the 'semexp'-style baseline without it")
+    use_poe: bool = Field(True, description="refine π_θ by the PoE of Eq. (11); False = "
+                                            "Table 2 'w/o PoE' (π_θ's cell directly)")
+    mask_unselectable: bool = Field(True, description="give 0 probability to goal blocks "
+                                    "without a reachable traversable cell (either mode)")
+
+    @model_validator(mode="after")
+    def _crop(self) -> PolicyConfig:
+        if self.local_crop < self.map_input_size:
+            raise ValueError(f"local_crop ({self.local_crop}) must be >= map_input_size "
+                             f"({self.map_input_size}): the crop is max-pooled down to it")
+        return self
+
+
+class RewardConfig(Strict):
+    """The composite reward of Eq. (10), ``r = r_dist + r_cov + r_room + r_time`` (§3.3), with
+    the coefficients of §4.2, summed over the env steps of one global decision."""
+
+    distance_coef: float = Field(0.1, ge=0, description="λ_dist of r_dist = λ(D_{t-1} − D_t) "
+                                 "(Eq. 10, §4.2: 0.1)")
+    coverage_coef: float = Field(0.02, ge=0, description="λ_cov per m² of newly explored area "
+                                 "(Eq. 10, §4.2: 0.02)")
+    room_coef: float = Field(0.5, ge=0, description="λ_room of Eq. (9) (§4.2: 0.5)")
+    time_penalty: float = Field(0.01, ge=0, description="λ_time, r_time = −λ_time per env step "
+                                "(Eq. 10, §4.2: 0.01)")
+    use_room_reward: bool = Field(True, description="r_room of Eq. (9); False = Table 2 "
+                                  "'w/o Room Reward'")
+    room_semantic: bool = Field(True, description="Eq. (9) m_goal·p* scaling; False = a flat "
+                                "λ_room per first visit (ours, for a missing M)")
+    success_reward: float = Field(0.0, ge=0, description="bonus on a successful STOP (Eq. 10 "
+                                  "has none; habitat-lab ObjectNav uses 2.5)")
+
+
+class PPOConfig(Strict):
+    """PPO of §4.2 (cleanrl's recurrent PPO layout: envs are sequences, minibatches over
+    envs), with the room-type cross-entropy of the reasoner as an auxiliary loss."""
+
+    lr: float = Field(2.5e-5, gt=0, lt=1, description="Adam learning rate (§4.2: 2.5e-5)")
+    adam_eps: float = Field(1e-5, gt=0, description="Adam ε (cleanrl)")
+    gamma: float = Field(0.99, ge=0, le=1, description="discount per global step (§4.2: 0.99)")
+    gae_lambda: float = Field(0.95, ge=0, le=1, description="GAE λ (ours: the usual 0.95)")
+    clip_coef: float = Field(0.2, gt=0, lt=1, description="PPO clip ε (§4.2: 0.2)")
+    clip_value: bool = Field(True, description="clip the value loss too (cleanrl)")
+    epochs: int = Field(4, ge=1, le=1000, description="epochs per update (§4.2: 4)")
+    num_minibatches: int = Field(2, ge=1, le=4096, description="minibatches per epoch "
+                                 "(over envs; must divide the env count)")
+    entropy_coef: float = Field(1e-4, ge=0, description="entropy bonus (§4.2: 1e-4)")
+    value_coef: float = Field(0.5, ge=0, description="value loss weight (ours: cleanrl 0.5)")
+    aux_coef: float = Field(0.1, ge=0, description="room-type cross-entropy weight (ours)")
+    max_grad_norm: float = Field(0.5, gt=0, description="global grad-norm clip (cleanrl 0.5)")
+    normalize_advantages: bool = Field(True, description="per-minibatch advantage norm.")
+    target_kl: float | None = Field(None, gt=0, description="stop the epochs early above "
+                                    "this approx. KL (None: never)")
+
+
+# --------------------------------------------------------------------------------------------
+# Transport: Zenoh sessions and messages of the actor/learner/evaluator services (§4.2)
+# --------------------------------------------------------------------------------------------
+
+
+class TransportConfig(Strict):
+    """Zenoh session and message limits (``common/transport``). The paper (§4.2) trains with
+    PPO but says nothing of distribution; the defaults follow NOTES.md (Zenoh traps found on
+    this machine; Sample Factory's ``max_policy_lag``)."""
+
+    run_id: str = Field("local", min_length=1, max_length=128, pattern=r"^[^/*$#?]+$",
+                        description="namespace of every key: ssag/<run_id>/... (ours)")
+    mode: Literal["peer", "client", "router"] = Field(
+        "peer", description="Zenoh mode; multi-machine: actors/evaluator 'client' to routers "
+        "(NOTES.md: peers do not route for other peers)")
+    listen: tuple[str, ...] = Field(("tcp/127.0.0.1:0",), description="listen endpoints; "
+                                    "loopback, OS-chosen port by default (NOTES.md: a peer "
+                                    "listens on all interfaces unless told); a hub sets a port")
+    connect: tuple[str, ...] = Field((), description="endpoints to connect to (a hub peer or "
+                                     "routers, e.g. 'tcp/10.0.0.1:7447')")
+    multicast_scouting: bool = Field(False, description="UDP multicast discovery (NOTES.md: "
+                                     "off for local runs and tests)")
+    gossip_scouting: bool = Field(True, description="learn other peers' locators through "
+                                  "connected ones (Zenoh default), so peers of one hub mesh")
+    adminspace: bool = Field(True, description="read-only Zenoh admin space; lets "
+                             "TransportSession.locators() report a port-0 listener's port")
+    lease_s: float = Field(10.0, ge=0.5, le=600.0, description="s without traffic before a "
+                           "peer (and its liveliness tokens) is declared gone (Zenoh default "
+                           "10 s; NOTES.md)")
+    max_message_bytes: int = Field(64 * 2**20, ge=1024, le=2**30, description="largest "
+                                   "encoded message accepted or sent (ours; Zenoh's own link "
+                                   "limit is 1 GiB)")
+    max_policy_lag: int = Field(2, ge=0, le=1_000_000, description="learner drops chunks "
+                                "more than this many policy versions old (NOTES.md: Sample "
+                                "Factory max_policy_lag; ours)")
+    query_timeout_s: float = Field(5.0, gt=0, le=600.0, description="s a get() waits for "
+                                   "replies (ours)")
+
+    @model_validator(mode="after")
+    def _endpoints(self) -> TransportConfig:
+        for name in ("listen", "connect"):
+            for ep in getattr(self, name):
+                if "/" not in ep or ep.startswith("/") or ep.endswith("/"):
+                    raise ValueError(f"{name}: endpoint {ep!r} is not of the form "
+                                     "'<protocol>/<address>' (e.g. 'tcp/127.0.0.1:7447')")
+        if self.mode == "client" and not self.connect:
+            raise ValueError("mode 'client' needs at least one connect endpoint (a router)")
+        return self
+
+
+# --------------------------------------------------------------------------------------------
 # Root
 # --------------------------------------------------------------------------------------------
 
@@ -758,6 +904,10 @@ class SSAGConfig(Strict):
     goals: GoalConfig = GoalConfig()
     planning: PlanningConfig = PlanningConfig()
     reasoning: ReasoningConfig = ReasoningConfig()
+    policy: PolicyConfig = PolicyConfig()
+    reward: RewardConfig = RewardConfig()
+    ppo: PPOConfig = PPOConfig()
+    transport: TransportConfig = TransportConfig()
     seed: int = Field(0, ge=0)
 
 

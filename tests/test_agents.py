@@ -91,19 +91,39 @@ def test_map_based_agents_find_the_bed_in_the_next_room_and_stop(name):
     assert r.metrics["steps"] < 200
 
 
-def test_agent_stops_wrongly_at_a_false_detection():
-    """A confident false 'bed' blob painted on the map ends in a wrong STOP: the harness must
-    count it as a failure, not hide it."""
+def _fake_bed_ahead(verify: bool):
     from common.mapping.channels import semantic_channel
 
-    cfg = load_config(overrides=QUIET)
+    over = [*QUIET, f"goals.verify_before_stop={str(verify).lower()}"]
+    cfg = load_config(overrides=over)
     env = make(QUIET)
     ep = episode(env, 2.0, 2.5, 0.0, goal="bed")
     agent = make_agent("frontier", cfg)
     obs, info = env.reset(options={"episode": ep})
     agent.reset(obs, None)
     r0, c0 = agent.perception.map.agent_cell
-    agent.perception.map._grid[semantic_channel(3), r0 - 3:r0 + 3, c0 + 8:c0 + 14] = 0.95
-    assert int(agent.act(obs, None, False)) == 0  # STOP: the fake bed is 0.5 m ahead
+    # a confident 12×12-cell (0.36 m²) "bed" 0.4–1.0 m ahead, where there is none
+    agent.perception.map._grid[semantic_channel(3), r0 - 6:r0 + 6, c0 + 8:c0 + 20] = 0.95
+    return env, agent, obs
+
+
+def test_agent_stops_wrongly_at_a_false_detection_without_verification():
+    """A confident false 'bed' blob on the map ends in a wrong STOP: the harness counts it as a
+    failure, it is not hidden."""
+    env, agent, obs = _fake_bed_ahead(verify=False)
+    assert int(agent.act(obs, None, False)) == 0  # STOP
     obs, _, terminated, _, info = env.step(0)
     assert terminated and info["metrics"]["success"] == 0.0
+
+
+def test_look_before_stop_rejects_a_false_detection():
+    """With verification the agent looks at the blob, sees no bed in its frames and rejects
+    the blob instead of stopping."""
+    env, agent, obs = _fake_bed_ahead(verify=True)
+    actions = []
+    for _ in range(3):
+        a = int(agent.act(obs, None, False))
+        actions.append(a)
+        obs, _, terminated, _, _ = env.step(a)
+        assert not terminated
+    assert 0 not in actions and agent.rejections == 1

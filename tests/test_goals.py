@@ -433,7 +433,7 @@ def test_sampling_is_seeded_and_follows_the_distribution() -> None:
 
 # ---- detection and STOP -------------------------------------------------------------------
 
-DET = GoalConfig(detection_min_area=9 * RES * RES)  # 9 cells
+DET = GoalConfig(detection_min_area=9 * RES * RES, detection_min_footprint=0.0)  # 9 cells
 
 
 def detection_grid() -> np.ndarray:
@@ -454,6 +454,22 @@ def test_detection_blob() -> None:
     lower = DET.model_copy(update={"detection_threshold": 0.8})
     assert detect_goal(detection_grid(), BED, RES, lower).blob_sizes == (16, 9)
     assert not detect_goal(detection_grid(), goal_index("tv"), RES, DET).found
+
+
+def test_detection_scales_the_smallest_blob_with_the_class_footprint() -> None:
+    from common.ssag.node_features import TYPICAL_FOOTPRINT_M2
+
+    grid = np.zeros((19, 40, 40), np.float32)
+    couch, chair = goal_index("couch"), goal_index("chair")
+    grid[4 + couch, 5:10, 5:10] = 0.95  # 25 cells = 0.0625 m²
+    grid[4 + chair, 5:10, 5:10] = 0.95
+    cfg = GoalConfig(detection_min_area=0.0, detection_min_footprint=0.1)
+    # couch: 0.1 × 1.7 m² = 68 cells needed; chair: 0.1 × 0.25 m² = 10 cells
+    assert math.ceil(0.1 * TYPICAL_FOOTPRINT_M2[couch] / RES**2 - 1e-6) == 68
+    assert not detect_goal(grid, couch, RES, cfg).found
+    assert detect_goal(grid, chair, RES, cfg).found
+    grid[4 + couch, 5:15, 5:15] = 0.95  # 100 cells
+    assert detect_goal(grid, couch, RES, cfg).blob_sizes == (100,)
 
 
 def test_stop_just_inside_and_outside() -> None:

@@ -62,7 +62,7 @@ def run_episode(env: ObjectNavEnv, agent: Agent, episode: Episode,
                 keep_trajectory: bool = True) -> EpisodeResult:
     """Play ``episode`` to its end (STOP or the step limit) with ``agent``."""
     t0 = time.perf_counter()
-    obs, info = env.reset(options={"episode": episode})
+    obs, info = env.reset(seed=episode.seed, options={"episode": episode})
     assert env.scene is not None and env.goal_field is not None
 
     def truth() -> Truth | None:

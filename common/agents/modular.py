@@ -61,6 +61,10 @@ class ModularAgent:
     random_radius: float = 8.0
     #: m: the frontier baseline ignores frontier cells closer than this.
     frontier_min_distance: float = 1.0
+    #: m: around a long-term goal that was reached (or found unreachable) the frontier is
+    #: retired for the rest of the episode, so the agent does not oscillate between frontiers
+    #: that the camera cannot clear (unknown cells under furniture, behind door frames).
+    retire_radius: float = 1.0
 
     def __init__(self, config: SSAGConfig, cooccurrence: Cooccurrence, strategy: str,
                  room_probs: RoomProbs | None = None, seed: int = 0) -> None:
@@ -87,6 +91,10 @@ class ModularAgent:
         self.selection: GoalSelection | None = None
         self.goal_seen_at: int | None = None
         self.rng = np.random.default_rng(self.seed)
+        self.retired: np.ndarray | None = None  # bool (S, S): frontier cells given up on
+        self.rejected: np.ndarray | None = None  # bool (S, S): goal cells that failed a check
+        self.verify_failures = 0
+        self.rejections = 0
 
     # ---- episode -----------------------------------------------------------------------
 
@@ -107,7 +115,47 @@ class ModularAgent:
         out: dict[str, Any] = {f"{k}_ms": float(np.median(v)) for k, v in self.timings.items()}
         out.update({f"{k}_calls": len(v) for k, v in self.timings.items()})
         out["goal_seen_at"] = self.goal_seen_at
+        out["stop_rejections"] = self.rejections
         return out
+
+    def _verify(self, obs: Mapping[str, Any], goal_mask: np.ndarray, pose) -> Action | None:
+        """Look before STOP (``GoalConfig.verify_*``): face the nearest goal cell, then STOP if
+        the current frame shows the goal class (>= ``verify_min_pixels`` pixels above the
+        confidence threshold, no deeper than the blob's distance + ``verify_depth_slack``); after
+        ``verify_frames`` frames without it the blob is rejected
+        (a confusion or a false positive) and ``None`` lets the search go on."""
+        cfg = self.config.goals
+        if not cfg.verify_before_stop:
+            return Action.STOP
+        rr, cc = np.nonzero(goal_mask)
+        d2 = ((cc + 0.5) * self.res - pose.x) ** 2 + ((rr + 0.5) * self.res - pose.y) ** 2
+        k = int(np.argmin(d2))
+        bearing = math.atan2((rr[k] + 0.5) * self.res - pose.y, (cc[k] + 0.5) * self.res - pose.x)
+        err = (bearing - pose.yaw + math.pi) % (2 * math.pi) - math.pi
+        if abs(err) > math.radians(cfg.verify_heading_deg) and self.verify_failures == 0:
+            return Action.LEFT if err > 0 else Action.RIGHT
+        labels = np.asarray(obs["semantic"])
+        conf = np.asarray(obs["confidence"])
+        depth = np.asarray(obs["depth"]).reshape(labels.shape)
+        near = depth <= math.sqrt(float(d2[k])) + cfg.verify_depth_slack
+        seen = int(np.count_nonzero((labels == self.goal) & near &
+                                    (conf > self.config.perception.mapping.confidence_threshold)))
+        if seen >= cfg.verify_min_pixels:
+            return Action.STOP
+        self.verify_failures += 1
+        if self.verify_failures < cfg.verify_frames:
+            return Action.LEFT if self.verify_failures % 2 else Action.RIGHT
+        # reject the blob holding the nearest goal cell
+        import cv2
+
+        n, lab = cv2.connectedComponents(goal_mask.view(np.uint8), connectivity=8)
+        blob = lab == lab[rr[k], cc[k]]
+        if self.rejected is None:
+            self.rejected = np.zeros_like(goal_mask)
+        self.rejected |= blob
+        self.rejections += 1
+        self.verify_failures = 0
+        return None
 
     def act(self, obs: Mapping[str, Any], truth: Truth | None, collided: bool) -> Action:
         per = self.perception
@@ -122,13 +170,21 @@ class ModularAgent:
         pose = per.map.pose
         t0 = time.perf_counter()
         det = detect_goal(grid, self.goal, self.res, self.config.goals)
-        if det.found:
+        goal_mask = det.mask if self.rejected is None else det.mask & ~self.rejected
+        found = bool(goal_mask.any())
+        if found:
             if self.goal_seen_at is None:
                 self.goal_seen_at = self.steps
-            if should_stop(pose, det.mask, self.res, self.config.env.task.success_distance,
+            if should_stop(pose, goal_mask, self.res, self.config.env.task.success_distance,
                            self.config.goals.stop_margin):
-                return Action.STOP
-            target = det.mask
+                verdict = self._verify(obs, goal_mask, pose)
+                if verdict is not None:
+                    self._time("goal", t0)
+                    return verdict
+                goal_mask = det.mask & ~self.rejected if self.rejected is not None else goal_mask
+                found = bool(goal_mask.any())
+        if found:
+            target = goal_mask
         else:
             if self._needs_new_goal(rebuilt, pose):
                 t1 = time.perf_counter()
@@ -145,9 +201,29 @@ class ModularAgent:
         plan = self.planner.step(grid[OBSTACLE] > 0.5, grid[EXPLORED] > 0.5,
                                  (pose.x, pose.y, pose.yaw), target, collided)
         self._time("plan", t0)
-        if not det.found and not plan.reachable:
+        if not found and not plan.reachable and self.ltg is not None:
+            self._retire(self.ltg)
             self.ltg = None  # choose another at the next step
         return plan.action
+
+    def _retire(self, cell: tuple[int, int]) -> None:
+        size = self.perception.map.size
+        if self.retired is None:
+            self.retired = np.zeros((size, size), dtype=bool)
+        k = int(math.ceil(self.retire_radius / self.res))
+        r, c = cell
+        r0, r1, c0, c1 = max(r - k, 0), min(r + k + 1, size), max(c - k, 0), min(c + k + 1, size)
+        rr, cc = np.ogrid[r0:r1, c0:c1]
+        self.retired[r0:r1, c0:c1] |= (rr - r) ** 2 + (cc - c) ** 2 <= k * k
+
+    def _goal_grid(self) -> np.ndarray:
+        """The map for goal selection: retired frontier cells count as explored."""
+        grid = self.perception.map.grid
+        if self.retired is None or not self.retired.any():
+            return grid
+        g = grid.copy()
+        g[EXPLORED][self.retired] = 1.0
+        return g
 
     # ---- long-term goals ---------------------------------------------------------------
 
@@ -156,10 +232,13 @@ class ModularAgent:
             return True
         r, c = self.ltg
         d = math.hypot((c + 0.5) * self.res - pose.x, (r + 0.5) * self.res - pose.y)
-        return d < self.ltg_reached
+        if d < self.ltg_reached:
+            self._retire(self.ltg)
+            return True
+        return False
 
     def _select(self, truth: Truth | None) -> tuple[int, int] | None:
-        grid = self.perception.map.grid
+        grid = self._goal_grid()
         pose = self.perception.map.pose
         size = grid.shape[1]
         if self.strategy == "random":

@@ -2,8 +2,11 @@
 
 Detection (:func:`detect_goal`): the goal category's semantic channel ``P_sem^{goal}`` (map
 channel ``4 + goal``) is thresholded at ``detection_threshold``; 8-connected components of the
-cells at or above it holding at least ``ceil(detection_min_area / res²)`` cells are ACCEPTED
-blobs; the goal is their union (the planner heads for the nearest). Smaller components are
+cells at or above it holding at least ``max(ceil(detection_min_area / res²),
+ceil(detection_min_footprint · a_goal / res²))`` cells are ACCEPTED blobs, ``a_goal`` the class's
+typical top-down footprint (:data:`common.ssag.node_features.TYPICAL_FOOTPRINT_M2`: a couch
+1.7 m², a bed 3 m², a chair 0.25 m²), so a few confused cells on a bed do not make a couch;
+the goal is their union (the planner heads for the nearest). Smaller components are
 counted as rejected. The map holds only detector confidences above 0.9 (§4.1), so at the
 default threshold every marked cell counts and the size filter is what rejects specks. A false
 detection that passes both (a persistent false positive, a confused class) becomes the goal
@@ -35,6 +38,7 @@ from common.goals.checks import (
     position_xy,
 )
 from common.mapping.channels import semantic_channel
+from common.ssag.node_features import TYPICAL_FOOTPRINT_M2
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,7 +79,9 @@ def detect_goal(grid: np.ndarray, goal: int, resolution: float,
     crop = np.ascontiguousarray(hot[y:y + h, x:x + w])
     _, lab, stats, _ = cv2.connectedComponentsWithStats(crop.view(np.uint8), connectivity=8)
     areas = stats[1:, cv2.CC_STAT_AREA].astype(np.int64)
-    keep = areas >= min_blob_cells(config.detection_min_area, resolution)
+    min_area = max(config.detection_min_area,
+                   config.detection_min_footprint * float(TYPICAL_FOOTPRINT_M2[goal]))
+    keep = areas >= min_blob_cells(min_area, resolution)
     accepted = np.concatenate([[False], keep])
     mask = empty
     mask[y:y + h, x:x + w] = accepted[lab]
