@@ -1,0 +1,390 @@
+"""Typed messages of the SSAG services (issue 5) and their msgpack / JSON encodings.
+
+* :class:`TrajectoryChunk` (actor → learner, ``ssag/<run>/traj/<actor>``): T consecutive global
+  decisions (one per long-term-goal interval, §3.4) of one environment with what PPO (§4.2)
+  needs: the policy inputs (uint8-quantised maps, the room graphs of §3.2 packed as
+  concatenated arrays + offsets, goal category, pose), the chosen goal-grid cells, their
+  log-probabilities, critic values, Eq. (10) rewards, episode ends and the GRU state at the
+  chunk start, tagged with the policy version that acted.
+* :class:`Weights` (learner → actors, ``ssag/<run>/weights``): a versioned state dict with a
+  SHA-256 content hash checked on decode.
+* :class:`CheckpointNotice` (learner → evaluator, ``ssag/<run>/checkpoint``).
+* Metrics (evaluator → anyone, ``ssag/<run>/metrics/**``): JSON text, so generic Zenoh tools
+  print them (:func:`metrics_json`, :func:`parse_metrics`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import struct
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from common.transport.codec import (
+    ALLOWED_DTYPES,
+    BadDtype,
+    BadShape,
+    Body,
+    HashMismatch,
+    MalformedMessage,
+    OversizedMessage,
+    decode_array,
+    decode_message,
+    encode_array,
+    encode_message,
+)
+from common.transport.keys import KeyExprError, validate_id
+
+#: Node feature width v ∈ R^31 (§3.2.2) and edge feature width e_ij ∈ R^8 (§3.2.3); equal to
+#: ``common.ssag.node_features.NODE_DIM`` / ``edge_features.EDGE_DIM`` (tested), written out
+#: here so that the transport does not import the numba/OpenCV stages.
+NODE_DIM = 31
+EDGE_DIM = 8
+JSON_ENCODING = "application/json"
+MSGPACK_ENCODING = "application/msgpack"
+#: Large enough for any message: for size accounting (:func:`bytes_per_transition`).
+NO_LIMIT = 2**62
+
+Graph = tuple[np.ndarray, np.ndarray, np.ndarray]  # node features, edge index, edge features
+
+
+def _check(cond: bool, error: type[Exception], text: str) -> None:
+    if not cond:
+        raise error(text)
+
+
+def _check_array(name: str, a: object, dtype: str, shape: tuple[int | None, ...]) -> None:
+    _check(isinstance(a, np.ndarray), MalformedMessage, f"{name}: expected a numpy array, got "
+           f"{type(a).__name__}")
+    assert isinstance(a, np.ndarray)
+    _check(a.dtype.name == dtype, BadDtype, f"{name}: expected dtype {dtype}, got {a.dtype}")
+    _check(a.ndim == len(shape) and all(s is None or s == d for s, d in zip(shape, a.shape,
+                                                                            strict=False)),
+           BadShape, f"{name}: expected shape {tuple('*' if s is None else s for s in shape)}, "
+           f"got {a.shape}")
+
+
+def _check_finite(name: str, a: np.ndarray) -> None:
+    _check(bool(np.isfinite(a).all()), MalformedMessage, f"{name}: holds NaN or infinity")
+
+
+def _check_offsets(name: str, off: np.ndarray, steps: int, total: int) -> None:
+    _check_array(name, off, "int64", (steps + 1,))
+    _check(off[0] == 0 and off[-1] == total and bool(np.all(np.diff(off) >= 0)), BadShape,
+           f"{name}: must rise from 0 to {total} (got {off[0]} .. {off[-1]}, "
+           f"monotone: {bool(np.all(np.diff(off) >= 0))})")
+
+
+def pack_graphs(graphs: Sequence[Graph]) -> tuple[np.ndarray, ...]:
+    """Concatenate per-step room graphs ``(x (N_t, 31), edge_index (2, E_t), e (E_t, 8))`` into
+    ``(node_features, node_offsets, edge_index, edge_features, edge_offsets)`` for a
+    :class:`TrajectoryChunk`; edge indices stay local to their step's nodes."""
+    xs = [np.asarray(g[0], dtype=np.float32).reshape(-1, NODE_DIM) for g in graphs]
+    eis = [np.asarray(g[1], dtype=np.int64).reshape(2, -1) for g in graphs]
+    efs = [np.asarray(g[2], dtype=np.float32).reshape(-1, EDGE_DIM) for g in graphs]
+    node_off = np.concatenate([[0], np.cumsum([len(x) for x in xs])]).astype(np.int64)
+    edge_off = np.concatenate([[0], np.cumsum([e.shape[1] for e in eis])]).astype(np.int64)
+    return (np.concatenate(xs) if xs else np.zeros((0, NODE_DIM), np.float32), node_off,
+            np.concatenate(eis, axis=1) if eis else np.zeros((2, 0), np.int64),
+            np.concatenate(efs) if efs else np.zeros((0, EDGE_DIM), np.float32), edge_off)
+
+
+@dataclass(frozen=True, eq=False)
+class TrajectoryChunk:
+    """T ≥ 1 consecutive global decisions of one actor environment (the PPO rollout, §4.2).
+
+    ``env_steps`` counts the low-level env steps the T decisions took (for env steps/s);
+    ``seq`` numbers one actor's chunks from 0. ``next_value`` is the critic's V(s_T) of the
+    state after the last decision (GAE bootstrap; unused where ``dones[-1]``). Arrays:
+    ``maps (T, C, H, W) uint8`` (:func:`~common.transport.codec.quantise_map`; sizes set by
+    the policy network), graphs packed by :func:`pack_graphs`, ``goal_category (T,) int64``,
+    ``pose (T, 3) float32`` (x, y, yaw), ``actions (T,) int64`` = chosen goal-grid cell,
+    ``log_probs``/``values``/``rewards (T,) float32``, ``dones (T,) bool``,
+    ``hidden (H,) float32`` = GRU state before the first decision."""
+
+    SCHEMA: ClassVar[str] = "ssag.traj"
+    VERSION: ClassVar[int] = 1
+    ARRAYS: ClassVar[dict[str, str]] = {
+        "maps": "uint8", "node_features": "float32", "node_offsets": "int64",
+        "edge_index": "int64", "edge_features": "float32", "edge_offsets": "int64",
+        "goal_category": "int64", "pose": "float32", "actions": "int64", "log_probs": "float32",
+        "values": "float32", "rewards": "float32", "dones": "bool", "hidden": "float32",
+    }
+    FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {"actor_id", "policy_version", "env_steps", "seq", "next_value", *ARRAYS})
+
+    actor_id: str
+    policy_version: int
+    env_steps: int
+    seq: int
+    maps: np.ndarray
+    node_features: np.ndarray
+    node_offsets: np.ndarray
+    edge_index: np.ndarray
+    edge_features: np.ndarray
+    edge_offsets: np.ndarray
+    goal_category: np.ndarray
+    pose: np.ndarray
+    actions: np.ndarray
+    log_probs: np.ndarray
+    values: np.ndarray
+    rewards: np.ndarray
+    dones: np.ndarray
+    hidden: np.ndarray
+    next_value: float = 0.0
+
+    def __post_init__(self) -> None:
+        try:
+            validate_id(self.actor_id, "actor_id")
+        except KeyExprError as e:
+            raise MalformedMessage(str(e)) from None
+        for name in ("policy_version", "env_steps", "seq"):
+            v = getattr(self, name)
+            _check(isinstance(v, int) and not isinstance(v, bool) and v >= 0, MalformedMessage,
+                   f"{name}: expected an int >= 0, got {v!r}")
+        _check(isinstance(self.next_value, int | float) and math.isfinite(self.next_value),
+               MalformedMessage, f"next_value: expected a finite number, got {self.next_value!r}")
+        _check_array("maps", self.maps, "uint8", (None, None, None, None))
+        t = self.maps.shape[0]
+        _check(t >= 1, BadShape, "maps: a chunk holds at least one step (T >= 1)")
+        for name in ("goal_category", "actions", "log_probs", "values", "rewards", "dones"):
+            _check_array(name, getattr(self, name), self.ARRAYS[name], (t,))
+        _check_array("pose", self.pose, "float32", (t, 3))
+        _check_array("hidden", self.hidden, "float32", (None,))
+        _check_array("node_features", self.node_features, "float32", (None, NODE_DIM))
+        _check_array("edge_features", self.edge_features, "float32", (None, EDGE_DIM))
+        _check_array("edge_index", self.edge_index, "int64", (2, self.edge_features.shape[0]))
+        _check_offsets("node_offsets", self.node_offsets, t, self.node_features.shape[0])
+        _check_offsets("edge_offsets", self.edge_offsets, t, self.edge_features.shape[0])
+        for name in ("node_features", "edge_features", "pose", "log_probs", "values",
+                     "rewards", "hidden"):
+            _check_finite(name, getattr(self, name))
+        step = np.repeat(np.arange(t), np.diff(self.edge_offsets))
+        nodes = np.diff(self.node_offsets)[step]
+        _check(bool(np.all((self.edge_index >= 0) & (self.edge_index < nodes))), BadShape,
+               "edge_index: an edge refers to a node outside its step's graph")
+        _check(bool(np.all(self.actions >= 0)) and bool(np.all(self.goal_category >= 0)),
+               MalformedMessage, "actions and goal_category must be >= 0")
+
+    @property
+    def steps(self) -> int:
+        """T, the number of global decisions in the chunk."""
+        return int(self.maps.shape[0])
+
+    def graph(self, t: int) -> Graph:
+        """Room graph of step ``t``: ``(x (N_t, 31), edge_index (2, E_t), e (E_t, 8))``."""
+        n0, n1 = self.node_offsets[t], self.node_offsets[t + 1]
+        e0, e1 = self.edge_offsets[t], self.edge_offsets[t + 1]
+        return self.node_features[n0:n1], self.edge_index[:, e0:e1], self.edge_features[e0:e1]
+
+    def encode(self, max_bytes: int) -> bytes:
+        body: dict[str, Any] = {k: encode_array(getattr(self, k), k) for k in self.ARRAYS}
+        body.update(actor_id=self.actor_id, policy_version=self.policy_version,
+                    env_steps=self.env_steps, seq=self.seq, next_value=float(self.next_value))
+        return encode_message(self.SCHEMA, self.VERSION, body, max_bytes)
+
+    @classmethod
+    def decode(cls, payload: object, max_bytes: int) -> TrajectoryChunk:
+        b = Body(decode_message(payload, cls.SCHEMA, cls.VERSION, max_bytes), cls.SCHEMA,
+                 cls.FIELDS)
+        arrays = {k: b.get_array(k, dtype) for k, dtype in cls.ARRAYS.items()}
+        return cls(actor_id=b.get_str("actor_id"), policy_version=b.get_int("policy_version"),
+                   env_steps=b.get_int("env_steps"), seq=b.get_int("seq"),
+                   next_value=b.get_float("next_value"), **arrays)
+
+
+def bytes_per_transition(chunk: TrajectoryChunk, payload: bytes | None = None) -> float:
+    """Encoded bytes of ``chunk`` per global decision (``len(payload) / T``); ``payload`` is
+    the chunk's encoding if already made (else it is encoded without a size limit)."""
+    size = len(payload) if payload is not None else len(chunk.encode(NO_LIMIT))
+    return size / chunk.steps
+
+
+# --------------------------------------------------------------------------------------------
+# Weights
+# --------------------------------------------------------------------------------------------
+
+
+def state_hash(state: Mapping[str, np.ndarray]) -> str:
+    """SHA-256 (hex) of a state dict: over names in sorted order, each name's UTF-8 bytes,
+    dtype name and shape (length-prefixed) and its C-order little-endian bytes."""
+    h = hashlib.sha256()
+    for name in sorted(state):
+        a = state[name]
+        wire = np.asarray(a, dtype=a.dtype.newbyteorder("<"), order="C")
+        raw = name.encode("utf-8")
+        dt = a.dtype.name.encode("ascii")
+        h.update(struct.pack("<Q", len(raw)) + raw + struct.pack("<Q", len(dt)) + dt)
+        h.update(struct.pack(f"<Q{a.ndim}Q", a.ndim, *a.shape))
+        h.update(memoryview(wire.reshape(-1)).cast("B") if wire.size else b"")
+    return h.hexdigest()
+
+
+def _check_hash_text(name: str, text: object) -> str:
+    _check(isinstance(text, str) and len(text) == 64 and all(c in "0123456789abcdef"
+                                                             for c in text),
+           MalformedMessage, f"{name}: expected 64 lowercase hex digits, got {text!r}")
+    assert isinstance(text, str)
+    return text
+
+
+@dataclass(frozen=True, eq=False)
+class Weights:
+    """Policy weights of one version; ``content_hash`` = :func:`state_hash` of ``state``.
+    Build with :meth:`from_state`; decoding checks the hash (:class:`HashMismatch`)."""
+
+    SCHEMA: ClassVar[str] = "ssag.weights"
+    VERSION: ClassVar[int] = 1
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"version", "content_hash", "state", "created"})
+
+    version: int
+    content_hash: str
+    state: dict[str, np.ndarray]
+    created: float
+
+    @classmethod
+    def from_state(cls, version: int, state: Mapping[str, np.ndarray],
+                   created: float | None = None) -> Weights:
+        """Weights of ``state`` (name → array; torch users pass ``t.cpu().numpy()``)."""
+        st = dict(state)
+        for name, a in st.items():
+            _check(isinstance(name, str) and bool(name), MalformedMessage,
+                   f"state names must be non-empty strings, got {name!r}")
+            _check(isinstance(a, np.ndarray), MalformedMessage,
+                   f"state[{name!r}]: expected a numpy array, got {type(a).__name__}")
+            _check(a.dtype.name in ALLOWED_DTYPES, BadDtype,
+                   f"state[{name!r}]: dtype {a.dtype} is not one of {sorted(ALLOWED_DTYPES)}")
+        return cls(version, state_hash(st), st, time.time() if created is None else created)
+
+    def __post_init__(self) -> None:
+        _check(isinstance(self.version, int) and not isinstance(self.version, bool)
+               and self.version >= 0, MalformedMessage, f"version: expected int >= 0, "
+               f"got {self.version!r}")
+        _check_hash_text("content_hash", self.content_hash)
+
+    def encode(self, max_bytes: int) -> bytes:
+        body = {"version": self.version, "content_hash": self.content_hash,
+                "created": float(self.created),
+                "state": {k: encode_array(v, f"state[{k!r}]") for k, v in self.state.items()}}
+        return encode_message(self.SCHEMA, self.VERSION, body, max_bytes)
+
+    @classmethod
+    def decode(cls, payload: object, max_bytes: int) -> Weights:
+        b = Body(decode_message(payload, cls.SCHEMA, cls.VERSION, max_bytes), cls.SCHEMA,
+                 cls.FIELDS)
+        raw_state = b.get_map("state")
+        _check(all(isinstance(k, str) and k for k in raw_state), MalformedMessage,
+               "weights: state names must be non-empty strings")
+        state = {k: decode_array(v, f"state[{k!r}]") for k, v in raw_state.items()}
+        out = cls(b.get_int("version"), b.get_str("content_hash"), state, b.get_float("created"))
+        got = state_hash(state)
+        if got != out.content_hash:
+            raise HashMismatch(f"weights v{out.version}: content hash {out.content_hash[:12]}… "
+                               f"but the state hashes to {got[:12]}…")
+        return out
+
+
+# --------------------------------------------------------------------------------------------
+# Checkpoint notices
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CheckpointNotice:
+    """A checkpoint written by the learner: policy ``version``, file ``path``, SHA-256
+    ``content_hash`` of the file, training ``counters`` (env steps, updates, drops, ...)."""
+
+    SCHEMA: ClassVar[str] = "ssag.checkpoint"
+    VERSION: ClassVar[int] = 1
+    FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {"version", "path", "content_hash", "counters", "created"})
+
+    version: int
+    path: str
+    content_hash: str
+    counters: dict[str, int | float] = field(default_factory=dict)
+    created: float = field(default_factory=time.time)
+
+    def __post_init__(self) -> None:
+        _check(isinstance(self.version, int) and not isinstance(self.version, bool)
+               and self.version >= 0, MalformedMessage, f"version: expected int >= 0, "
+               f"got {self.version!r}")
+        _check(isinstance(self.path, str) and bool(self.path), MalformedMessage,
+               f"path: expected a non-empty string, got {self.path!r}")
+        _check_hash_text("content_hash", self.content_hash)
+        _check(isinstance(self.counters, dict), MalformedMessage, "counters must be a map")
+        for k, v in self.counters.items():
+            _check(isinstance(k, str) and isinstance(v, int | float) and not isinstance(v, bool)
+                   and math.isfinite(v), MalformedMessage,
+                   f"counters[{k!r}]: expected a finite number, got {v!r}")
+
+    def encode(self, max_bytes: int) -> bytes:
+        body = {"version": self.version, "path": self.path, "content_hash": self.content_hash,
+                "counters": dict(self.counters), "created": float(self.created)}
+        return encode_message(self.SCHEMA, self.VERSION, body, max_bytes)
+
+    @classmethod
+    def decode(cls, payload: object, max_bytes: int) -> CheckpointNotice:
+        b = Body(decode_message(payload, cls.SCHEMA, cls.VERSION, max_bytes), cls.SCHEMA,
+                 cls.FIELDS)
+        return cls(b.get_int("version"), b.get_str("path"), b.get_str("content_hash"),
+                   b.get_map("counters"), b.get_float("created"))
+
+
+# --------------------------------------------------------------------------------------------
+# Metrics (JSON)
+# --------------------------------------------------------------------------------------------
+
+
+def _jsonable(obj: Any, where: str) -> Any:
+    if isinstance(obj, Mapping):
+        out = {}
+        for k, v in obj.items():
+            if not isinstance(k, str):
+                raise ValueError(f"metrics{where}: key {k!r} is not a string")
+            out[k] = _jsonable(v, f"{where}.{k}")
+        return out
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist(), where)
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v, f"{where}[{i}]") for i, v in enumerate(obj)]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if obj is None or isinstance(obj, bool | int | str):
+        return obj
+    raise ValueError(f"metrics{where}: {type(obj).__name__} is not JSON data")
+
+
+def metrics_json(metrics: Mapping[str, Any]) -> bytes:
+    """UTF-8 JSON text (encoding ``application/json``) of a metrics dict; numpy values become
+    numbers/lists and non-finite floats ``null`` (JSON has no NaN)."""
+    return json.dumps(_jsonable(metrics, ""), sort_keys=True, allow_nan=False,
+                      ensure_ascii=False).encode("utf-8")
+
+
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not JSON")
+
+
+def parse_metrics(payload: object, max_bytes: int) -> dict[str, Any]:
+    """The metrics dict of :func:`metrics_json` text; :class:`MessageError` on anything else."""
+    if not isinstance(payload, bytes | bytearray | memoryview):
+        raise MalformedMessage(f"payload must be bytes, got {type(payload).__name__}")
+    raw = bytes(payload)
+    if len(raw) > max_bytes:
+        raise OversizedMessage(f"metrics of {len(raw)} bytes exceed the limit of {max_bytes}")
+    try:
+        obj = json.loads(raw.decode("utf-8"), parse_constant=_refuse_constant)
+    except (UnicodeDecodeError, ValueError, RecursionError) as e:
+        raise MalformedMessage(f"metrics are not JSON text ({type(e).__name__})") from None
+    if not isinstance(obj, dict):
+        raise MalformedMessage(f"metrics must be a JSON object, got {type(obj).__name__}")
+    return obj
