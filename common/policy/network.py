@@ -1,0 +1,184 @@
+"""The dual-stream recurrent actor-critic of §3.4 (Fig. 4).
+
+:class:`PolicyNetwork`, for a :class:`~common.policy.observation.PolicyBatch`:
+
+* CNN stream over the map views (SemExp's global-policy trunk): ``maps / 255`` →
+  [MaxPool 2 → Conv 3×3 → ReLU] for every width of ``PolicyConfig.cnn_channels`` but the last,
+  then Conv 3×3 → ReLU with the last width, flatten → Linear → ReLU (``cnn_features``);
+* GAT stream (``use_graph_stream``): :class:`~common.reasoning.model.RoomTypeGAT` over the SSAG
+  (Eq. 7), its node embeddings pooled per graph by ``graph_embedding`` (mean ‖ max, ``2d``;
+  a 0-node graph gives zeros); the node room-type logits are returned for the auxiliary loss;
+* goal-category embedding (``nn.Embedding(6, goal_embedding)``) and pose embedding
+  (``Linear(4, pose_embedding) → ReLU``);
+* concatenation → ``GRUCell`` (hidden ``PolicyConfig.hidden_size`` = 256, §4.2);
+* actor head ``Linear(H, G²)``: logits of π_θ(g | s_t) over the G×G goal grid, row-major
+  (index ``i·G + j`` = block ``(i, j)``); critic head ``Linear(H, 1)``: V(s_t).
+
+Recurrence follows cleanrl's recurrent PPO: ``starts[t, b] = 1`` when observation ``t`` of env
+``b`` is the first of an episode; the hidden state is zeroed before that step.
+
+Parameter counts with the defaults (K = 120, both views, G = 24, reasoning d = 64, 4 heads,
+L = 2): 1,317,224 in total: CNN stream 597,248 (flatten 32·7·7 = 1568 → 256), GAT stream
+(RoomTypeGAT) 29,127, GRU 542,208, actor 148,032 (256 → 576), critic 257, embeddings 352;
+the ``semexp`` variant (``use_graph_stream=False``) has 1,189,793 and no GAT parameters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from common.categories import NUM_GOAL_CLASSES
+from common.config import PolicyConfig, ReasoningConfig
+from common.policy.observation import POSE_DIM, PolicyBatch, map_channels
+from common.reasoning.model import RoomTypeGAT
+
+__all__ = ["PolicyNetwork", "PolicyOutput", "count_parameters"]
+
+
+@dataclass(frozen=True)
+class PolicyOutput:
+    """``logits`` (B, G²) of π_θ, ``value`` (B,), ``hidden`` (B, H) after the step(s),
+    ``room_logits`` (N, 7) of the batch's graph nodes (None without the graph stream)."""
+
+    logits: Tensor
+    value: Tensor
+    hidden: Tensor
+    room_logits: Tensor | None
+
+
+def count_parameters(module: nn.Module) -> int:
+    """Number of trainable scalars."""
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)
+
+
+def _layer_init(layer: nn.Linear, std: float) -> nn.Linear:
+    nn.init.orthogonal_(layer.weight, std)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+class MapEncoder(nn.Module):
+    """The CNN stream (module docstring)."""
+
+    def __init__(self, in_channels: int, size: int, widths: tuple[int, ...], out: int) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        c = in_channels
+        for k, w in enumerate(widths):
+            if k < len(widths) - 1:
+                layers.append(nn.MaxPool2d(2))
+            layers += [nn.Conv2d(c, w, 3, padding=1), nn.ReLU()]
+            c = w
+        layers.append(nn.Flatten())
+        self.trunk = nn.Sequential(*layers)
+        with torch.no_grad():
+            flat = self.trunk(torch.zeros(1, in_channels, size, size)).shape[1]
+        if flat == 0:
+            raise ValueError(f"map_input_size {size} is too small for {len(widths) - 1} "
+                             "2× poolings")
+        self.fc = nn.Sequential(nn.Linear(flat, out), nn.ReLU())
+        self.flat_size = flat
+
+    def forward(self, maps: Tensor) -> Tensor:
+        return self.fc(self.trunk(maps.float() / 255.0))
+
+
+class PolicyNetwork(nn.Module):
+    """Actor-critic of §3.4 (module docstring); ``goal_grid_size`` = ``GoalConfig.
+    goal_grid_size`` (G)."""
+
+    def __init__(self, config: PolicyConfig, reasoning: ReasoningConfig,
+                 goal_grid_size: int) -> None:
+        super().__init__()
+        if goal_grid_size < 1:
+            raise ValueError(f"goal_grid_size: must be >= 1, got {goal_grid_size}")
+        self.config = config
+        self.goal_grid_size = int(goal_grid_size)
+        self.num_actions = self.goal_grid_size ** 2
+        self.map_channels = map_channels(config)
+        self.map_size = config.map_input_size
+        self.cnn = MapEncoder(self.map_channels, config.map_input_size, config.cnn_channels,
+                              config.cnn_features)
+        width = config.cnn_features + config.goal_embedding + config.pose_embedding
+        self.gat: RoomTypeGAT | None = None
+        if config.use_graph_stream:
+            self.gat = RoomTypeGAT(reasoning)
+            width += self.gat.embedding_size
+        self.goal_embed = nn.Embedding(NUM_GOAL_CLASSES, config.goal_embedding)
+        self.pose_embed = nn.Sequential(nn.Linear(POSE_DIM, config.pose_embedding), nn.ReLU())
+        self.gru = nn.GRUCell(width, config.hidden_size)
+        for name, p in self.gru.named_parameters():
+            if "bias" in name:
+                nn.init.zeros_(p)
+            else:
+                nn.init.orthogonal_(p, 1.0)
+        # cleanrl's heads: a small actor init keeps π_θ near uniform at the start.
+        self.actor = _layer_init(nn.Linear(config.hidden_size, self.num_actions), 0.01)
+        self.critic = _layer_init(nn.Linear(config.hidden_size, 1), 1.0)
+        self.input_size = width
+
+    @property
+    def hidden_size(self) -> int:
+        return self.config.hidden_size
+
+    def initial_hidden(self, batch_size: int) -> Tensor:
+        """Zero GRU state (B, H)."""
+        return torch.zeros(batch_size, self.hidden_size, device=self.actor.weight.device)
+
+    def _check(self, batch: PolicyBatch) -> None:
+        shape = (self.map_channels, self.map_size, self.map_size)
+        if tuple(batch.maps.shape[1:]) != shape:
+            raise ValueError(f"maps: expected (B, {shape[0]}, {shape[1]}, {shape[2]}) "
+                             f"(PolicyConfig), got {tuple(batch.maps.shape)}")
+        if batch.graph.num_graphs != batch.size:
+            raise ValueError(f"graph: {batch.graph.num_graphs} graphs for {batch.size} maps")
+
+    def encode(self, batch: PolicyBatch) -> tuple[Tensor, Tensor | None]:
+        """GRU inputs (B, F) and node room-type logits (N, 7) (None without the GAT)."""
+        self._check(batch)
+        parts = [self.cnn(batch.maps), self.goal_embed(batch.goal),
+                 self.pose_embed(batch.pose)]
+        room_logits = None
+        if self.gat is not None:
+            g = batch.graph
+            out = self.gat(g.x, g.edge_index, g.edge_attr)
+            parts.append(self.gat.graph_embedding(out.embeddings, g.batch, batch.size))
+            room_logits = out.logits
+        return torch.cat(parts, dim=1), room_logits
+
+    def forward(self, batch: PolicyBatch, hidden: Tensor, starts: Tensor) -> PolicyOutput:
+        """One global step for B envs: ``hidden`` (B, H) from the previous step, ``starts``
+        (B,) 1 where this observation begins an episode (hidden zeroed first)."""
+        return self.forward_sequence(batch, hidden, starts.reshape(1, -1))
+
+    def forward_sequence(self, batch: PolicyBatch, hidden: Tensor,
+                         starts: Tensor) -> PolicyOutput:
+        """T steps of B envs: ``batch`` holds T·B observations time-major (row ``t·B + b``),
+        ``hidden`` (B, H) before step 0, ``starts`` (T, B). Outputs are (T·B, ·) in the same
+        order; ``hidden`` is the state after step T−1."""
+        if starts.ndim != 2:
+            raise ValueError(f"starts: expected (T, B), got {tuple(starts.shape)}")
+        t_len, b = starts.shape
+        if batch.size != t_len * b:
+            raise ValueError(f"batch: {batch.size} observations for T·B = {t_len}·{b}")
+        if tuple(hidden.shape) != (b, self.hidden_size):
+            raise ValueError(f"hidden: expected ({b}, {self.hidden_size}), got "
+                             f"{tuple(hidden.shape)}")
+        x, room_logits = self.encode(batch)
+        x = x.reshape(t_len, b, -1)
+        keep = 1.0 - starts.to(x.dtype)
+        h = hidden
+        outs = []
+        for t in range(t_len):
+            h = self.gru(x[t], h * keep[t].unsqueeze(1))
+            outs.append(h)
+        seq = torch.cat(outs, dim=0)
+        return PolicyOutput(self.actor(seq), self.critic(seq).squeeze(1), h, room_logits)
+
+    def goal_grid(self, logits: Tensor) -> Tensor:
+        """π_θ(g | s) as (B, G, G) probabilities (the PoE's policy expert)."""
+        g = self.goal_grid_size
+        return torch.softmax(logits, dim=-1).reshape(-1, g, g)
