@@ -165,6 +165,7 @@ class ModularAgent:
             self._time("graph" if rebuilt else "map", t0)
         else:
             rebuilt = True
+        self._after_perception()
         self.steps += 1
         grid = per.map.grid
         pose = per.map.pose
@@ -226,6 +227,9 @@ class ModularAgent:
         return g
 
     # ---- long-term goals ---------------------------------------------------------------
+
+    def _after_perception(self) -> None:
+        """Hook run after the map has integrated the step's observation (rewards, logging)."""
 
     def _needs_new_goal(self, rebuilt: bool, pose) -> bool:
         if self.ltg is None or rebuilt:

@@ -1,0 +1,168 @@
+"""``ssag-ppo``: the full SSAG agent whose long-term goals come from the PPO policy (§3.4).
+
+At every long-term-goal decision of :class:`~common.agents.modular.ModularAgent` (graph
+rebuild every ``graph_interval`` steps, goal reached, goal unreachable) the policy network
+(:class:`common.policy.network.PolicyNetwork`: CNN map stream + GAT graph stream + goal/pose
+embeddings + GRU) scores the G×G goal grid; the PoE experts of Eq. (11)–(13) (semantic heatmap
+from the network's own GAT fused with the prior by Eq. 8, frontier mask) refine it into the
+action distribution :func:`common.policy.actions.action_distribution` (logits + log w), from
+which a block is sampled (training) or taken greedily (evaluation) and turned into a map goal.
+Goal detection, look-before-STOP and the FMM planner are the modular agent's.
+
+For training (``record=True``) each decision is kept as a :class:`Decision` with the state,
+action, log-probability, value, expert log-prior, GRU state before it and the episode-start
+flag; the reward of Eq. (9)–(10) accumulated until the next decision
+(:class:`common.policy.reward.PerceptionReward`, fed from the env's ``info`` through
+``act(..., info=info)`` — the actor's privileged training signal, never the agent's input) is
+attached when the interval closes, and :meth:`finish` closes the last one at the episode end.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from common.agents.agent import Truth
+from common.agents.modular import ModularAgent
+from common.config import SSAGConfig
+from common.goals.poe import poe_goal
+from common.policy.actions import action_distribution, block_goal_cell, expert_log_prior
+from common.policy.network import PolicyNetwork
+from common.policy.observation import PolicyObservation, collate, observation_from_perception
+from common.policy.reward import PerceptionReward
+from common.ssag.cooccurrence import Cooccurrence
+from common.world.actions import Action
+
+
+@dataclass
+class Decision:
+    """One global step of the policy (one PPO transition)."""
+
+    obs: PolicyObservation
+    action: int
+    log_prob: float
+    value: float
+    log_prior: np.ndarray  #: float32 (G²,)
+    hidden: np.ndarray  #: float32 (H,) GRU state BEFORE this decision
+    start: bool  #: first decision of an episode
+    pose: tuple[float, float, float]  #: estimated map-frame pose (x, y, yaw)
+    reward: float = 0.0
+    done: bool = False
+
+
+class PolicyAgent(ModularAgent):
+    """Modular agent whose long-term goals are PPO policy decisions (module docstring)."""
+
+    name: ClassVar[str] = "ssag-ppo"
+
+    def __init__(self, config: SSAGConfig, cooccurrence: Cooccurrence,
+                 network: PolicyNetwork | None = None, seed: int = 0, sample: bool = True,
+                 record: bool = False) -> None:
+        super().__init__(config, cooccurrence, "poe", room_probs=self._room_probs, seed=seed)
+        g = config.goals.goal_grid_size
+        self.network = network or PolicyNetwork(config.policy, config.reasoning, g)
+        self.network.eval()
+        self.sample = bool(sample)
+        self.record = bool(record)
+        self.decisions: list[Decision] = []
+        self._open: Decision | None = None
+        self.hidden = self.network.initial_hidden(1)
+        self._torch_rng = torch.Generator().manual_seed(int(seed))
+        self._info: Mapping[str, Any] | None = None
+        self.reward: PerceptionReward | None = None
+
+    # ---- episode -----------------------------------------------------------------------
+
+    def reset(self, obs: Mapping[str, Any], truth: Truth | None,
+              info: Mapping[str, Any] | None = None) -> None:
+        super().reset(obs, truth)
+        self.hidden = self.network.initial_hidden(1)
+        self._episode_start = True
+        self._open = None
+        if self.record:
+            if info is None:
+                raise ValueError("a recording PolicyAgent needs the reset info (rewards)")
+            self.reward = PerceptionReward(self.config.reward, self.perception, self.goal)
+            self.reward.reset(dict(info))
+
+    def act(self, obs: Mapping[str, Any], truth: Truth | None, collided: bool,
+            info: Mapping[str, Any] | None = None) -> Action:
+        self._info = info
+        return super().act(obs, truth, collided)
+
+    def _after_perception(self) -> None:
+        if self.record and self.reward is not None and self._info is not None and self.steps:
+            self.reward.step(dict(self._info))
+
+    def finish(self, info: Mapping[str, Any], success: bool) -> None:
+        """Close the episode: the last step's reward (with success) goes to the open decision,
+        which becomes ``done``."""
+        if not self.record or self.reward is None:
+            return
+        self.reward.step(dict(info), success=success)
+        self._close(done=True)
+
+    def _close(self, done: bool) -> None:
+        if self._open is not None and self.reward is not None:
+            self._open.reward = float(self.reward.take().total)
+            self._open.done = done
+            self.decisions.append(self._open)
+            self._open = None
+
+    def set_state_dict(self, state: Mapping[str, torch.Tensor]) -> None:
+        self.network.load_state_dict(dict(state))
+        self.network.eval()
+
+    # ---- the decision --------------------------------------------------------------------
+
+    def _room_probs(self, graph, agent, truth) -> np.ndarray:
+        """P(room_c | R_i) for the PoE heatmap: the network's GAT fused with the prior (Eq. 8),
+        or the prior alone without a graph stream."""
+        gat = getattr(self.network, "gat", None)
+        if gat is None or graph.num_nodes == 0:
+            return graph.prior.astype(np.float64)
+        with torch.no_grad():
+            return gat.fused(graph.to_pyg()).double().numpy()
+
+    def _select(self, truth: Truth | None) -> tuple[int, int] | None:
+        per = self.perception
+        grid = self._goal_grid()
+        pose = per.map.pose
+        graph = per.graph
+        probs = self._room_probs(graph, self, truth) if graph.num_nodes else np.zeros((0, 7))
+        sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal, pose, self.res,
+                       self.config.goals, room_ids=graph.room_ids, rng=self.rng)
+        self.selection = sel
+        pobs = observation_from_perception(per, self.goal, self.config.policy)
+        start = self._episode_start
+        self._episode_start = False
+        hidden_before = self.hidden[0].numpy().copy()
+        log_prior = expert_log_prior(sel, self.config.goals.eps, self.config.policy)
+        with torch.no_grad():
+            out = self.network(collate([pobs]), self.hidden,
+                               torch.tensor([1.0 if start else 0.0]))
+            dist = action_distribution(out.logits, torch.from_numpy(log_prior)[None])
+            if self.sample:
+                a = int(torch.multinomial(dist.probs[0], 1, generator=self._torch_rng))
+            else:
+                a = int(torch.argmax(dist.probs[0]))
+            logp = float(dist.log_prob(torch.tensor([a]))[0])
+        self.hidden = out.hidden
+        if self.record:
+            self._close(done=False)
+            self._open = Decision(pobs, a, logp, float(out.value[0]), log_prior, hidden_before,
+                                  start, (pose.x, pose.y, pose.yaw))
+        cell, _ = block_goal_cell(grid, sel, a, pose, self.res, self.config.goals)
+        return cell if cell is not None else self._random_cell(grid.shape[1], pose)
+
+    def value_now(self) -> float:
+        """V of the current state (for GAE at a rollout boundary), without deciding."""
+        pobs = observation_from_perception(self.perception, self.goal, self.config.policy)
+        with torch.no_grad():
+            out = self.network(collate([pobs]), self.hidden,
+                               torch.tensor([1.0 if self._episode_start else 0.0]))
+        return float(out.value[0])
