@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from common.agents.harness import EpisodeResult, benchmark_episodes, run_episode
@@ -127,3 +128,65 @@ def test_look_before_stop_rejects_a_false_detection():
         obs, _, terminated, _, _ = env.step(a)
         assert not terminated
     assert 0 not in actions and agent.rejections == 1
+
+
+def _play_policy_agent(record: bool, sample: bool, overrides=()):
+    from common.agents.policy_agent import PolicyAgent
+    from common.ssag.cooccurrence import load_cooccurrence
+
+    over = [*QUIET, "perception.graph_interval=5", *overrides]
+    cfg = load_config(overrides=over)
+    env = make(over)
+    ep = episode(env, 1.5, 1.0, 3.0, goal="bed")
+    agent = PolicyAgent(cfg, load_cooccurrence(), seed=3, sample=sample, record=record)
+    obs, info = env.reset(seed=0, options={"episode": ep})
+    agent.reset(obs, None, info)
+    collided, actions = False, []
+    while True:
+        a = agent.act(obs, None, collided, info=info)
+        actions.append(int(a))
+        obs, _, term, trunc, info = env.step(a)
+        collided = info["collided"]
+        if term or trunc:
+            agent.finish(info, success=info["metrics"]["success"] > 0.5)
+            return agent, info, actions
+
+
+def test_policy_agent_records_decisions_with_consistent_log_probs_and_rewards():
+    import torch
+
+    from common.policy.actions import action_distribution
+    from common.policy.observation import collate
+
+    agent, info, _ = _play_policy_agent(record=True, sample=True,
+                                        overrides=["env.task.max_steps=40"])
+    ds = agent.decisions
+    assert len(ds) >= 2 and ds[0].start and not any(d.start for d in ds[1:])
+    assert ds[-1].done and not any(d.done for d in ds[:-1])
+    # replaying the recorded states through the network gives the recorded log-probs/values
+    h = torch.from_numpy(ds[0].hidden)[None]
+    for d in ds:
+        out = agent.network(collate([d.obs]), h, torch.tensor([1.0 if d.start else 0.0]))
+        dist = action_distribution(out.logits, torch.from_numpy(d.log_prior)[None])
+        lp = float(dist.log_prob(torch.tensor([d.action]))[0].detach())
+        assert lp == pytest.approx(d.log_prob, abs=1e-4)
+        assert float(out.value[0].detach()) == pytest.approx(d.value, abs=1e-4)
+        assert np.isfinite(d.log_prior).all() or (d.log_prior <= -1e8).any()
+        h = out.hidden.detach()
+
+
+def test_policy_agent_rewards_cover_every_env_step_once():
+    """With only the time term of Eq. (10) on, the decisions' rewards sum to −0.01 per step."""
+    over = ["env.task.max_steps=40", "reward.distance_coef=0", "reward.coverage_coef=0",
+            "reward.use_room_reward=false"]
+    agent, info, actions = _play_policy_agent(record=True, sample=True, overrides=over)
+    total = sum(d.reward for d in agent.decisions)
+    assert total == pytest.approx(-0.01 * len(actions), abs=1e-6)
+
+
+def test_greedy_policy_agent_is_deterministic():
+    _, info1, a1 = _play_policy_agent(record=False, sample=False,
+                                      overrides=["env.task.max_steps=30"])
+    _, info2, a2 = _play_policy_agent(record=False, sample=False,
+                                      overrides=["env.task.max_steps=30"])
+    assert a1 == a2 and info1["metrics"] == info2["metrics"]
