@@ -68,25 +68,28 @@ def true_room_probs(graph: RoomGraph, agent: ModularAgent, truth: Truth | None) 
     return probs
 
 
-def gat_room_probs_factory() -> Callable[[RoomGraph, ModularAgent, Truth | None], np.ndarray]:
-    """Eq. (8) fusion of the default trained GAT with the prior."""
+def gat_room_probs_factory(cfg: SSAGConfig
+                           ) -> Callable[[RoomGraph, ModularAgent, Truth | None], np.ndarray]:
+    """Eq. (8) fusion of the shipped trained GAT (``common/reasoning/data/gat_default.pt``)
+    with the prior, λ = ``cfg.reasoning.fusion_lambda`` (Tables 3-4 sweep it)."""
     import torch
 
     from common.reasoning import load_default_reasoner
 
     model = load_default_reasoner()
     model.eval()
+    lam = float(cfg.reasoning.fusion_lambda)
 
     def probs(graph: RoomGraph, agent: ModularAgent, truth: Truth | None) -> np.ndarray:
         with torch.no_grad():
-            return model.fused(graph.to_pyg()).double().numpy()
+            return model.fused(graph.to_pyg(), lam=lam).double().numpy()
 
     return probs
 
 
 def _modular(cls: type[ModularAgent], strategy: str, probs=None):
     def factory(cfg: SSAGConfig, seed: int) -> Agent:
-        p = probs() if callable(probs) and probs is gat_room_probs_factory else probs
+        p = probs(cfg) if probs is gat_room_probs_factory else probs
         return cls(cfg, load_cooccurrence(), strategy, p, seed=seed)
 
     return factory
