@@ -715,16 +715,16 @@ class ReasoningDatasetConfig(Strict):
     waypoint_reach: float = Field(0.3, gt=0, description="m, waypoint counts as reached")
     spin_prob: float = Field(0.5, ge=0, le=1, description="P(a 360° look-around at a "
                              "reached waypoint) (driver)")
-    train_episodes: int = Field(120, ge=1, description="episodes of the train split")
-    val_episodes: int = Field(40, ge=1, description="episodes of the val split (reporting)")
+    train_episodes: int = Field(360, ge=1, description="episodes of the train split")
+    val_episodes: int = Field(80, ge=1, description="episodes of the val split (reporting)")
     workers: int = Field(2, ge=1, le=64, description="spawned generator processes")
 
 
 class ReasoningTrainingConfig(Strict):
     """Supervised training of the GAT on the data set (cross-entropy of p̂^gnn, Eq. 7)."""
 
-    # epochs / dropout / weight decay chosen on a held-out part of the TRAIN split (episodes
-    # 100-119 of 120): the val loss rises after ~5-10 epochs (near-duplicate snapshots).
+    # epochs / dropout / weight decay chosen on held-out TRAIN-split episodes (100-119 of 120,
+    # then 300-359 of 360): their loss rises after ~5-10 epochs (near-duplicate snapshots).
     epochs: int = Field(10, ge=1, le=10_000)
     batch_size: int = Field(32, ge=1, description="graphs per batch")
     lr: float = Field(3e-3, gt=0, lt=1, description="AdamW learning rate")
@@ -745,6 +745,10 @@ class ReasoningConfig(Strict):
     dropout: float = Field(0.3, ge=0, lt=1, description="dropout on h and attention (ours)")
     fusion_lambda: float = Field(0.6, ge=0, le=1, description="λ of Eq. (8): weight of the "
                                  "GNN term, p* = λ p̂^gnn + (1 - λ) p^h (§3.2.4: 0.6)")
+    # The trained reasoner the ``ssag`` agent uses: None = the packaged one
+    # (common/reasoning/data/gat_default.pt). Ablations of L and of the edge features
+    # (Tables 2-4) train their own with ``python -m common.reasoning train --set ...``.
+    checkpoint: str | None = Field(None, description="path of a reasoner checkpoint")
     use_edge_features: bool = Field(True, description="edge-aware attention with e_ij "
                                     "(§3.2.3; False = Table 2 'w/o Edge Features')")
     self_loops: bool = Field(False, description="add i to N(i); Eq. (7) sums over "
@@ -790,6 +794,8 @@ class PolicyConfig(Strict):
                                             "Table 2 'w/o PoE' (π_θ's cell directly)")
     mask_unselectable: bool = Field(True, description="give 0 probability to goal blocks "
                                     "without a reachable traversable cell (either mode)")
+    checkpoint: str | None = Field(None, min_length=1, description="policy checkpoint file "
+                                   "(save_policy) to load; None = fresh weights (§4.2)")
 
     @model_validator(mode="after")
     def _crop(self) -> PolicyConfig:
@@ -890,6 +896,28 @@ class TransportConfig(Strict):
         return self
 
 
+class ServicesConfig(Strict):
+    """The actor / learner services (``services/``) around PPO (§4.2): rollout geometry and
+    checkpoints. A PPO batch is ``batch_chunks`` chunks of ``chunk_length`` global decisions
+    (cleanrl's T × B rollout; ``ppo.num_minibatches`` must divide ``batch_chunks``)."""
+
+    envs_per_actor: int = Field(1, ge=1, le=64, description="environments per actor process "
+                                "(ours)")
+    chunk_length: int = Field(8, ge=1, le=4096, description="global decisions per trajectory "
+                              "chunk = PPO rollout length T (ours; §4.2 gives none)")
+    batch_chunks: int = Field(4, ge=1, le=4096, description="chunks per PPO update = rollout "
+                              "columns B (ours)")
+    checkpoint_every: int = Field(5, ge=1, description="PPO updates between checkpoints")
+    keep_checkpoints: int = Field(3, ge=1, description="newest checkpoint files kept")
+    runs_dir: Path = Field(Path("runs"), description="run folders: <runs_dir>/<run_id>/")
+    label_rooms: bool = Field(True, description="the actor labels graph nodes with their true "
+                              "room type for the auxiliary loss (privileged, training only)")
+    inbox_limit: int = Field(256, ge=1, description="chunks waiting at the learner before the "
+                             "oldest are dropped (ours)")
+    weights_timeout_s: float = Field(10.0, gt=0, le=600.0, description="s an actor waits for "
+                                     "the learner's weights at start (late joiner)")
+
+
 # --------------------------------------------------------------------------------------------
 # Root
 # --------------------------------------------------------------------------------------------
@@ -908,6 +936,7 @@ class SSAGConfig(Strict):
     reward: RewardConfig = RewardConfig()
     ppo: PPOConfig = PPOConfig()
     transport: TransportConfig = TransportConfig()
+    services: ServicesConfig = ServicesConfig()
     seed: int = Field(0, ge=0)
 
 

@@ -70,13 +70,18 @@ def true_room_probs(graph: RoomGraph, agent: ModularAgent, truth: Truth | None) 
 
 def gat_room_probs_factory(cfg: SSAGConfig
                            ) -> Callable[[RoomGraph, ModularAgent, Truth | None], np.ndarray]:
-    """Eq. (8) fusion of the shipped trained GAT (``common/reasoning/data/gat_default.pt``)
-    with the prior, λ = ``cfg.reasoning.fusion_lambda`` (Tables 3-4 sweep it)."""
+    """Eq. (8) fusion of the trained GAT (``cfg.reasoning.checkpoint``, default the shipped
+    ``common/reasoning/data/gat_default.pt``) with the prior, λ =
+    ``cfg.reasoning.fusion_lambda`` (Tables 3-4 sweep it)."""
     import torch
 
     from common.reasoning import load_default_reasoner
+    from common.reasoning.checkpoint import load_checkpoint
 
-    model = load_default_reasoner()
+    if cfg.reasoning.checkpoint:
+        model = load_checkpoint(cfg.reasoning.checkpoint).model
+    else:
+        model = load_default_reasoner()
     model.eval()
     lam = float(cfg.reasoning.fusion_lambda)
 
