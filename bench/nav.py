@@ -8,8 +8,10 @@ benchmark_episodes`: one episode per scene, scenes round-robin over the sources)
 intervals (:func:`common.world.metrics.aggregate`), the same per goal category (Table 6 form)
 and per source, wrong stops (STOP called outside the success region), and the number of
 episodes. Written to ``--out``: ``nav.md`` (Markdown tables), ``nav.json`` (all per-episode
-results) and PNGs of the first ``--pngs`` episodes per agent (top-down scene with the
-trajectory). Default noise: pose and detector noise on (the config's default presets).
+results) and PNGs of the first ``--pngs`` episodes per agent: the top-down scene with the
+trajectory and the success region, and the agent's final semantic map, room segmentation and
+room graph with the room types it inferred (paper Fig. 1/5). Default noise: pose and detector
+noise on (the config's default presets).
 """
 
 from __future__ import annotations
@@ -113,10 +115,11 @@ def run(args: argparse.Namespace) -> dict:
     if unknown:
         raise SystemExit(f"error: unknown agent(s) {unknown}; choose from {sorted(AGENTS)}")
     episodes = benchmark_episodes(cat, cfg, args.split, args.episodes, seed=args.seed)
-    results = run_many(agents, cfg, episodes, sources_from_args(args), workers=args.workers)
-    summary = summarise(results)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    results = run_many(agents, cfg, episodes, sources_from_args(args), workers=args.workers,
+                       png_dir=str(out), pngs_per_agent=args.pngs)
+    summary = summarise(results)
     header = (f"split `{args.split}`, {len(episodes)} episodes, seed {args.seed}, noise "
               f"`{cfg.env.noise.preset}`, detector `{cfg.env.detector.preset}`")
     write_markdown(summary, out / "nav.md", header)

@@ -145,17 +145,45 @@ def _worker(job_json: str) -> str:
     scene = cat.load(cat.find(ep.scene))
     env = ObjectNavEnv(cfg, scenes=[scene], episodes=[ep])
     agent = make_agent(job["agent"], cfg, seed=ep.seed)
-    return run_episode(env, agent, ep, keep_trajectory=job["trajectory"]).to_json()
+    result = run_episode(env, agent, ep, keep_trajectory=job["trajectory"])
+    if job.get("png") and hasattr(agent, "perception"):
+        save_agent_map_png(agent, job["png"], f"{job['agent']} on {ep.source}/{ep.scene}: find "
+                           f"{ep.goal_name} (success {result.metrics['success']:.0f})")
+    return result.to_json()
+
+
+def save_agent_map_png(agent, path: str, title: str) -> None:
+    """The agent's final semantic map, rooms and room graph, nodes labelled with the room-type
+    distribution the agent used (GAT fusion for ``ssag``, the prior otherwise)."""
+    from common.ssag.draw import save_perception_png
+
+    per = agent.perception
+    graph = per.refresh()  # the episode is over: segment the final map once more
+    probs = None
+    if getattr(agent, "room_probs", None) is not None and graph.num_nodes and \
+            not getattr(agent, "privileged", False):
+        probs = agent.room_probs(graph, agent, None)
+    save_perception_png(per.map.grid, per.rooms, graph, path, title=title, room_probs=probs)
 
 
 def run_many(agent_names: Sequence[str], config: SSAGConfig, episodes: Sequence[Episode],
              sources: Sequence[str], workers: int = 1, progress: bool = True,
-             trajectories: bool = True) -> dict[str, list[EpisodeResult]]:
-    """Every agent on every episode; ``workers`` spawn processes (1: in this process)."""
+             trajectories: bool = True, png_dir: str | None = None,
+             pngs_per_agent: int = 0) -> dict[str, list[EpisodeResult]]:
+    """Every agent on every episode; ``workers`` spawn processes (1: in this process). With
+    ``png_dir``, the first ``pngs_per_agent`` episodes of each agent also write the agent's
+    final map / rooms / graph PNG there."""
     cfg_dict = config.model_dump(mode="json")
+
+    def png(a: str, k: int, e: Episode) -> str | None:
+        if png_dir is None or k >= pngs_per_agent:
+            return None
+        return f"{png_dir}/{a}_{e.episode_id.replace(':', '_')}_map.png"
+
     jobs = [json.dumps({"config": cfg_dict, "sources": list(sources), "agent": a,
-                        "episode": _episode_to_dict(e), "trajectory": trajectories})
-            for a in agent_names for e in episodes]
+                        "episode": _episode_to_dict(e), "trajectory": trajectories,
+                        "png": png(a, k, e)})
+            for a in agent_names for k, e in enumerate(episodes)]
     results: dict[str, list[EpisodeResult]] = {a: [] for a in agent_names}
     bar = tqdm(total=len(jobs), desc="episodes", unit="ep", disable=not progress)
     if workers <= 1:
