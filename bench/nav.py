@@ -34,6 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "oracle-path")
     p.add_argument("--episodes", type=int, default=30)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--min-start-distance", type=float, default=0.0,
+                   help="m; only episodes starting at least this far from the goal")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--out", default="out/bench_nav")
     p.add_argument("--pngs", type=int, default=3, help="episode PNGs per agent")
@@ -114,13 +116,15 @@ def run(args: argparse.Namespace) -> dict:
     unknown = [a for a in agents if a not in AGENTS]
     if unknown:
         raise SystemExit(f"error: unknown agent(s) {unknown}; choose from {sorted(AGENTS)}")
-    episodes = benchmark_episodes(cat, cfg, args.split, args.episodes, seed=args.seed)
+    episodes = benchmark_episodes(cat, cfg, args.split, args.episodes, seed=args.seed,
+                                  min_start_distance=args.min_start_distance)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results = run_many(agents, cfg, episodes, sources_from_args(args), workers=args.workers,
                        png_dir=str(out), pngs_per_agent=args.pngs)
     summary = summarise(results)
-    header = (f"split `{args.split}`, {len(episodes)} episodes, seed {args.seed}, noise "
+    header = (f"split `{args.split}`, {len(episodes)} episodes (start ≥ "
+              f"{args.min_start_distance:g} m), seed {args.seed}, noise "
               f"`{cfg.env.noise.preset}`, detector `{cfg.env.detector.preset}`")
     write_markdown(summary, out / "nav.md", header)
     (out / "nav.json").write_text(json.dumps({

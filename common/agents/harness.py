@@ -92,11 +92,13 @@ def run_episode(env: ObjectNavEnv, agent: Agent, episode: Episode,
 
 
 def benchmark_episodes(catalog: SceneCatalog, config: SSAGConfig, split: str, count: int,
-                       seed: int = 0, per_scene: int = 1) -> list[Episode]:
+                       seed: int = 0, per_scene: int = 1,
+                       min_start_distance: float = 0.0) -> list[Episode]:
     """``count`` episodes of ``split``: ``per_scene`` per scene, scenes taken round-robin over
     the sources (r2v, procthor, generated, r2v, ...) in catalog order, the goal category
     rotating from scene to scene; rejected scenes and scenes without a valid goal are
-    skipped."""
+    skipped. ``min_start_distance`` > 0 keeps only episodes starting at least that far
+    (geodesic, m) from the success region (scenes with none are skipped)."""
     from common.world.scene import SceneRejected
 
     by_source: dict[str, list] = {}
@@ -119,9 +121,15 @@ def benchmark_episodes(catalog: SceneCatalog, config: SSAGConfig, split: str, co
         # episode k of a scene has goal k mod (its goal count): start scene i at k = i mod 6
         # so that successive scenes ask for different categories
         k0 = i % 6
-        eps = generate_episodes(scene, ref.split, k0 + per_scene, seed, config.env.agent,
+        if min_start_distance <= 0:
+            eps = generate_episodes(scene, ref.split, k0 + per_scene, seed, config.env.agent,
+                                    config.env.task, config.world.cache_dir / "geodesic")
+            episodes += eps[k0:]
+            continue
+        # long episodes only: draw up to 24 candidates, keep the first per_scene far enough
+        eps = generate_episodes(scene, ref.split, k0 + 24, seed, config.env.agent,
                                 config.env.task, config.world.cache_dir / "geodesic")
-        episodes += eps[k0:]
+        episodes += [e for e in eps[k0:] if e.start_distance >= min_start_distance][:per_scene]
     return episodes[:count]
 
 
