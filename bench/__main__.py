@@ -14,6 +14,7 @@ BENCHMARKS: dict[str, str] = {
     "mapping": "bench.mapping",
     "nav": "bench.nav",
     "agent": "bench.agent",
+    "train": "bench.train",
 }
 
 

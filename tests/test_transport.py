@@ -69,10 +69,13 @@ def make_chunk(rng: np.random.Generator, t: int = 3, c: int = 4, hw: int = 8,
         maps=quantise_map(rng.random((t, c, hw, hw))),
         node_features=nodes, node_offsets=node_off, edge_index=edge_index,
         edge_features=edges, edge_offsets=edge_off,
-        goal_category=rng.integers(0, 6, size=t), pose=rng.random((t, 3), dtype=np.float32),
+        goal_category=rng.integers(0, 6, size=t), pose=rng.random((t, 4), dtype=np.float32),
         actions=rng.integers(0, 64, size=t), log_probs=-rng.random(t, dtype=np.float32),
         values=rng.random(t, dtype=np.float32), rewards=rng.random(t, dtype=np.float32),
-        dones=rng.random(t) < 0.3, hidden=rng.random(16, dtype=np.float32), next_value=0.25)
+        dones=rng.random(t) < 0.3, starts=rng.random(t) < 0.3,
+        log_priors=-rng.random((t, 64), dtype=np.float32),
+        node_labels=rng.integers(-1, 7, size=len(nodes)),
+        hidden=rng.random(16, dtype=np.float32), next_value=0.25)
 
 
 def chunk_equal(a: TrajectoryChunk, b: TrajectoryChunk) -> None:
@@ -257,11 +260,16 @@ def test_trajectory_chunk_round_trips_for_any_sizes(t, c, hw, seed):
 
 
 def test_graph_constants_match_the_stages():
+    from common.categories import NUM_ROOM_CLASSES
+    from common.policy.observation import POSE_DIM
     from common.ssag.edge_features import EDGE_DIM
     from common.ssag.node_features import NODE_DIM
     from common.transport import EDGE_DIM as T_EDGE
     from common.transport import NODE_DIM as T_NODE
+    from common.transport.messages import NUM_ROOM_LABELS
+    from common.transport.messages import POSE_DIM as T_POSE
     assert (T_NODE, T_EDGE) == (NODE_DIM, EDGE_DIM) == (31, 8)
+    assert (T_POSE, NUM_ROOM_LABELS) == (POSE_DIM, NUM_ROOM_CLASSES) == (4, 7)
 
 
 def test_weights_round_trip_and_hash():
@@ -362,8 +370,8 @@ def _delete(path):
 
 MUTATIONS = [
     (Reason.WRONG_SCHEMA, _set(["schema"], "ssag.weights")),
-    (Reason.WRONG_VERSION, _set(["version"], 2)),
-    (Reason.WRONG_VERSION, _set(["version"], "1")),
+    (Reason.WRONG_VERSION, _set(["version"], 1)),  # the v1 chunk (no starts/log_priors)
+    (Reason.WRONG_VERSION, _set(["version"], "2")),
     (Reason.MALFORMED, _delete(["body", "seq"])),
     (Reason.MALFORMED, _set(["body", "extra"], 1)),
     (Reason.MALFORMED, _set(["body", "policy_version"], "5")),
@@ -419,7 +427,17 @@ def test_local_construction_checks_dtypes_and_shapes():
     with pytest.raises(BadDtype, match="rewards"):
         TrajectoryChunk(**{**fields, "rewards": c.rewards.astype(np.float64)})
     with pytest.raises(BadShape, match="pose"):
-        TrajectoryChunk(**{**fields, "pose": c.pose[:, :2].copy()})
+        TrajectoryChunk(**{**fields, "pose": c.pose[:, :3].copy()})
+    with pytest.raises(BadShape, match="node_labels"):
+        TrajectoryChunk(**{**fields, "node_labels": c.node_labels[:-1].copy()})
+    with pytest.raises(BadShape, match="log_priors"):
+        TrajectoryChunk(**{**fields, "log_priors": c.log_priors[:-1].copy()})
+    with pytest.raises(BadDtype, match="starts"):
+        TrajectoryChunk(**{**fields, "starts": c.starts.astype(np.int64)})
+    with pytest.raises(MalformedMessage, match="node_labels"):
+        TrajectoryChunk(**{**fields, "node_labels": np.full_like(c.node_labels, 7)})
+    with pytest.raises(MalformedMessage, match="goal blocks"):
+        TrajectoryChunk(**{**fields, "actions": np.full_like(c.actions, 64)})
     with pytest.raises(BadShape, match="T >= 1"):
         TrajectoryChunk(**{**fields, "maps": c.maps[:0]})
 

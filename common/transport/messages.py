@@ -46,6 +46,10 @@ from common.transport.keys import KeyExprError, validate_id
 #: here so that the transport does not import the numba/OpenCV stages.
 NODE_DIM = 31
 EDGE_DIM = 8
+#: Width of the policy's pose vector (``common.policy.observation.POSE_DIM``) and the number of
+#: room types (``common.categories.NUM_ROOM_CLASSES``), written out for the same reason (tested).
+POSE_DIM = 4
+NUM_ROOM_LABELS = 7
 JSON_ENCODING = "application/json"
 MSGPACK_ENCODING = "application/msgpack"
 #: Large enough for any message: for size accounting (:func:`bytes_per_transition`).
@@ -104,17 +108,24 @@ class TrajectoryChunk:
     state after the last decision (GAE bootstrap; unused where ``dones[-1]``). Arrays:
     ``maps (T, C, H, W) uint8`` (:func:`~common.transport.codec.quantise_map`; sizes set by
     the policy network), graphs packed by :func:`pack_graphs`, ``goal_category (T,) int64``,
-    ``pose (T, 3) float32`` (x, y, yaw), ``actions (T,) int64`` = chosen goal-grid cell,
-    ``log_probs``/``values``/``rewards (T,) float32``, ``dones (T,) bool``,
-    ``hidden (H,) float32`` = GRU state before the first decision."""
+    ``pose (T, 4) float32`` = the policy's pose vector (x / extent, y / extent, sin yaw,
+    cos yaw) of :class:`~common.policy.observation.PolicyObservation`, ``actions (T,) int64`` =
+    chosen goal-grid block, ``log_probs``/``values``/``rewards (T,) float32``, ``dones (T,)
+    bool`` (episode ended after the decision), ``starts (T,) bool`` (decision opens an episode:
+    the GRU state is zeroed before it), ``log_priors (T, G²) float32`` = the PoE expert
+    log-prior ``log w`` the action was drawn with (Eq. 11; finite, masked blocks at a large
+    negative value), ``node_labels (N_total,) int64`` = true room type per graph node for the
+    auxiliary loss (−1 unknown; privileged, from the training actor), ``hidden (H,) float32``
+    = GRU state before the first decision."""
 
     SCHEMA: ClassVar[str] = "ssag.traj"
-    VERSION: ClassVar[int] = 1
+    VERSION: ClassVar[int] = 2
     ARRAYS: ClassVar[dict[str, str]] = {
         "maps": "uint8", "node_features": "float32", "node_offsets": "int64",
         "edge_index": "int64", "edge_features": "float32", "edge_offsets": "int64",
         "goal_category": "int64", "pose": "float32", "actions": "int64", "log_probs": "float32",
-        "values": "float32", "rewards": "float32", "dones": "bool", "hidden": "float32",
+        "values": "float32", "rewards": "float32", "dones": "bool", "starts": "bool",
+        "log_priors": "float32", "node_labels": "int64", "hidden": "float32",
     }
     FIELDS: ClassVar[frozenset[str]] = frozenset(
         {"actor_id", "policy_version", "env_steps", "seq", "next_value", *ARRAYS})
@@ -136,6 +147,9 @@ class TrajectoryChunk:
     values: np.ndarray
     rewards: np.ndarray
     dones: np.ndarray
+    starts: np.ndarray
+    log_priors: np.ndarray
+    node_labels: np.ndarray
     hidden: np.ndarray
     next_value: float = 0.0
 
@@ -153,9 +167,13 @@ class TrajectoryChunk:
         _check_array("maps", self.maps, "uint8", (None, None, None, None))
         t = self.maps.shape[0]
         _check(t >= 1, BadShape, "maps: a chunk holds at least one step (T >= 1)")
-        for name in ("goal_category", "actions", "log_probs", "values", "rewards", "dones"):
+        for name in ("goal_category", "actions", "log_probs", "values", "rewards", "dones",
+                     "starts"):
             _check_array(name, getattr(self, name), self.ARRAYS[name], (t,))
-        _check_array("pose", self.pose, "float32", (t, 3))
+        _check_array("pose", self.pose, "float32", (t, POSE_DIM))
+        _check_array("log_priors", self.log_priors, "float32", (t, None))
+        _check(self.log_priors.shape[1] >= 1, BadShape, "log_priors: at least one goal block")
+        _check_array("node_labels", self.node_labels, "int64", (self.node_features.shape[0],))
         _check_array("hidden", self.hidden, "float32", (None,))
         _check_array("node_features", self.node_features, "float32", (None, NODE_DIM))
         _check_array("edge_features", self.edge_features, "float32", (None, EDGE_DIM))
@@ -163,7 +181,7 @@ class TrajectoryChunk:
         _check_offsets("node_offsets", self.node_offsets, t, self.node_features.shape[0])
         _check_offsets("edge_offsets", self.edge_offsets, t, self.edge_features.shape[0])
         for name in ("node_features", "edge_features", "pose", "log_probs", "values",
-                     "rewards", "hidden"):
+                     "rewards", "log_priors", "hidden"):
             _check_finite(name, getattr(self, name))
         step = np.repeat(np.arange(t), np.diff(self.edge_offsets))
         nodes = np.diff(self.node_offsets)[step]
@@ -171,6 +189,11 @@ class TrajectoryChunk:
                "edge_index: an edge refers to a node outside its step's graph")
         _check(bool(np.all(self.actions >= 0)) and bool(np.all(self.goal_category >= 0)),
                MalformedMessage, "actions and goal_category must be >= 0")
+        _check(bool(np.all(self.actions < self.log_priors.shape[1])), MalformedMessage,
+               f"actions must be < the {self.log_priors.shape[1]} goal blocks of log_priors")
+        _check(bool(np.all((self.node_labels >= -1) & (self.node_labels < NUM_ROOM_LABELS))),
+               MalformedMessage, f"node_labels must be -1 (unknown) or a room type 0.."
+               f"{NUM_ROOM_LABELS - 1}")
 
     @property
     def steps(self) -> int:

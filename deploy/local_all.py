@@ -1,0 +1,385 @@
+"""``python deploy/local_all.py``: the whole training system on one machine.
+
+Starts the learner, N actors (default: CPU cores − 1, at least 1) and, when the
+``services.evaluator`` module is there, the evaluator, each as a ``spawn`` process (never
+fork: Zenoh sessions do not survive it), or all in this process with ``--in-process``
+(threads, each service with its own Zenoh session; what the tests use). The learner listens
+on a loopback port; every other service connects to it (peers, no multicast scouting).
+
+Shows progress (env steps/s received by the learner, updates, policy version, rejects,
+latest SR/SPL when the evaluator publishes ``ssag/<run>/metrics/latest``); Ctrl-C stops
+everything cleanly (the learner writes a last checkpoint). The run folder
+``<services.runs_dir>/<run_id>/`` gets the checkpoints, ``learner.jsonl``, the actors'
+episode logs, ``summary.json`` and ``learning_curve.png``.
+
+With no options it runs a short demo (:data:`DEMO_OVERRIDES`, 3 minutes): small PPO batches
+so that updates, weights and checkpoints are visible within the first minute on 2 cores.
+``--set`` / ``--config`` values override the demo's; ``--no-demo`` starts from the plain
+defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import logging
+import multiprocessing as mp
+import os
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):  # run as a script: make the repository importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from common.config import SSAGConfig, load_config  # noqa: E402
+from common.transport.codec import MessageError  # noqa: E402
+from common.transport.keys import RunKeys  # noqa: E402
+from common.transport.messages import CheckpointNotice, parse_metrics  # noqa: E402
+from services.runtime import (  # noqa: E402
+    free_loopback_port,
+    install_stop_handlers,
+    read_jsonl,
+    run_dir,
+    write_json_atomic,
+)
+
+log = logging.getLogger("local_all")
+
+#: The embedded demo (ours): 4-decision chunks, 2 chunks per PPO update, a checkpoint every
+#: 5 updates, episodes of at most 300 steps.
+DEMO_OVERRIDES: tuple[str, ...] = (
+    "services.chunk_length=4", "services.batch_chunks=2", "ppo.num_minibatches=1",
+    "services.checkpoint_every=5", "env.task.max_steps=300",
+)
+DEMO_DURATION_S = 180.0
+
+
+def evaluator_target() -> tuple[str, Any] | None:
+    """``(module name, module)`` of the evaluator service with a ``main``; None if absent."""
+    for name in ("services.evaluator", "services.evaluator.__main__"):
+        try:
+            if importlib.util.find_spec(name) is None:
+                return None
+            mod = importlib.import_module(name)
+        except ImportError:
+            return None
+        if callable(getattr(mod, "main", None)):
+            return name, mod
+    return None
+
+
+class InProcessEvaluator:
+    """The evaluator (``services.evaluator.evaluator.Evaluator``) on its own session, run
+    until ``stop`` (``--in-process``)."""
+
+    def __init__(self, config: SSAGConfig, episodes: int) -> None:
+        self.config = config
+        self.episodes = episodes
+        self.cls = importlib.import_module("services.evaluator.evaluator").Evaluator
+
+    def run(self, stop: threading.Event) -> None:
+        from common.transport.session import open_session
+
+        with open_session(self.config.transport) as s, \
+                self.cls(self.config, s, run_dir(self.config), episodes=self.episodes) as ev:
+            ev.run_forever(stop)
+
+
+def role_configs(config: SSAGConfig, endpoint: str) -> dict[str, SSAGConfig]:
+    """The learner listens on ``endpoint``; actors and the evaluator connect to it."""
+    t = config.transport
+    learner = t.model_copy(update={"listen": (endpoint,), "connect": ()})
+    other = t.model_copy(update={"listen": ("tcp/127.0.0.1:0",), "connect": (endpoint,)})
+    return {"learner": config.model_copy(update={"transport": learner}),
+            "other": config.model_copy(update={"transport": other})}
+
+
+@dataclass
+class Progress:
+    """What the monitor saw: learner status, evaluator metrics, checkpoint notices."""
+
+    status: dict[str, Any] = field(default_factory=dict)
+    metrics: list[dict[str, Any]] = field(default_factory=list)
+    notices: list[CheckpointNotice] = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+def _metric(m: dict[str, Any], *names: str) -> float | None:
+    for scope in (m, m.get("overall") or {}, m.get("metrics") or {}):
+        if isinstance(scope, dict):
+            for n in names:
+                v = scope.get(n)
+                if isinstance(v, int | float) and not isinstance(v, bool):
+                    return float(v)
+    return None
+
+
+def sr_spl(m: dict[str, Any]) -> tuple[float | None, float | None]:
+    """SR and SPL of an evaluator metrics object (``success_rate``/``sr``/``success``, ``spl``
+    at the top level or under ``overall`` / ``metrics``)."""
+    return (_metric(m, "success_rate", "sr", "SR", "success"), _metric(m, "spl", "SPL"))
+
+
+def _monitor(config: SSAGConfig, progress: Progress, stop: threading.Event,
+             ready: threading.Event) -> None:
+    """A session that watches checkpoint notices and the evaluator's metrics."""
+    from common.transport.session import open_session
+
+    keys = RunKeys(config.transport.run_id)
+    max_bytes = config.transport.max_message_bytes
+
+    with open_session(config.transport) as s:
+        notices = s.inbox(keys.checkpoint)
+        metrics = s.inbox(keys.metrics_latest)
+        ready.set()
+        while not stop.is_set():
+            for it in notices.drain():
+                try:
+                    n = CheckpointNotice.decode(it.payload, max_bytes)
+                except MessageError as e:
+                    log.warning("bad checkpoint notice: %s", e)
+                    continue
+                with progress.lock:
+                    progress.notices.append(n)
+            for it in metrics.drain():
+                try:
+                    m = parse_metrics(it.payload, max_bytes)
+                except MessageError:
+                    continue
+                with progress.lock:
+                    progress.metrics.append(m)
+            stop.wait(0.2)
+
+
+def _postfix(progress: Progress, t0: float) -> tuple[int, str]:
+    st = progress.status
+    steps = int(st.get("env_steps_received", 0))
+    rate = steps / max(time.monotonic() - t0, 1e-6)
+    rejects = sum(v for k, v in st.items() if k.startswith("reject_"))
+    text = (f"steps/s {rate:.1f} | v{st.get('version', 0)} updates {st.get('updates', 0)} "
+            f"| chunks {st.get('chunks', 0)} rejects {rejects}")
+    with progress.lock:
+        last = progress.metrics[-1] if progress.metrics else None
+    if last is not None:
+        sr, spl = sr_spl(last)
+        text += " | SR " + ("-" if sr is None else f"{sr:.3f}") + \
+            " SPL " + ("-" if spl is None else f"{spl:.3f}")
+    return steps, text
+
+
+@dataclass
+class RunResult:
+    run_dir: Path
+    status: dict[str, Any]
+    notices: list[CheckpointNotice]
+    metrics: list[dict[str, Any]]
+    actor_stats: list[Any] = field(default_factory=list)
+    services: list[Any] = field(default_factory=list)  #: in-process: learner first
+    exit_codes: dict[str, int | None] = field(default_factory=dict)  #: processes
+
+
+def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool = False,
+              max_updates: int | None = None, duration: float | None = None,
+              evaluator: bool = True, eval_episodes: int = 6, env_factory=None,
+              progress_bar: bool = True, stop: threading.Event | None = None) -> RunResult:
+    """Run the system until ``max_updates`` learner updates, ``duration`` seconds or ``stop``
+    (module docstring); ``env_factory`` (in-process only) replaces the train-split envs."""
+    from tqdm import tqdm
+
+    stop = stop or threading.Event()
+    rdir = run_dir(config)
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    cfgs = role_configs(config, endpoint)
+    progress = Progress()
+    monitor_ready = threading.Event()
+    ev = evaluator_target() if evaluator else None
+    t0 = time.monotonic()
+    handles: list[Any] = []
+    learner_alive: Any
+    if in_process:
+        from services.actor.service import ActorService
+        from services.learner.service import LearnerService
+
+        learner = LearnerService(cfgs["learner"], resume=resume, max_updates=max_updates)
+        lt = threading.Thread(target=learner.run, args=(stop,), name="learner", daemon=True)
+        lt.start()
+        if not learner.ready.wait(60):
+            stop.set()
+            raise RuntimeError("the learner did not come up within 60 s")
+        services: list[Any] = [ActorService(cfgs["other"], f"a{i}", env_factory=env_factory,
+                                            seed=config.seed + 1000 * i) for i in range(actors)]
+        if ev is not None:
+            try:
+                services.append(InProcessEvaluator(cfgs["other"], eval_episodes))
+            except (ImportError, AttributeError) as e:
+                log.warning("in-process: no services.evaluator.evaluator.Evaluator (%s); "
+                            "evaluator not started", e)
+        for s in services:
+            th = threading.Thread(target=s.run, args=(stop,), daemon=True,
+                                  name=type(s).__name__)
+            th.start()
+            handles.append(th)
+        handles.insert(0, lt)
+        learner_alive = lt.is_alive
+    else:
+        from services.runtime import run_module_main
+
+        files = {}
+        for role, c in cfgs.items():
+            files[role] = rdir / "deploy" / f"{role}.json"
+            write_json_atomic(files[role], c.model_dump(mode="json"))
+        ctx = mp.get_context("spawn")
+        largs = ["--config", str(files["learner"])] + (["--resume"] if resume else [])
+        if max_updates is not None:
+            largs += ["--max-updates", str(max_updates)]
+        procs = [ctx.Process(target=run_module_main, args=("services.learner.__main__", largs),
+                             name="learner")]
+        for i in range(actors):
+            procs.append(ctx.Process(target=run_module_main, name=f"actor-a{i}", args=(
+                "services.actor.__main__", ["--actor-id", f"a{i}", "--config", str(files["other"]),
+                                   "--seed", str(config.seed + 1000 * i)])))
+        if ev is not None:
+            procs.append(ctx.Process(target=run_module_main, name="evaluator", args=(
+                ev[0], ["--config", str(files["other"]), "--episodes", str(eval_episodes)])))
+        for p in procs:
+            p.start()
+        handles = procs
+        learner_alive = procs[0].is_alive
+
+    mstop = threading.Event()
+    mon = threading.Thread(target=_monitor, args=(cfgs["other"], progress, mstop,
+                                                  monitor_ready), daemon=True)
+    mon.start()
+    status_path = rdir / "learner_status.json"
+    bar = tqdm(desc="training", unit="step", disable=not progress_bar, total=None)
+    try:
+        while not stop.is_set():
+            if duration is not None and time.monotonic() - t0 >= duration:
+                break
+            if not learner_alive():
+                break
+            _read_status(status_path, progress)
+            steps, text = _postfix(progress, t0)
+            bar.n = steps
+            bar.set_postfix_str(text, refresh=True)
+            stop.wait(0.5)
+    finally:
+        stop.set()
+        _shutdown(handles, in_process)
+        _read_status(status_path, progress)
+        time.sleep(0.5)  # let the last notice reach the monitor
+        mstop.set()
+        mon.join(10)
+        bar.close()
+    objs = [learner, *services] if in_process else []
+    stats = [s.stats for s in objs[1:] if hasattr(s, "stats")]
+    codes = {} if in_process else {p.name: p.exitcode for p in handles}
+    result = RunResult(rdir, dict(progress.status), list(progress.notices),
+                       list(progress.metrics), stats, objs, codes)
+    _write_outputs(result, config)
+    return result
+
+
+def _read_status(path: Path, progress: Progress) -> None:
+    import json
+
+    try:
+        progress.status = json.loads(path.read_text())
+    except (OSError, ValueError):
+        pass
+
+
+def _shutdown(handles: list[Any], in_process: bool) -> None:
+    """Threads see ``stop``; processes get SIGTERM (their handlers stop them cleanly), then
+    SIGKILL after 60 s."""
+    if in_process:
+        for th in handles:
+            th.join(60)
+        return
+    for p in reversed(handles):  # actors first, the learner last (final checkpoint)
+        if p.is_alive():
+            p.terminate()
+    for p in handles:
+        p.join(60)
+        if p.is_alive():
+            log.warning("%s did not stop; killing it", p.name)
+            p.kill()
+            p.join(5)
+
+
+def _write_outputs(result: RunResult, config: SSAGConfig) -> None:
+    from deploy.report import learning_curve
+
+    rdir = result.run_dir
+    episodes = [e for p in sorted((rdir / "actors").glob("*.jsonl")) for e in read_jsonl(p)]
+    updates = read_jsonl(rdir / "learner.jsonl")
+    summary = {
+        "run_id": config.transport.run_id, "learner": result.status,
+        "checkpoints": [{"version": n.version, "path": n.path, "sha256": n.content_hash}
+                        for n in result.notices],
+        "evaluator_latest": result.metrics[-1] if result.metrics else None,
+        "training_episodes": len(episodes),
+        "training_success_rate": (sum(e["success"] for e in episodes) / len(episodes)
+                                  if episodes else None),
+        "actors": [s.__dict__ for s in result.actor_stats],
+    }
+    write_json_atomic(rdir / "summary.json", summary)
+    write_json_atomic(rdir / "evaluator_metrics.json", {"history": result.metrics})
+    learning_curve(updates, episodes, result.metrics, rdir / "learning_curve.png")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python deploy/local_all.py", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--actors", type=int, default=max(1, (os.cpu_count() or 2) - 1))
+    parser.add_argument("--envs", type=int, default=None, help="environments per actor")
+    parser.add_argument("--in-process", action="store_true", help="threads, one process")
+    parser.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
+    parser.add_argument("--max-updates", type=int, default=None, help="stop after N updates")
+    parser.add_argument("--duration", type=float, default=None,
+                        help=f"stop after S seconds (demo: {DEMO_DURATION_S:.0f})")
+    parser.add_argument("--run-id", default=None, help="run folder / key namespace")
+    parser.add_argument("--no-evaluator", action="store_true")
+    parser.add_argument("--eval-episodes", type=int, default=3,
+                        help="held-out episodes the evaluator plays per checkpoint")
+    parser.add_argument("--no-demo", action="store_true", help="plain defaults, no time limit")
+    parser.add_argument("--config", type=Path, default=None)
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s %(message)s")
+    over = [] if args.no_demo else list(DEMO_OVERRIDES)
+    run_id = args.run_id or time.strftime("local-%Y%m%d-%H%M%S")
+    over.append(f"transport.run_id={run_id}")
+    if args.envs is not None:
+        over.append(f"services.envs_per_actor={args.envs}")
+    config = load_config(args.config, over + list(args.overrides))
+    duration = args.duration
+    if duration is None and not args.no_demo and args.max_updates is None:
+        duration = DEMO_DURATION_S
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    print(f"run {run_id}: learner + {args.actors} actor(s)"
+          f"{'' if args.no_evaluator or evaluator_target() is None else ' + evaluator'}"
+          f"{' in one process' if args.in_process else ''}; Ctrl-C stops")
+    res = run_local(config, args.actors, in_process=args.in_process, resume=args.resume,
+                    max_updates=args.max_updates, duration=duration,
+                    evaluator=not args.no_evaluator, eval_episodes=args.eval_episodes,
+                    stop=stop)
+    st = res.status
+    print(f"done: version {st.get('version')}, {st.get('updates')} updates, "
+          f"{st.get('env_steps')} env steps, {len(res.notices)} checkpoint notice(s); "
+          f"outputs in {res.run_dir}/ (summary.json, learning_curve.png)")
+    failed = {k: v for k, v in res.exit_codes.items() if v not in (0, None)}
+    if failed:
+        print(f"error: service process(es) failed: {failed}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

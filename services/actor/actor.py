@@ -1,0 +1,261 @@
+"""The actor's loop without any transport: K environments, each played by a recording
+:class:`~common.agents.policy_agent.PolicyAgent`, cut into :class:`TrajectoryChunk` s of
+``services.chunk_length`` global decisions (the PPO rollout of §4.2).
+
+* :class:`TrainingAgent` adds what only a training actor has: the true room type of every
+  graph node at decision time (privileged, for the room-type auxiliary loss of §3.2.4 /
+  ``ppo.aux_coef``), the policy version of each chunk, and weight swaps only at chunk
+  boundaries (decision ``k·T``), so every decision of a chunk was taken by one version.
+* :func:`chunk_from_decisions` packs T decisions (+ the bootstrap value V(s_T)) into a chunk.
+* :class:`ActorLoop` steps every environment once per :meth:`ActorLoop.step` and returns the
+  chunks that became complete; :meth:`ActorLoop.offer_weights` hands new weights to every
+  agent (each loads them at its next chunk boundary).
+
+The bootstrap value of a chunk is the critic's value recorded with the decision that follows
+its last one (that decision is already taken when the last one closes), i.e. V(s_T) with the
+same weights and GRU state as during the rollout; it is unused when the chunk ends an episode.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from common.agents.policy_agent import Decision, PolicyAgent
+from common.config import SSAGConfig
+from common.mapping.frames import map_from_world
+from common.policy.network import PolicyNetwork
+from common.reasoning.labels import node_truth
+from common.ssag.cooccurrence import Cooccurrence, load_cooccurrence
+from common.transport.messages import TrajectoryChunk, Weights, pack_graphs
+from common.world.env import ObjectNavEnv
+from common.world.noise import Pose
+from common.world.scene import Scene
+
+log = logging.getLogger(__name__)
+
+#: Builds the actor's environments: (config, count, seed) -> envs.
+EnvFactory = Callable[[SSAGConfig, int, int], list[ObjectNavEnv]]
+
+
+def train_envs(config: SSAGConfig, count: int, seed: int) -> list[ObjectNavEnv]:
+    """``count`` environments sampling episodes of the TRAIN split (one shared catalog)."""
+    from common.world.catalog import SceneCatalog
+
+    catalog = SceneCatalog(config.world, config.env.agent)
+    return [ObjectNavEnv(config, catalog=catalog, split="train") for _ in range(count)]
+
+
+class TrainingAgent(PolicyAgent):
+    """A recording :class:`PolicyAgent` for the actor (module docstring)."""
+
+    def __init__(self, config: SSAGConfig, cooccurrence: Cooccurrence, seed: int,
+                 network: PolicyNetwork | None = None) -> None:
+        super().__init__(config, cooccurrence, network=network, seed=seed, sample=True,
+                         record=True)
+        self.chunk_length = config.services.chunk_length
+        self.label_rooms = config.services.label_rooms
+        self.version: int | None = None
+        self.decisions_made = 0
+        #: policy version of each chunk begun (decision k·T), oldest first
+        self.chunk_versions: collections.deque[int] = collections.deque()
+        self._next: tuple[int, dict[str, torch.Tensor]] | None = None
+        self._scene: Scene | None = None
+        self._frame = None
+
+    def offer_weights(self, version: int, state: Mapping[str, torch.Tensor]) -> None:
+        """Weights to load at the next chunk boundary (the first decision if none yet); a
+        later offer replaces one not yet loaded."""
+        self._next = (int(version), dict(state))
+
+    def begin_episode(self, obs: Mapping[str, Any], info: Mapping[str, Any], scene: Scene,
+                      start: tuple[float, float, float]) -> None:
+        """``reset`` plus the privileged scene and true start pose for the node labels."""
+        self.reset(obs, None, info)
+        self._scene = scene
+        m = self.config.perception.mapping
+        self._frame = map_from_world(Pose(*start), m.map_size_cells, m.resolution)
+
+    @property
+    def open_decision(self) -> Decision | None:
+        """The decision taken last, whose interval is still running (reward not yet known)."""
+        return self._open
+
+    def _select(self, truth: Any) -> tuple[int, int] | None:
+        if self.decisions_made % self.chunk_length == 0:
+            if self._next is not None:
+                version, state = self._next
+                self.set_state_dict(state)
+                self.version, self._next = version, None
+            if self.version is None:
+                raise RuntimeError("TrainingAgent: no policy weights before the first decision")
+            self.chunk_versions.append(self.version)
+        cell = super()._select(truth)
+        self.decisions_made += 1
+        if self.label_rooms and self._open is not None and self._scene is not None:
+            per = self.perception
+            graph = per.graph
+            if graph.num_nodes:
+                labels = node_truth(graph, per.map.grid, self._scene, self._frame).label
+                self._open.obs.graph.y = torch.from_numpy(labels.astype(np.int64))
+        return cell
+
+
+def chunk_from_decisions(actor_id: str, seq: int, version: int, decisions: Sequence[Decision],
+                         next_value: float, env_steps: int) -> TrajectoryChunk:
+    """The :class:`TrajectoryChunk` of T consecutive closed decisions of one environment."""
+    if not decisions:
+        raise ValueError("a chunk needs at least one decision")
+    graphs = [(d.obs.graph.x.numpy(), d.obs.graph.edge_index.numpy(),
+               d.obs.graph.edge_attr.numpy()) for d in decisions]
+    nodes, node_off, edge_index, edges, edge_off = pack_graphs(graphs)
+    labels = [np.asarray(d.obs.graph.y, dtype=np.int64).reshape(-1) for d in decisions]
+    return TrajectoryChunk(
+        actor_id=actor_id, policy_version=int(version), env_steps=int(env_steps), seq=int(seq),
+        maps=np.stack([d.obs.maps for d in decisions]).astype(np.uint8, copy=False),
+        node_features=nodes, node_offsets=node_off, edge_index=edge_index,
+        edge_features=edges, edge_offsets=edge_off,
+        goal_category=np.array([d.obs.goal for d in decisions], np.int64),
+        pose=np.stack([d.obs.pose for d in decisions]).astype(np.float32),
+        actions=np.array([d.action for d in decisions], np.int64),
+        log_probs=np.array([d.log_prob for d in decisions], np.float32),
+        values=np.array([d.value for d in decisions], np.float32),
+        rewards=np.array([d.reward for d in decisions], np.float32),
+        dones=np.array([d.done for d in decisions], bool),
+        starts=np.array([d.start for d in decisions], bool),
+        log_priors=np.stack([d.log_prior for d in decisions]).astype(np.float32),
+        node_labels=np.concatenate(labels) if labels else np.zeros(0, np.int64),
+        hidden=np.asarray(decisions[0].hidden, np.float32),
+        next_value=0.0 if decisions[-1].done else float(next_value))
+
+
+@dataclass
+class EnvSlot:
+    """One environment, its agent and its decisions not yet sent."""
+
+    env: ObjectNavEnv
+    agent: TrainingAgent
+    seed: int
+    obs: dict[str, Any] | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+    collided: bool = False
+    pending: list[Decision] = field(default_factory=list)
+    steps_since_chunk: int = 0
+    episodes: int = 0
+
+
+@dataclass(frozen=True)
+class EpisodeRecord:
+    """A finished training episode (for the actor's log and learning curve)."""
+
+    env: int
+    scene: str
+    goal: str
+    steps: int
+    success: float
+    spl: float
+    version: int
+    time: float
+
+
+class ActorLoop:
+    """K environments stepped in turn (module docstring). Pure: no transport."""
+
+    def __init__(self, config: SSAGConfig, actor_id: str, envs: Sequence[ObjectNavEnv],
+                 seed: int = 0, cooccurrence: Cooccurrence | None = None) -> None:
+        if not envs:
+            raise ValueError("an actor needs at least one environment")
+        self.config = config
+        self.actor_id = actor_id
+        cooc = cooccurrence if cooccurrence is not None else load_cooccurrence()
+        self.slots = [EnvSlot(env, TrainingAgent(config, cooc, seed=seed + 7919 * i),
+                              seed + 7919 * i) for i, env in enumerate(envs)]
+        self.seq = 0
+        self.env_steps = 0
+        self.decisions = 0
+        self.episodes: list[EpisodeRecord] = []
+        self.version: int | None = None  # version of the newest weights offered
+        self._created = -float("inf")
+
+    @property
+    def has_weights(self) -> bool:
+        return self.version is not None
+
+    def offer_weights(self, weights: Weights) -> bool:
+        """Hand ``weights`` (hash already verified by :meth:`Weights.decode`) to every agent if
+        the learner made them after the newest taken so far (``created``); True if taken.
+
+        Ordering by creation time, not by version, lets a learner restarted from an older
+        checkpoint take the actors back to its own (lower) version; repeats and late replies
+        of older weights are ignored."""
+        if weights.created <= self._created:
+            return False
+        state = {k: torch.from_numpy(np.array(v)) for k, v in weights.state.items()}
+        for s in self.slots:
+            s.agent.offer_weights(weights.version, state)
+        self.version, self._created = weights.version, float(weights.created)
+        return True
+
+    @property
+    def acting_versions(self) -> list[int | None]:
+        """The version each agent acts with now."""
+        return [s.agent.version for s in self.slots]
+
+    def step(self) -> list[TrajectoryChunk]:
+        """One env step in every environment; the chunks completed by it."""
+        if self.version is None:
+            raise RuntimeError("ActorLoop.step before any weights were offered")
+        out: list[TrajectoryChunk] = []
+        for i, s in enumerate(self.slots):
+            if s.obs is None:
+                obs, info = s.env.reset(seed=s.seed if s.episodes == 0 else None)
+                assert s.env.scene is not None and s.env.episode is not None
+                s.agent.begin_episode(obs, info, s.env.scene, s.env.episode.start)
+                s.obs, s.info, s.collided = obs, info, False
+            action = s.agent.act(s.obs, None, s.collided, info=s.info)
+            obs, _, terminated, truncated, info = s.env.step(action)
+            self.env_steps += 1
+            s.steps_since_chunk += 1
+            s.obs, s.info, s.collided = obs, info, bool(info["collided"])
+            if terminated or truncated:
+                m = info["metrics"]
+                s.agent.finish(info, success=m["success"] > 0.5)
+                s.episodes += 1
+                self.episodes.append(EpisodeRecord(
+                    i, str(info["scene"]), str(info["goal_name"]), int(info["steps"]),
+                    float(m["success"]), float(m["spl"]),
+                    int(s.agent.version if s.agent.version is not None else -1), time.time()))
+                s.obs = None
+            s.pending += s.agent.decisions
+            s.agent.decisions.clear()
+            out += self._emit(s)
+        return out
+
+    def _emit(self, s: EnvSlot) -> list[TrajectoryChunk]:
+        t = self.config.services.chunk_length
+        out = []
+        while len(s.pending) >= t:
+            part = s.pending[:t]
+            if part[-1].done:
+                next_value = 0.0
+            elif len(s.pending) > t:
+                next_value = s.pending[t].value
+            elif s.agent.open_decision is not None:
+                next_value = s.agent.open_decision.value
+            else:  # pragma: no cover - a closed, not-done decision always has a successor
+                break
+            version = s.agent.chunk_versions.popleft()
+            out.append(chunk_from_decisions(self.actor_id, self.seq, version, part, next_value,
+                                            s.steps_since_chunk))
+            self.seq += 1
+            self.decisions += t
+            s.steps_since_chunk = 0
+            del s.pending[:t]
+        return out

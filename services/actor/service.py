@@ -1,0 +1,120 @@
+"""The actor service: :class:`~services.actor.actor.ActorLoop` on a Zenoh session.
+
+* declares the liveliness token ``ssag/<run>/alive/actor/<id>``;
+* subscribes to ``ssag/<run>/weights`` (newest only) and, as a late joiner, asks the
+  learner's queryable on the same key for the newest weights, retrying until it gets them;
+  it never acts with weights the learner did not publish (their version tags the chunks);
+  weights are hash-checked on decode and applied between rollouts (chunk boundaries);
+* publishes each chunk on ``ssag/<run>/traj/<id>`` (BLOCK + RELIABLE), timing encode + put
+  against the whole loop (the transport overhead of ``bench train``);
+* appends finished training episodes to ``<run>/actors/<id>.jsonl``;
+* stops when ``stop`` is set (SIGINT/SIGTERM in ``python -m services.actor``); the session
+  is always closed.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from common.config import SSAGConfig
+from common.transport.codec import MessageError
+from common.transport.keys import RunKeys
+from common.transport.messages import Weights
+from common.transport.session import TransportSession, open_session
+from services.actor.actor import ActorLoop, EnvFactory, train_envs
+from services.runtime import append_jsonl, run_dir
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class ActorStats:
+    """Counters of one actor service (read by the deploy runner and ``bench train``)."""
+
+    env_steps: int = 0
+    chunks: int = 0
+    bytes_sent: int = 0
+    transport_s: float = 0.0  # encode + put
+    loop_s: float = 0.0  # everything after the first weights
+    weights_applied: int = 0
+    bad_weights: int = 0
+    version: int = -1
+
+
+class ActorService:
+    """One actor (module docstring). ``envs`` overrides the train-split environments."""
+
+    def __init__(self, config: SSAGConfig, actor_id: str, env_factory: EnvFactory | None = None,
+                 seed: int | None = None, log_episodes: bool = True) -> None:
+        self.config = config
+        self.actor_id = actor_id
+        self.keys = RunKeys(config.transport.run_id)
+        self.keys.traj(actor_id)  # validates the id
+        seed = config.seed if seed is None else seed
+        factory = env_factory or train_envs
+        envs = factory(config, config.services.envs_per_actor, seed)
+        self.loop = ActorLoop(config, actor_id, envs, seed=seed)
+        self.stats = ActorStats()
+        self.log_path: Path | None = (run_dir(config) / "actors" / f"{actor_id}.jsonl"
+                                      if log_episodes else None)
+
+    def _take_weights(self, payload: bytes) -> None:
+        try:
+            w = Weights.decode(payload, self.config.transport.max_message_bytes)
+        except MessageError as e:
+            self.stats.bad_weights += 1
+            log.warning("actor %s: weights rejected (%s)", self.actor_id, e)
+            return
+        if self.loop.offer_weights(w):
+            self.stats.weights_applied += 1
+            self.stats.version = w.version
+
+    def _fetch_newest(self, session: TransportSession, stop: threading.Event) -> None:
+        """Late joiner: query the learner until weights arrive (or ``stop``)."""
+        timeout = self.config.services.weights_timeout_s
+        while not stop.is_set() and not self.loop.has_weights:
+            replies, errors = session.get(self.keys.weights, timeout=min(timeout, 2.0))
+            for r in replies:
+                self._take_weights(r.payload)
+            if errors:
+                log.warning("actor %s: weights query errors: %s", self.actor_id, errors)
+            if not self.loop.has_weights:
+                stop.wait(0.2)
+
+    def run(self, stop: threading.Event, session: TransportSession | None = None) -> ActorStats:
+        """Act until ``stop``; opens (and closes) its own session unless one is given."""
+        if session is None:
+            with open_session(self.config.transport) as s:
+                return self._run(s, stop)
+        return self._run(session, stop)
+
+    def _run(self, session: TransportSession, stop: threading.Event) -> ActorStats:
+        max_bytes = self.config.transport.max_message_bytes
+        session.liveliness_token(self.keys.alive("actor", self.actor_id))
+        weights_in = session.inbox(self.keys.weights, maxlen=1)
+        pub = session.publisher(self.keys.traj(self.actor_id))
+        self._fetch_newest(session, stop)
+        t_start = time.perf_counter()
+        logged = 0
+        while not stop.is_set():
+            for item in weights_in.drain():
+                self._take_weights(item.payload)
+            chunks = self.loop.step()
+            for c in chunks:
+                t0 = time.perf_counter()
+                payload = c.encode(max_bytes)
+                pub.put(payload)
+                self.stats.transport_s += time.perf_counter() - t0
+                self.stats.chunks += 1
+                self.stats.bytes_sent += len(payload)
+            self.stats.env_steps = self.loop.env_steps
+            if self.log_path is not None:
+                for ep in self.loop.episodes[logged:]:
+                    append_jsonl(self.log_path, {"actor": self.actor_id, **asdict(ep)})
+            logged = len(self.loop.episodes)
+            self.stats.loop_s = time.perf_counter() - t_start
+        return self.stats

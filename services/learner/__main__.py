@@ -1,0 +1,48 @@
+"""``python -m services.learner [--resume] [--max-updates N] [--config F] [--set k=v ...]``.
+
+Runs the learner until SIGINT/SIGTERM (or N updates); writes ``<runs_dir>/<run_id>/``
+(checkpoints, learner.jsonl, learner_status.json, config.json). ``--resume`` continues from
+the newest checkpoint of the run (version, updates, env steps and reject counts go on).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import threading
+
+from services.runtime import add_config_args, config_from_args, install_stop_handlers
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m services.learner", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--resume", action="store_true", help="continue the newest checkpoint")
+    parser.add_argument("--max-updates", type=int, default=None, help="stop after N updates")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    add_config_args(parser)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s learner %(message)s")
+    from common.config import ConfigError
+    from services.runtime import set_torch_threads
+
+    try:
+        config = config_from_args(args)
+        from services.learner.service import LearnerService
+
+        service = LearnerService(config, resume=args.resume, max_updates=args.max_updates)
+    except (ConfigError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    set_torch_threads(args.threads)
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    core = service.run(stop)
+    print(json.dumps(core.counters()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

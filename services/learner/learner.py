@@ -1,0 +1,240 @@
+"""The learner's loop without any transport: admit chunks, update PPO, version the weights,
+checkpoint, resume.
+
+:class:`LearnerCore`:
+
+1. :meth:`~LearnerCore.offer` decodes a received payload and filters it by policy lag
+   (:class:`~common.transport.staleness.PolicyLagFilter`: decode failures, ``stale`` and
+   ``future`` chunks are counted, never raised); chunks whose shapes do not fit this learner's
+   network (rollout length T, map views, goal grid, GRU size) are counted as ``bad_shape``;
+2. once ``services.batch_chunks`` chunks wait, :meth:`~LearnerCore.update` builds a
+   :class:`~common.policy.rollout.RolloutBuffer` whose COLUMNS are the chunks (T ×
+   batch_chunks), runs GAE (bootstrap V(s_T) = the chunk's ``next_value``, no bootstrap after
+   an episode end) and one :meth:`PPOTrainer.update` (§4.2), then bumps the policy version;
+   chunks still waiting that became older than the lag allows are dropped as ``stale``;
+3. :meth:`~LearnerCore.weights` is the newest :class:`Weights` (cached per version, hashed);
+4. :meth:`~LearnerCore.checkpoint` saves model + optimizer + counters atomically and returns
+   the :class:`CheckpointNotice`; ``resume=True`` continues from the newest checkpoint.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch_geometric.data import Data
+
+from common.config import ConfigError, SSAGConfig
+from common.policy.network import PolicyNetwork
+from common.policy.observation import PolicyObservation
+from common.policy.ppo import PPOTrainer
+from common.policy.rollout import RolloutBuffer
+from common.transport.codec import Reason
+from common.transport.messages import CheckpointNotice, TrajectoryChunk, Weights
+from common.transport.staleness import STALE, PolicyLagFilter, RejectCounter
+from services.learner.checkpoints import newest_checkpoint, read_checkpoint, write_checkpoint
+
+log = logging.getLogger(__name__)
+
+#: ``env_steps``: env steps of the chunks learned from; ``env_steps_received``: of every
+#: admitted chunk (stale ones dropped later included).
+COUNTERS = ("version", "updates", "env_steps", "samples", "chunks", "env_steps_received")
+
+
+def check_batch_geometry(config: SSAGConfig) -> None:
+    """``ppo.num_minibatches`` splits the rollout's columns (chunks): it must divide
+    ``services.batch_chunks``."""
+    b, m = config.services.batch_chunks, config.ppo.num_minibatches
+    if b % m:
+        raise ConfigError(f"invalid configuration: ppo.num_minibatches ({m}) must divide "
+                          f"services.batch_chunks ({b}): minibatches split the chunks")
+
+
+def chunk_observations(chunk: TrajectoryChunk) -> list[PolicyObservation]:
+    """The T policy observations of a chunk (graphs rebuilt with their room labels)."""
+    out = []
+    for t in range(chunk.steps):
+        x, ei, e = chunk.graph(t)
+        n0, n1 = chunk.node_offsets[t], chunk.node_offsets[t + 1]
+        data = Data(x=torch.from_numpy(np.array(x)), edge_index=torch.from_numpy(np.array(ei)),
+                    edge_attr=torch.from_numpy(np.array(e)),
+                    y=torch.from_numpy(np.array(chunk.node_labels[n0:n1])))
+        out.append(PolicyObservation(np.array(chunk.maps[t]), int(chunk.goal_category[t]),
+                                     np.array(chunk.pose[t]), data))
+    return out
+
+
+def rollout_from_chunks(chunks: list[TrajectoryChunk], num_actions: int, hidden_size: int,
+                        gamma: float, lam: float) -> RolloutBuffer:
+    """A finished :class:`RolloutBuffer` with one column per chunk (all of length T)."""
+    t_len, b = chunks[0].steps, len(chunks)
+    buf = RolloutBuffer(t_len, b, num_actions, hidden_size)
+    buf.reset(torch.from_numpy(np.stack([c.hidden for c in chunks])))
+    obs = [chunk_observations(c) for c in chunks]
+
+    def col(name: str, t: int) -> torch.Tensor:
+        return torch.from_numpy(np.array([getattr(c, name)[t] for c in chunks]))
+
+    for t in range(t_len):
+        buf.add([o[t] for o in obs], col("starts", t).float(), col("actions", t),
+                col("log_probs", t), col("values", t), col("rewards", t),
+                torch.from_numpy(np.stack([c.log_priors[t] for c in chunks])))
+    next_value = torch.tensor([c.next_value for c in chunks], dtype=torch.float32)
+    next_start = torch.tensor([bool(c.dones[-1]) for c in chunks], dtype=torch.float32)
+    buf.finish(next_value, next_start, gamma, lam)
+    return buf
+
+
+@dataclass
+class UpdateResult:
+    """One PPO update: the new version and what it learned from."""
+
+    version: int
+    updates: int
+    stats: dict[str, float]
+    samples: int
+    update_s: float
+    mean_reward: float
+    episode_ends: int
+    chunk_versions: list[int]  #: policy version of each chunk of the batch
+    lags: list[int]  #: learner version at update time minus each chunk's version
+
+
+class LearnerCore:
+    """Module docstring. ``run_dir`` holds the checkpoints."""
+
+    def __init__(self, config: SSAGConfig, run_dir: Path, resume: bool = False) -> None:
+        check_batch_geometry(config)
+        self.config = config
+        self.run_dir = Path(run_dir)
+        g = config.goals.goal_grid_size
+        with torch.random.fork_rng(devices=[]):  # initial weights from config.seed
+            torch.manual_seed(config.seed)
+            self.model = PolicyNetwork(config.policy, config.reasoning, g)
+        self.trainer = PPOTrainer(self.model, config.ppo, seed=config.seed)
+        self.rejects = RejectCounter()
+        self.filter = PolicyLagFilter(config.transport.max_policy_lag, self.rejects)
+        self.version = self.updates = self.env_steps = self.samples = self.chunks = 0
+        self.env_steps_received = 0
+        self.pending: list[TrajectoryChunk] = []
+        self._weights: Weights | None = None
+        self._expected = {
+            "maps": (self.model.map_channels, self.model.map_size, self.model.map_size),
+            "actions": self.model.num_actions, "hidden": self.model.hidden_size,
+            "steps": config.services.chunk_length,
+        }
+        self.resumed_from: Path | None = None
+        if resume:
+            path = newest_checkpoint(self.run_dir)
+            if path is not None:
+                self._restore(path)
+
+    # ---- state -------------------------------------------------------------------------
+
+    def counters(self) -> dict[str, int | float]:
+        out: dict[str, int | float] = {k: getattr(self, k) for k in COUNTERS}
+        out.update({f"reject_{k}": v for k, v in self.rejects.as_dict().items()})
+        out["accepted"] = self.filter.accepted
+        return out
+
+    def _restore(self, path: Path) -> None:
+        counters = read_checkpoint(path, self.model, self.trainer.optimizer)
+        for k in COUNTERS:
+            setattr(self, k, int(counters.get(k, 0)))
+        self.rejects.restore({k[len("reject_"):]: int(v) for k, v in counters.items()
+                              if k.startswith("reject_")})
+        self.filter.accepted = int(counters.get("accepted", 0))
+        self.trainer.updates = self.updates
+        self.trainer.generator.manual_seed(self.config.seed + 1_000_003 * self.updates)
+        self.resumed_from = path
+        log.info("resumed from %s: version %d, %d updates", path, self.version, self.updates)
+
+    # ---- chunks --------------------------------------------------------------------------
+
+    def _fits(self, c: TrajectoryChunk) -> bool:
+        e = self._expected
+        return (c.steps == e["steps"] and tuple(c.maps.shape[1:]) == e["maps"]
+                and c.log_priors.shape[1] == e["actions"] and c.hidden.shape == (e["hidden"],))
+
+    def offer(self, payload: object) -> TrajectoryChunk | None:
+        """Admit one received payload (module docstring, step 1); the chunk or None."""
+        chunk = self.filter.admit(payload, self.version,
+                                  self.config.transport.max_message_bytes)
+        if chunk is None:
+            return None
+        if not self._fits(chunk):
+            self.filter.accepted -= 1
+            self.rejects.add(Reason.BAD_SHAPE)
+            log.warning("chunk %s/%d does not fit the learner's network (T=%d, maps %s, "
+                        "%d blocks, hidden %d)", chunk.actor_id, chunk.seq, chunk.steps,
+                        tuple(chunk.maps.shape[1:]), chunk.log_priors.shape[1],
+                        chunk.hidden.shape[0])
+            return None
+        self.pending.append(chunk)
+        self.env_steps_received += chunk.env_steps
+        return chunk
+
+    @property
+    def ready(self) -> bool:
+        return len(self.pending) >= self.config.services.batch_chunks
+
+    # ---- PPO ---------------------------------------------------------------------------
+
+    def update(self) -> UpdateResult:
+        """Step 2 of the module docstring on the oldest ``batch_chunks`` waiting chunks."""
+        b = self.config.services.batch_chunks
+        if len(self.pending) < b:
+            raise RuntimeError(f"update needs {b} chunks, {len(self.pending)} wait")
+        batch, self.pending = self.pending[:b], self.pending[b:]
+        t0 = time.perf_counter()
+        ppo = self.config.ppo
+        buf = rollout_from_chunks(batch, self.model.num_actions, self.model.hidden_size,
+                                  ppo.gamma, ppo.gae_lambda)
+        stats = self.trainer.update(buf)
+        dt = time.perf_counter() - t0
+        n = sum(c.steps for c in batch)
+        lags = [self.version - c.policy_version for c in batch]
+        self.version += 1
+        self.updates += 1
+        self.samples += n
+        self.chunks += b
+        self.env_steps += sum(c.env_steps for c in batch)
+        self._weights = None
+        self._drop_stale()
+        rewards = np.concatenate([c.rewards for c in batch])
+        return UpdateResult(self.version, self.updates, stats, n, dt, float(rewards.mean()),
+                            int(sum(int(c.dones.sum()) for c in batch)),
+                            [c.policy_version for c in batch], lags)
+
+    def _drop_stale(self) -> None:
+        keep = []
+        for c in self.pending:
+            if self.version - c.policy_version > self.filter.max_lag:
+                self.rejects.add(STALE)
+            else:
+                keep.append(c)
+        self.pending = keep
+
+    def weights(self) -> Weights:
+        """The newest weights (version = :attr:`version`)."""
+        if self._weights is None or self._weights.version != self.version:
+            state = {k: v.detach().cpu().numpy().copy()
+                     for k, v in self.model.state_dict().items()}
+            self._weights = Weights.from_state(self.version, state)
+        return self._weights
+
+    def checkpoint(self) -> CheckpointNotice:
+        """Save now (atomic) and return the notice."""
+        counters = self.counters()
+        path, digest = write_checkpoint(self.run_dir, self.version, self.model,
+                                        self.trainer.optimizer, counters,
+                                        self.config.services.keep_checkpoints)
+        return CheckpointNotice(self.version, str(path.resolve()), digest, counters)
+
+    @property
+    def checkpoint_due(self) -> bool:
+        return self.updates > 0 and self.updates % self.config.services.checkpoint_every == 0

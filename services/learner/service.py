@@ -1,0 +1,137 @@
+"""The learner service: :class:`~services.learner.learner.LearnerCore` on a Zenoh session.
+
+* liveliness token ``ssag/<run>/alive/learner/main``;
+* an inbox on ``ssag/<run>/traj/*`` (bounded by ``services.inbox_limit``); every payload goes
+  through :meth:`LearnerCore.offer` (bad ones are counted, never raised);
+* after each PPO update: weights (version + 1, SHA-256 content hash) published on
+  ``ssag/<run>/weights`` and served to late joiners by a queryable on the same key;
+* every ``services.checkpoint_every`` updates (and at shutdown, when anything was learned
+  since the last one) a checkpoint and a :class:`CheckpointNotice` on ``ssag/<run>/checkpoint``;
+* ``<run>/learner.jsonl`` gets one line per update (losses, KL, rewards, counters, rates);
+  ``<run>/learner_status.json`` is rewritten about once a second (progress displays);
+  ``<run>/config.json`` is the configuration it runs with.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+from common.config import SSAGConfig
+from common.transport.keys import RunKeys
+from common.transport.messages import MSGPACK_ENCODING
+from common.transport.session import TransportSession, open_session
+from services.learner.learner import LearnerCore, UpdateResult
+from services.runtime import LEARNER_ID, RateMeter, append_jsonl, run_dir, write_json_atomic
+
+log = logging.getLogger(__name__)
+
+
+class LearnerService:
+    """The learner (module docstring); ``max_updates`` stops it after that many updates of
+    this run (None: until ``stop``)."""
+
+    def __init__(self, config: SSAGConfig, resume: bool = False,
+                 max_updates: int | None = None) -> None:
+        self.config = config
+        self.keys = RunKeys(config.transport.run_id)
+        self.dir = run_dir(config)
+        self.core = LearnerCore(config, self.dir, resume=resume)
+        self.max_updates = max_updates
+        self.metrics_path = self.dir / "learner.jsonl"
+        self.status_path = self.dir / "learner_status.json"
+        self.notices: list[str] = []  # checkpoint paths announced
+        self._lock = threading.Lock()
+        self._encoded: tuple[int, bytes] | None = None
+        self._received = RateMeter()
+        self._samples = RateMeter()
+        self._last_checkpoint = self.core.version if self.core.resumed_from else -1
+        self.locators: list[str] = []
+        self.ready = threading.Event()  # session open, queryable declared
+
+    def _weights_payload(self) -> bytes:
+        with self._lock:
+            version = self.core.version
+            if self._encoded is None or self._encoded[0] != version:
+                self._encoded = (version, self.core.weights().encode(
+                    self.config.transport.max_message_bytes))
+            return self._encoded[1]
+
+    def _answer(self, key: str, params: str) -> Iterator[tuple[str, bytes, str]]:
+        # served from a Zenoh thread: only the cached encoding (never encodes during an update
+        # without the lock; the lock is held only while swapping versions)
+        yield self.keys.weights, self._weights_payload(), MSGPACK_ENCODING
+
+    def run(self, stop: threading.Event, session: TransportSession | None = None) -> LearnerCore:
+        if session is None:
+            with open_session(self.config.transport) as s:
+                return self._run(s, stop)
+        return self._run(session, stop)
+
+    def _status(self, extra: dict | None = None) -> None:
+        st = {**self.core.counters(), "pending": len(self.core.pending),
+              "chunks_per_s": round(self._received.overall, 3),
+              "samples_per_s": round(self._samples.overall, 3), "time": time.time(),
+              "checkpoints": self.notices[-3:], **(extra or {})}
+        write_json_atomic(self.status_path, st)
+
+    def _run(self, session: TransportSession, stop: threading.Event) -> LearnerCore:
+        core, cfg = self.core, self.config
+        write_json_atomic(self.dir / "config.json", cfg.model_dump(mode="json"))
+        session.liveliness_token(self.keys.alive("learner", LEARNER_ID))
+        inbox = session.inbox(self.keys.traj_all, maxlen=cfg.services.inbox_limit)
+        weights_pub = session.publisher(self.keys.weights)
+        notice_pub = session.publisher(self.keys.checkpoint)
+        self._weights_payload()
+        session.queryable(self.keys.weights, self._answer)
+        if cfg.transport.adminspace:
+            self.locators = session.locators()
+        weights_pub.put(self._weights_payload())
+        self.ready.set()
+        done = 0
+        last_status = 0.0
+        try:
+            while not stop.is_set():
+                item = inbox.get(timeout=0.1)
+                items = ([item] if item is not None else []) + inbox.drain()
+                for it in items:
+                    self._received.add(1)
+                    core.offer(it.payload)
+                while core.ready and not stop.is_set():
+                    res = core.update()
+                    done += 1
+                    self._samples.add(res.samples)
+                    weights_pub.put(self._weights_payload())
+                    self._log(res)
+                    if core.checkpoint_due:
+                        self._checkpoint(notice_pub)
+                    if self.max_updates is not None and done >= self.max_updates:
+                        stop.set()
+                if time.monotonic() - last_status > 1.0:
+                    self._status({"inbox_overflow": inbox.overflowed})
+                    last_status = time.monotonic()
+        finally:
+            if core.version != self._last_checkpoint and core.updates > 0:
+                self._checkpoint(notice_pub)
+            self._status({"inbox_overflow": inbox.overflowed, "stopped": True})
+        return core
+
+    def _checkpoint(self, publisher) -> None:
+        notice = self.core.checkpoint()
+        publisher.put(notice.encode(self.config.transport.max_message_bytes))
+        self.notices.append(notice.path)
+        self._last_checkpoint = notice.version
+        log.info("checkpoint v%d: %s", notice.version, Path(notice.path).name)
+
+    def _log(self, res: UpdateResult) -> None:
+        append_jsonl(self.metrics_path, {
+            "time": time.time(), "version": res.version, "updates": res.updates,
+            "samples": res.samples, "update_s": round(res.update_s, 4),
+            "samples_per_s": round(res.samples / res.update_s, 3) if res.update_s else None,
+            "mean_reward": res.mean_reward, "episode_ends": res.episode_ends,
+            "max_lag": max(res.lags), "chunk_versions": res.chunk_versions,
+            "env_steps": self.core.env_steps,
+            "rejects": self.core.rejects.total, **res.stats})
