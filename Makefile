@@ -22,8 +22,10 @@ test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 
+# The main job: learner + actors + evaluator over Zenoh on this machine, a 3-minute demo run
+# on the embedded defaults (runs/demo/: checkpoints, metrics JSON, learning-curve PNG).
 demo: $(STAMP)
-	$(BIN)/python -m common.world demo --out out/demo
+	$(BIN)/python deploy/local_all.py --run-id demo
 
 clean-cache:
 	rm -rf .cache/ssag
