@@ -3,11 +3,23 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from common.categories import object_index, room_index
 from common.world.scene import Door, ObjectInstance, Room, Scene
 
 RES = 0.05
+
+
+def _data_dir():
+    from common.config import WorldConfig
+
+    return WorldConfig().procthor_dir.parent
+
+
+#: Skip a test that reads the shared data folder (``../shared/data``) when it is absent.
+needs_data = pytest.mark.skipif(not (_data_dir() / "procthor").is_dir(),
+                                reason="shared data (../shared/data) not found")
 
 
 def two_room_house() -> Scene:

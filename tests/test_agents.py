@@ -10,6 +10,7 @@ from common.agents.oracle_path import OraclePathAgent
 from common.agents.registry import make_agent
 from common.config import load_config
 from common.world.catalog import SceneCatalog
+from tests.scenes import needs_data
 from tests.test_env import QUIET, episode, make
 
 
@@ -68,6 +69,7 @@ def test_unknown_agent_names_the_known_ones():
         make_agent("no-such-agent", load_config())
 
 
+@needs_data
 def test_benchmark_episodes_cover_sources_and_rotate_goals():
     cfg = load_config()
     cat = SceneCatalog(cfg.world, cfg.env.agent, sources=("procthor", "generated"))

@@ -213,7 +213,11 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
     run_dir = tmp_path / "run"
     published = client.inbox(keys.metrics_all)
     with _evaluator(setup, run_dir, evaluator_id="ev0") as ev:
-        assert client.alive(keys.alive_role("evaluator")) == [keys.alive("evaluator", "ev0")]
+        # the token needs a moment to reach the other session: poll for up to 10 s
+        deadline, alive = time.monotonic() + 10, []
+        while time.monotonic() < deadline and not alive:
+            alive = client.alive(keys.alive_role("evaluator"), timeout=1.0)
+        assert alive == [keys.alive("evaluator", "ev0")]
         assert all(e.split == "val" for e in ev.episodes) and len(ev.episodes) == 2
         pub = client.publisher(keys.checkpoint)
         assert pub.wait_matched(10)

@@ -15,6 +15,7 @@ from common.ssag.cooccurrence import load_cooccurrence
 from common.ssag.perception import SSAGPerception
 from common.ssag.room_space import free_space, room_footprints, segmentation_free_space
 from common.world.actions import Action
+from tests.scenes import needs_data
 from tests.test_env import QUIET, episode, make
 
 
@@ -75,6 +76,7 @@ def test_bad_cooccurrence_is_refused():
         SSAGPerception(cfg.perception, cfg.env.sensor, np.zeros((7, 15)))
 
 
+@needs_data
 def test_packaged_cooccurrence_is_from_training_scenes_and_sane():
     cooc = load_cooccurrence()
     assert cooc.split == "train"
@@ -116,6 +118,7 @@ def test_env_and_perception_agree_on_odometry_with_noise_off():
     assert per.map.pose.y == pytest.approx(half - s * dx + c * dy, abs=1e-4)
 
 
+@needs_data
 def test_ssag_show_writes_a_png(tmp_path):
     out = tmp_path / "graph.png"
     assert ssag_main(["show", "house_9", "--sources", "procthor", "--episode", "0",
