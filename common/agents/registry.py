@@ -4,7 +4,8 @@
 prior only (the paper's "w/o GAT"); ``ssag``: PoE with the GAT fused with the prior by Eq. (8)
 (needs a trained reasoner, :mod:`common.reasoning`); ``oracle-rooms``: PoE with the true room
 type under each room (privileged: the ceiling for room reasoning); ``oracle-path``: follows the
-true geodesic (privileged: the SPL ceiling).
+true geodesic (privileged: the SPL ceiling); ``ssag-ppo`` / ``semexp``: a trained PPO policy
+with / without the graph stream and PoE (``policy.checkpoint``).
 """
 
 from __future__ import annotations
@@ -104,6 +105,34 @@ def _oracle_path(cfg: SSAGConfig, seed: int) -> Agent:
     return OraclePathAgent(cfg.env.agent)
 
 
+def _policy_agent(semexp: bool):
+    """``ssag-ppo`` (the trained PPO policy + GAT stream + PoE, greedy) or ``semexp`` (the same
+    policy without the graph stream and without PoE, Table 2's SemExp-style baseline). Both
+    need ``policy.checkpoint``: a checkpoint trained with the same switches
+    (``deploy/local_all.py --set policy.use_graph_stream=false --set policy.use_poe=false`` for
+    semexp)."""
+
+    def factory(cfg: SSAGConfig, seed: int) -> Agent:
+        from common.agents.policy_agent import PolicyAgent
+        from common.policy.network import PolicyNetwork
+        from common.policy.ppo import load_policy
+
+        if semexp:
+            cfg = cfg.model_copy(update={"policy": cfg.policy.model_copy(
+                update={"use_graph_stream": False, "use_poe": False})})
+        if not cfg.policy.checkpoint:
+            name = "semexp" if semexp else "ssag-ppo"
+            raise ValueError(f"agent {name!r} needs policy.checkpoint (a trained policy file, "
+                             "e.g. runs/<run>/checkpoints/policy_vNNNNNN.pt)")
+        net = PolicyNetwork(cfg.policy, cfg.reasoning, cfg.goals.goal_grid_size)
+        load_policy(cfg.policy.checkpoint, net)
+        agent = PolicyAgent(cfg, load_cooccurrence(), network=net, seed=seed, sample=False)
+        agent.name = "semexp" if semexp else "ssag-ppo"
+        return agent
+
+    return factory
+
+
 #: name → factory(config, seed).
 AGENTS: dict[str, Callable[[SSAGConfig, int], Agent]] = {
     "random": _modular(RandomAgent, "random"),
@@ -112,6 +141,8 @@ AGENTS: dict[str, Callable[[SSAGConfig, int], Agent]] = {
     "ssag": _modular(GATAgent, "poe", gat_room_probs_factory),
     "oracle-rooms": _modular(OracleRoomsAgent, "poe", true_room_probs),
     "oracle-path": _oracle_path,
+    "ssag-ppo": _policy_agent(semexp=False),
+    "semexp": _policy_agent(semexp=True),
 }
 
 
