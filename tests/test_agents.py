@@ -192,3 +192,25 @@ def test_greedy_policy_agent_is_deterministic():
     _, info2, a2 = _play_policy_agent(record=False, sample=False,
                                       overrides=["env.task.max_steps=30"])
     assert a1 == a2 and info1["metrics"] == info2["metrics"]
+
+
+@pytest.mark.parametrize("name", ["ssag-ppo", "semexp"])
+def test_trained_policy_agents_load_their_checkpoint(tmp_path, name):
+    from common.policy.network import PolicyNetwork
+    from common.policy.ppo import save_policy
+
+    over = [*QUIET, "env.task.max_steps=20"]
+    if name == "semexp":
+        over += ["policy.use_graph_stream=false", "policy.use_poe=false"]
+    cfg = load_config(overrides=over)
+    with pytest.raises(ValueError, match="policy.checkpoint"):
+        make_agent(name, cfg)
+    net = PolicyNetwork(cfg.policy, cfg.reasoning, cfg.goals.goal_grid_size)
+    path = tmp_path / "policy.pt"
+    save_policy(path, net)
+    cfg = load_config(overrides=[*over, f"policy.checkpoint={path}"])
+    agent = make_agent(name, cfg)
+    assert agent.name == name and (agent.network.gat is None) == (name == "semexp")
+    env = make(over)
+    r = run_episode(env, agent, episode(env, 1.5, 1.0, 3.0, goal="bed"))
+    assert r.agent == name and r.metrics["steps"] <= 20
