@@ -59,3 +59,17 @@ def catalog_from_args(args: argparse.Namespace):
 
     cfg = config_from_args(args)
     return cfg, SceneCatalog(cfg.world, cfg.env.agent, sources=sources_from_args(args))
+
+
+def load_scene_or_exit(catalog, name: str):
+    """``(ref, scene)`` of the scene called ``name``; an unknown or rejected scene exits with a
+    message naming it."""
+    from common.world.scene import SceneRejected
+
+    try:
+        ref = catalog.find(name)
+        return ref, catalog.load(ref)
+    except KeyError as e:
+        sys.exit(f"error: {e.args[0]}")
+    except SceneRejected as e:
+        sys.exit(f"error: scene {name} was rejected: {e}")

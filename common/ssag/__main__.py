@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.cli import add_scene_args, catalog_from_args
+from common.cli import add_scene_args, catalog_from_args, load_scene_or_exit
 from common.ssag.cooccurrence import (
     DEFAULT_PATH,
     CooccurrenceError,
@@ -55,16 +55,9 @@ def cmd_show(args: argparse.Namespace) -> int:
     from common.world.demo import random_action
     from common.world.env import ObjectNavEnv
     from common.world.episodes import generate_episodes
-    from common.world.scene import SceneRejected
 
     cfg, cat = catalog_from_args(args)
-    try:
-        ref = cat.find(args.scene)
-        scene = cat.load(ref)
-    except KeyError as e:
-        sys.exit(f"error: {e.args[0]}")
-    except SceneRejected as e:
-        sys.exit(f"error: scene {args.scene} was rejected: {e}")
+    ref, scene = load_scene_or_exit(cat, args.scene)
     eps = generate_episodes(scene, ref.split, args.episode + 1, args.seed, cfg.env.agent,
                             cfg.env.task, cfg.world.cache_dir / "geodesic")
     if len(eps) <= args.episode:

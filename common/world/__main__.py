@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from common.categories import GOAL_CLASSES
-from common.cli import add_scene_args, catalog_from_args
+from common.cli import add_scene_args, catalog_from_args, load_scene_or_exit
 
 
 def _catalog(args: argparse.Namespace):
@@ -47,16 +47,9 @@ def _episodes_for(scene, cfg, split: str, count: int, seed: int):
 def cmd_show(args: argparse.Namespace) -> int:
     from common.world.draw import save_frames_png, save_scene_png
     from common.world.geodesic import goal_field
-    from common.world.scene import SceneRejected
 
     cfg, cat = _catalog(args)
-    try:
-        ref = cat.find(args.scene)
-        scene = cat.load(ref)
-    except KeyError as e:
-        sys.exit(f"error: {e.args[0]}")
-    except SceneRejected as e:
-        sys.exit(f"error: scene {args.scene} was rejected: {e}")
+    ref, scene = load_scene_or_exit(cat, args.scene)
     out = Path(args.out)
     kwargs = {}
     if args.episode is not None:
