@@ -1,0 +1,90 @@
+"""Policy and learning: the §3.4 network, the Eq. (9–10) reward and PPO (§4.2)."""
+
+from __future__ import annotations
+
+from pydantic import Field, model_validator
+
+from common.config.base import Strict
+
+# --------------------------------------------------------------------------------------------
+# Policy and learning: the §3.4 network, the Eq. (9-10) reward and PPO (§4.2)
+# --------------------------------------------------------------------------------------------
+
+
+class PolicyConfig(Strict):
+    """The goal-oriented search policy of §3.4 (``common/policy/``): CNN stream over the map,
+    GAT stream over the SSAG, goal and pose embeddings, GRU, actor over the G×G goal grid
+    (G = ``GoalConfig.goal_grid_size``) and critic."""
+
+    # Map input (ours; SemExp feeds its global policy a 240×240 global map + local map): the
+    # whole 480-cell map max-pooled to map_input_size ("global view") and, with local_view, an
+    # agent-centred local_crop-cell window max-pooled to the same size ("local view").
+    map_input_size: int = Field(120, ge=8, le=1024, description="cells per side of each CNN "
+                                "view (ours: 480 -> 120 = 20 cm cells)")
+    local_view: bool = Field(True, description="add the agent-centred local view (SemExp)")
+    local_crop: int = Field(240, ge=8, le=4096, description="cells of the local window "
+                            "(SemExp's 240-cell = 12 m local map)")
+    cnn_channels: tuple[int, ...] = Field((32, 64, 128, 64, 32), min_length=1, max_length=8,
+                                          description="conv widths (SemExp global policy)")
+    hidden_size: int = Field(256, ge=8, le=4096, description="GRU hidden size (§4.2: 256)")
+    cnn_features: int = Field(256, ge=8, le=4096, description="CNN stream output (ours)")
+    goal_embedding: int = Field(32, ge=1, le=1024, description="goal category embedding (ours)")
+    pose_embedding: int = Field(32, ge=1, le=1024, description="pose embedding (ours)")
+    use_graph_stream: bool = Field(True, description="GAT stream over the SSAG (§3.4); False = "
+                                   "the 'semexp'-style baseline without it")
+    use_poe: bool = Field(True, description="refine π_θ by the PoE of Eq. (11); False = "
+                                            "Table 2 'w/o PoE' (π_θ's cell directly)")
+    mask_unselectable: bool = Field(True, description="give 0 probability to goal blocks "
+                                    "without a reachable traversable cell (either mode)")
+    checkpoint: str | None = Field(None, min_length=1, description="policy checkpoint file "
+                                   "(save_policy) to load; None = fresh weights (§4.2)")
+
+    @model_validator(mode="after")
+    def _crop(self) -> PolicyConfig:
+        if self.local_crop < self.map_input_size:
+            raise ValueError(f"local_crop ({self.local_crop}) must be >= map_input_size "
+                             f"({self.map_input_size}): the crop is max-pooled down to it")
+        return self
+
+
+class RewardConfig(Strict):
+    """The composite reward of Eq. (10), ``r = r_dist + r_cov + r_room + r_time`` (§3.3), with
+    the coefficients of §4.2, summed over the env steps of one global decision."""
+
+    distance_coef: float = Field(0.1, ge=0, description="λ_dist of r_dist = λ(D_{t-1} − D_t) "
+                                 "(Eq. 10, §4.2: 0.1)")
+    coverage_coef: float = Field(0.02, ge=0, description="λ_cov per m² of newly explored area "
+                                 "(Eq. 10, §4.2: 0.02)")
+    room_coef: float = Field(0.5, ge=0, description="λ_room of Eq. (9) (§4.2: 0.5)")
+    time_penalty: float = Field(0.01, ge=0, description="λ_time, r_time = −λ_time per env step "
+                                "(Eq. 10, §4.2: 0.01)")
+    use_room_reward: bool = Field(True, description="r_room of Eq. (9); False = Table 2 "
+                                  "'w/o Room Reward'")
+    room_semantic: bool = Field(True, description="Eq. (9) m_goal·p* scaling; False = a flat "
+                                "λ_room per first visit (ours, for a missing M)")
+    success_reward: float = Field(0.0, ge=0, description="bonus on a successful STOP (Eq. 10 "
+                                  "has none; habitat-lab ObjectNav uses 2.5)")
+
+
+class PPOConfig(Strict):
+    """PPO of §4.2 (cleanrl's recurrent PPO layout: envs are sequences, minibatches over
+    envs), with the room-type cross-entropy of the reasoner as an auxiliary loss."""
+
+    lr: float = Field(2.5e-5, gt=0, lt=1, description="Adam learning rate (§4.2: 2.5e-5)")
+    adam_eps: float = Field(1e-5, gt=0, description="Adam ε (cleanrl)")
+    gamma: float = Field(0.99, ge=0, le=1, description="discount per global step (§4.2: 0.99)")
+    gae_lambda: float = Field(0.95, ge=0, le=1, description="GAE λ (ours: the usual 0.95)")
+    clip_coef: float = Field(0.2, gt=0, lt=1, description="PPO clip ε (§4.2: 0.2)")
+    clip_value: bool = Field(True, description="clip the value loss too (cleanrl)")
+    epochs: int = Field(4, ge=1, le=1000, description="epochs per update (§4.2: 4)")
+    num_minibatches: int = Field(2, ge=1, le=4096, description="minibatches per epoch "
+                                 "(over envs; must divide the env count)")
+    entropy_coef: float = Field(1e-4, ge=0, description="entropy bonus (§4.2: 1e-4)")
+    value_coef: float = Field(0.5, ge=0, description="value loss weight (ours: cleanrl 0.5)")
+    aux_coef: float = Field(0.1, ge=0, description="room-type cross-entropy weight (ours)")
+    max_grad_norm: float = Field(0.5, gt=0, description="global grad-norm clip (cleanrl 0.5)")
+    normalize_advantages: bool = Field(True, description="per-minibatch advantage norm.")
+    target_kl: float | None = Field(None, gt=0, description="stop the epochs early above "
+                                    "this approx. KL (None: never)")
+
+

@@ -1,0 +1,137 @@
+"""Goal selection (§3.4, Eq. 11–13) and the Fast Marching local planner."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from common.config.base import Strict
+
+# --------------------------------------------------------------------------------------------
+# Goal selection: Product of Experts (§3.4, Eq. 11-13), goal detection and STOP
+# --------------------------------------------------------------------------------------------
+
+PoolingMode = Literal["max", "mean"]
+GoalSelectionMode = Literal["argmax", "sample"]
+ObjectGivenRoom = Literal["presence", "room_given_object"]
+OutsideRoomValue = Literal["marginal", "eps"]
+
+
+class GoalConfig(Strict):
+    """Long-term goal selection and the STOP rule (``common/goals/``; rules stated there)."""
+
+    # ε of Eq. (13) and the lower bound of every expert before the product (§3.4). The paper
+    # gives no value; 1e-3 (ours): a non-frontier block weighs 1/1000 of a frontier block.
+    eps: float = Field(1e-3, gt=0, lt=1, description="ε (Eq. 13, §3.4 lower bound)")
+    # G of the coarse G×G goal grid of π_θ(g|s) and Eq. (11); 24 blocks over the 480-cell
+    # (24 m, §4.1) map = 1 m blocks (ours; the paper does not state the grid).
+    goal_grid_size: int = Field(24, ge=1, le=480, description="G, goal grid side (Eq. 11)")
+    pooling: PoolingMode = Field("max", description="cells -> G×G blocks, per expert (Eq. 11)")
+    # Pool the semantic heatmap over a block's room cells only (blocks without any room cell
+    # take the outside value); False pools over every cell of the block.
+    heatmap_rooms_only: bool = Field(True, description="semantic pooling over room cells")
+    # Source of P(o_goal | room_c) in Eq. (12): "presence" = P(object present | room type)
+    # of common/ssag/cooccurrence.py; "room_given_object" = the row M[o_goal, :] as §3.4 reads.
+    object_given_room: ObjectGivenRoom = Field("presence", description="P(o|room_c), Eq. (12)")
+    # Heatmap value of cells in no room: "marginal" = Eq. (12) with a uniform room type
+    # distribution; "eps" = ε.
+    outside_room: OutsideRoomValue = Field("marginal", description="Eq. (12) outside rooms")
+    selection: GoalSelectionMode = Field("argmax", description="argmax or sample of Eq. (11)")
+    seed: int = Field(0, ge=0, description="seed of 'sample' when no generator is passed")
+    # Frontier components (8-connected) shorter than this are noise (ours: 0.25 m = 5 cells).
+    frontier_min_length: float = Field(0.25, ge=0, description="m, F_frt filter (Eq. 13)")
+    # Candidate goal cells keep this distance from obstacle cells (SemExp's 3-cell dilation).
+    clearance: float = Field(0.15, ge=0, le=1.0, description="m, goal cells from obstacles")
+    # M_geo and the goal cell only on cells connected to the agent through non-obstacle space.
+    reachable_only: bool = Field(True, description="restrict F_frt to the agent's component")
+    # Detection: a blob of the goal channel (8-connected cells >= threshold) of at least
+    # detection_min_area becomes the goal. The map keeps only confidences > 0.9 (§4.1).
+    detection_threshold: float = Field(0.9, gt=0, le=1, description="P_sem of a goal cell")
+    detection_min_area: float = Field(0.025, ge=0, description="m², smallest goal blob (ours)")
+    # ... and at least this share of the class's typical footprint (TYPICAL_FOOTPRINT_M2 in
+    # common/ssag/node_features.py): seen at an angle a real object marks much more than
+    # that, a few cells of a confused class on a neighbouring object do not (ours).
+    detection_min_footprint: float = Field(0.1, ge=0, le=1,
+                                           description="share of a typical footprint")
+    # STOP when the Euclidean distance from the estimated position to the nearest goal-blob
+    # cell centre <= success_distance (§4.1: 1 m) - stop_margin (pose drift, geodesic >= line).
+    stop_margin: float = Field(0.25, ge=0, lt=1.0, description="m below the success distance")
+    # Look before STOP (ours; common/agents/modular.py): once within the stop distance, face
+    # the goal and STOP only if the current frame shows the goal class on at least
+    # verify_min_pixels pixels (640×480; a chair 0.75 m away covers ~20,000); after
+    # verify_frames frames without it the blob is rejected as a confusion / false positive.
+    verify_before_stop: bool = Field(True, description="check the current frame before STOP")
+    verify_min_pixels: int = Field(300, ge=1, description="goal pixels in the current frame")
+    verify_frames: int = Field(2, ge=1, description="frames looked at before rejecting")
+    verify_heading_deg: float = Field(20.0, gt=0, le=180, description="deg, facing the goal")
+    verify_depth_slack: float = Field(1.0, ge=0, description="m beyond the blob's distance")
+
+
+# --------------------------------------------------------------------------------------------
+# Planning: the Fast Marching local planner (§3.4)
+# --------------------------------------------------------------------------------------------
+
+
+class PlanningConfig(Strict):
+    """The FMM local planner that drives the agent to the long-term goal g_ltg (§3.4;
+    ``common/planning``). The paper only names FMM; the rest follows SemExp's planner
+    (NOTES.md): dilated obstacles plus a collision map, replanned every step on a local window.
+    Distances in metres."""
+
+    # None = AgentConfig.radius (0.18 m, habitat); SemExp dilates by a 3-cell disk (0.15 m).
+    dilation_radius: float | None = Field(None, ge=0, le=1.0,
+                                          description="m; obstacle dilation (§3.4, SemExp)")
+    unexplored_traversable: bool = Field(True, description="plan through unexplored cells "
+                                         "(optimistic, SemExp practice; §3.4)")
+    # Window: bounding box of agent and goal plus this margin, at most window_max_size per side
+    # (SemExp's local map: 240 cells = 12 m at 5 cm); a goal beyond it is clamped toward the agent.
+    window_margin: float = Field(2.0, ge=0.25, le=20.0, description="m around agent+goal (§3.4)")
+    window_max_size: float = Field(12.0, ge=1.0, le=100.0,
+                                   description="m, longest window side (SemExp 240 cells, §3.4)")
+    # Retry on the whole map when the goal is not reachable inside the window.
+    full_map_fallback: bool = Field(True, description="replan on the full map if unreachable "
+                                    "in the window (§3.4)")
+    # Short-term subgoal: this far along the descending FMM field; None = forward_step (0.25 m).
+    subgoal_distance: float | None = Field(None, gt=0, le=2.0,
+                                           description="m along the path (§3.4, SemExp step)")
+    # Turn when |heading error| exceeds this fraction of the turn angle (0.5: 15° of 30°).
+    turn_threshold: float = Field(0.5, gt=0, le=1.0, description="x turn angle (§3.4)")
+    # Collision map (SemExp): a blocked FORWARD marks a strip ahead of the agent centre.
+    collision_near: float = Field(0.10, ge=0, le=0.5, description="m, strip start ahead (SemExp)")
+    collision_far: float = Field(0.25, gt=0, le=1.0, description="m, strip end ahead (SemExp)")
+    collision_width: float = Field(0.15, gt=0, le=1.0, description="m, first strip (SemExp)")
+    collision_width_growth: float = Field(0.10, ge=0, le=0.5,
+                                          description="m wider per consecutive collision (SemExp)")
+    collision_max_width: float = Field(0.45, gt=0, le=2.0, description="m (SemExp: 7 cells)")
+    # Stuck detection (the dead-end oscillation failure mode named in §4.4).
+    stuck_collisions: int = Field(4, ge=1, le=50,
+                                  description="blocked FORWARDs without a successful one (§4.4)")
+    stuck_window_steps: int = Field(12, ge=2, le=200,
+                                    description="steps over which progress is judged (§4.4)")
+    stuck_min_progress: float = Field(0.25, ge=0, le=5.0,
+                                      description="m of motion or of goal distance gained "
+                                                  "per window, else stuck (§4.4)")
+    oscillation_reversals: int = Field(3, ge=1, le=50,
+                                       description="LEFT<->RIGHT reversals in the window (§4.4)")
+    max_cell_revisits: int = Field(4, ge=2, le=100,
+                                   description="entries into one revisit cell, else stuck (§4.4)")
+    revisit_cell_size: float = Field(0.25, gt=0, le=2.0, description="m, revisit grid (§4.4)")
+    # Recovery: turn to the most open heading, then drive up to this many FORWARDs.
+    recovery_forward_steps: int = Field(3, ge=1, le=20, description="FORWARDs (§4.4)")
+    recovery_scan_range: float = Field(1.5, gt=0, le=10.0, description="m, free-ray scan (§4.4)")
+    recovery_clear_radius: float = Field(0.5, ge=0, le=5.0,
+                                         description="m; collision marks cleared around an "
+                                                     "enclosed agent (§4.4)")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> PlanningConfig:
+        if self.collision_far <= self.collision_near:
+            raise ValueError("collision_far must exceed collision_near")
+        if self.collision_max_width < self.collision_width:
+            raise ValueError("collision_max_width must be >= collision_width")
+        if self.window_max_size < 2 * self.window_margin:
+            raise ValueError("window_max_size must be >= 2 * window_margin")
+        return self
+
+

@@ -1,0 +1,83 @@
+"""Transport and services: Zenoh sessions, messages, actor/learner/evaluator settings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from common.config.base import Strict
+
+# --------------------------------------------------------------------------------------------
+# Transport: Zenoh sessions and messages of the actor/learner/evaluator services (§4.2)
+# --------------------------------------------------------------------------------------------
+
+
+class TransportConfig(Strict):
+    """Zenoh session and message limits (``common/transport``). The paper (§4.2) trains with
+    PPO but says nothing of distribution; the defaults follow NOTES.md (Zenoh traps found on
+    this machine; Sample Factory's ``max_policy_lag``)."""
+
+    run_id: str = Field("local", min_length=1, max_length=128, pattern=r"^[^/*$#?]+$",
+                        description="namespace of every key: ssag/<run_id>/... (ours)")
+    mode: Literal["peer", "client", "router"] = Field(
+        "peer", description="Zenoh mode; multi-machine: actors/evaluator 'client' to routers "
+        "(NOTES.md: peers do not route for other peers)")
+    listen: tuple[str, ...] = Field(("tcp/127.0.0.1:0",), description="listen endpoints; "
+                                    "loopback, OS-chosen port by default (NOTES.md: a peer "
+                                    "listens on all interfaces unless told); a hub sets a port")
+    connect: tuple[str, ...] = Field((), description="endpoints to connect to (a hub peer or "
+                                     "routers, e.g. 'tcp/10.0.0.1:7447')")
+    multicast_scouting: bool = Field(False, description="UDP multicast discovery (NOTES.md: "
+                                     "off for local runs and tests)")
+    gossip_scouting: bool = Field(True, description="learn other peers' locators through "
+                                  "connected ones (Zenoh default), so peers of one hub mesh")
+    adminspace: bool = Field(True, description="read-only Zenoh admin space; lets "
+                             "TransportSession.locators() report a port-0 listener's port")
+    lease_s: float = Field(10.0, ge=0.5, le=600.0, description="s without traffic before a "
+                           "peer (and its liveliness tokens) is declared gone (Zenoh default "
+                           "10 s; NOTES.md)")
+    max_message_bytes: int = Field(64 * 2**20, ge=1024, le=2**30, description="largest "
+                                   "encoded message accepted or sent (ours; Zenoh's own link "
+                                   "limit is 1 GiB)")
+    max_policy_lag: int = Field(2, ge=0, le=1_000_000, description="learner drops chunks "
+                                "more than this many policy versions old (NOTES.md: Sample "
+                                "Factory max_policy_lag; ours)")
+    query_timeout_s: float = Field(5.0, gt=0, le=600.0, description="s a get() waits for "
+                                   "replies (ours)")
+
+    @model_validator(mode="after")
+    def _endpoints(self) -> TransportConfig:
+        for name in ("listen", "connect"):
+            for ep in getattr(self, name):
+                if "/" not in ep or ep.startswith("/") or ep.endswith("/"):
+                    raise ValueError(f"{name}: endpoint {ep!r} is not of the form "
+                                     "'<protocol>/<address>' (e.g. 'tcp/127.0.0.1:7447')")
+        if self.mode == "client" and not self.connect:
+            raise ValueError("mode 'client' needs at least one connect endpoint (a router)")
+        return self
+
+
+class ServicesConfig(Strict):
+    """The actor / learner services (``services/``) around PPO (§4.2): rollout geometry and
+    checkpoints. A PPO batch is ``batch_chunks`` chunks of ``chunk_length`` global decisions
+    (cleanrl's T × B rollout; ``ppo.num_minibatches`` must divide ``batch_chunks``)."""
+
+    envs_per_actor: int = Field(1, ge=1, le=64, description="environments per actor process "
+                                "(ours)")
+    chunk_length: int = Field(8, ge=1, le=4096, description="global decisions per trajectory "
+                              "chunk = PPO rollout length T (ours; §4.2 gives none)")
+    batch_chunks: int = Field(4, ge=1, le=4096, description="chunks per PPO update = rollout "
+                              "columns B (ours)")
+    checkpoint_every: int = Field(5, ge=1, description="PPO updates between checkpoints")
+    keep_checkpoints: int = Field(3, ge=1, description="newest checkpoint files kept")
+    runs_dir: Path = Field(Path("runs"), description="run folders: <runs_dir>/<run_id>/")
+    label_rooms: bool = Field(True, description="the actor labels graph nodes with their true "
+                              "room type for the auxiliary loss (privileged, training only)")
+    inbox_limit: int = Field(256, ge=1, description="chunks waiting at the learner before the "
+                             "oldest are dropped (ours)")
+    weights_timeout_s: float = Field(10.0, gt=0, le=600.0, description="s an actor waits for "
+                                     "the learner's weights at start (late joiner)")
+
+
