@@ -214,3 +214,15 @@ def test_trained_policy_agents_load_their_checkpoint(tmp_path, name):
     env = make(over)
     r = run_episode(env, agent, episode(env, 1.5, 1.0, 3.0, goal="bed"))
     assert r.agent == name and r.metrics["steps"] <= 20
+
+
+def test_policy_decides_once_per_interval_unless_told_otherwise():
+    """§3.4 / SemExp: one global decision per long-term-goal interval (graph_interval = 5 here);
+    goals reached in between are bridged by the nearest frontier, not by decisions."""
+    agent, _, actions = _play_policy_agent(record=True, sample=True,
+                                           overrides=["env.task.max_steps=40"])
+    assert len(agent.decisions) <= len(actions) // 5 + 1
+    free, _, free_actions = _play_policy_agent(
+        record=True, sample=True,
+        overrides=["env.task.max_steps=40", "policy.decide_at_interval=false"])
+    assert len(free.decisions) >= len(agent.decisions)

@@ -9,6 +9,11 @@ action distribution :func:`common.policy.actions.action_distribution` (logits + 
 which a block is sampled (training) or taken greedily (evaluation) and turned into a map goal.
 Goal detection, look-before-STOP and the FMM planner are the modular agent's.
 
+With ``PolicyConfig.decide_at_interval`` (default) the policy decides once per long-term-goal
+interval (when the room graph is rebuilt, every ``graph_interval`` steps, and at the start); a
+goal reached or found unreachable in between is replaced by the nearest frontier cell, which is
+not a decision.
+
 For training (``record=True``) each decision is kept as a :class:`Decision` with the state,
 action, log-probability, value, expert log-prior, GRU state before it and the episode-start
 flag; the reward of Eq. (9)–(10) accumulated until the next decision
@@ -128,7 +133,20 @@ class PolicyAgent(ModularAgent):
         with torch.no_grad():
             return gat.fused(graph.to_pyg()).double().numpy()
 
+    def _needs_new_goal(self, rebuilt: bool, pose) -> bool:
+        self._decide_now = rebuilt or not self.config.policy.decide_at_interval
+        return super()._needs_new_goal(rebuilt, pose)
+
     def _select(self, truth: Truth | None) -> tuple[int, int] | None:
+        if not getattr(self, "_decide_now", True):
+            # between decisions (PolicyConfig.decide_at_interval): the nearest frontier
+            grid = self._goal_grid()
+            pose = self.perception.map.pose
+            return self._nearest_frontier(grid, pose) or self._random_cell(grid.shape[1], pose)
+        return self._decide(truth)
+
+    def _decide(self, truth: Truth | None) -> tuple[int, int] | None:
+        """One policy decision (a PPO transition): PoE experts, π_θ, sample, goal cell."""
         per = self.perception
         grid = self._goal_grid()
         pose = per.map.pose

@@ -36,6 +36,11 @@ class PolicyConfig(Strict):
                                             "Table 2 'w/o PoE' (π_θ's cell directly)")
     mask_unselectable: bool = Field(True, description="give 0 probability to goal blocks "
                                     "without a reachable traversable cell (either mode)")
+    # One global decision per long-term-goal interval (§3.4; SemExp: every 25 steps): the
+    # policy decides only when the room graph is rebuilt (PerceptionConfig.graph_interval);
+    # a goal reached or found unreachable earlier is replaced by the nearest frontier (not a
+    # policy decision). False: decide at every goal change (many more, shorter decisions).
+    decide_at_interval: bool = Field(True, description="policy decisions only at the interval")
     checkpoint: str | None = Field(None, min_length=1, description="policy checkpoint file "
                                    "(save_policy) to load; None = fresh weights (§4.2)")
 

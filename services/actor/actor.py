@@ -88,7 +88,7 @@ class TrainingAgent(PolicyAgent):
         """The decision taken last, whose interval is still running (reward not yet known)."""
         return self._open
 
-    def _select(self, truth: Any) -> tuple[int, int] | None:
+    def _decide(self, truth: Any) -> tuple[int, int] | None:
         if self.decisions_made % self.chunk_length == 0:
             if self._next is not None:
                 version, state = self._next
@@ -97,7 +97,7 @@ class TrainingAgent(PolicyAgent):
             if self.version is None:
                 raise RuntimeError("TrainingAgent: no policy weights before the first decision")
             self.chunk_versions.append(self.version)
-        cell = super()._select(truth)
+        cell = super()._decide(truth)
         self.decisions_made += 1
         if self.label_rooms and self._open is not None and self._scene is not None:
             per = self.perception
