@@ -44,6 +44,7 @@ from common.ssag.cooccurrence import Cooccurrence
 from common.ssag.perception import SSAGPerception
 from common.ssag.room_graph import RoomGraph
 from common.world.actions import Action
+from common.world.noise import wrap_angle
 
 #: (graph, agent, truth) → P(room_c | R_i) (n, 7) for the PoE; None = not a PoE strategy.
 RoomProbs = Callable[[RoomGraph, "ModularAgent", Truth | None], np.ndarray]
@@ -131,7 +132,7 @@ class ModularAgent:
         d2 = ((cc + 0.5) * self.res - pose.x) ** 2 + ((rr + 0.5) * self.res - pose.y) ** 2
         k = int(np.argmin(d2))
         bearing = math.atan2((rr[k] + 0.5) * self.res - pose.y, (cc[k] + 0.5) * self.res - pose.x)
-        err = (bearing - pose.yaw + math.pi) % (2 * math.pi) - math.pi
+        err = wrap_angle(bearing - pose.yaw)
         if abs(err) > math.radians(cfg.verify_heading_deg) and self.verify_failures == 0:
             return Action.LEFT if err > 0 else Action.RIGHT
         labels = np.asarray(obs["semantic"])

@@ -21,10 +21,7 @@ import numpy as np
 from common.agents.agent import Truth
 from common.config import AgentConfig
 from common.world.actions import Action
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
+from common.world.noise import wrap_angle
 
 
 class OraclePathAgent:
@@ -47,7 +44,7 @@ class OraclePathAgent:
 
     def _key(self, field, x: float, y: float, yaw: float) -> tuple[int, int, int]:
         rc = field.cell(x, y) or (-1, -1)
-        k = int(round(_wrap(yaw) / (2 * math.pi / 72)))  # 5° heading bins
+        k = int(round(wrap_angle(yaw) / (2 * math.pi / 72)))  # 5° heading bins
         return rc[0], rc[1], k
 
     def act(self, obs: Mapping[str, Any], truth: Truth | None, collided: bool) -> Action:

@@ -29,17 +29,11 @@ import numpy as np
 
 from common.goals.checks import check_grid, check_resolution
 from common.mapping.channels import EXPLORED, OBSTACLE
+from common.world.raster import disk
 
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 #: How far (m) :func:`reachable_mask` looks for a passable cell when the agent's is blocked.
 NEAREST_PASSABLE_SEARCH = 1.0
-
-
-def disk_kernel(radius_cells: float) -> np.ndarray:
-    """uint8 disk: cells ``(dr, dc)`` with ``dr² + dc² <= radius²`` (radius in cells)."""
-    r = int(math.floor(radius_cells + 1e-9))
-    d = np.arange(-r, r + 1)
-    return ((d[:, None] ** 2 + d[None, :] ** 2) <= radius_cells**2 + 1e-9).astype(np.uint8)
 
 
 def near_obstacle(obstacle: np.ndarray, resolution: float, clearance: float) -> np.ndarray:
@@ -48,7 +42,7 @@ def near_obstacle(obstacle: np.ndarray, resolution: float, clearance: float) -> 
         raise ValueError(f"clearance: must be a finite number of m >= 0, got {clearance}")
     if clearance == 0:
         return obstacle.copy()
-    k = disk_kernel(clearance / check_resolution(resolution))
+    k = disk(clearance / check_resolution(resolution))
     out = cv2.dilate(obstacle.view(np.uint8), k, borderType=cv2.BORDER_CONSTANT, borderValue=0)
     return out.view(bool)
 

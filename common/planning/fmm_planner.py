@@ -61,14 +61,6 @@ class Window:
         return r - self.r0, c - self.c0
 
 
-def disk_kernel(radius_cells: float) -> np.ndarray:
-    """uint8 structuring element: the cells whose centre lies within ``radius_cells`` of the
-    centre cell's centre (a single cell for a radius below 1)."""
-    k = int(math.floor(radius_cells))
-    yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
-    return ((xx * xx + yy * yy) <= radius_cells * radius_cells + 1e-9).astype(np.uint8)
-
-
 def _span(a: int, lo: int, hi: int, margin: int, max_cells: int, size: int) -> tuple[int, int]:
     """Half-open span along one axis holding ``a`` and, if it fits, ``[lo, hi]``."""
     s0, s1 = min(a, lo) - margin, max(a, hi) + margin + 1

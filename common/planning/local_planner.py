@@ -39,6 +39,7 @@ from common.planning import fmm_planner as fp
 from common.planning.collision_map import CollisionMap
 from common.planning.stuck import Recovery, StuckDetector
 from common.world.actions import Action
+from common.world.raster import disk
 
 
 @dataclass(frozen=True)
@@ -85,7 +86,7 @@ class LocalPlanner:
         self.res = float(resolution)
         radius = agent.radius if config.dilation_radius is None else config.dilation_radius
         self.dilation_cells = radius / self.res
-        self.kernel = fp.disk_kernel(self.dilation_cells)
+        self.kernel = disk(self.dilation_cells)
         self.turn_rad = math.radians(agent.turn_deg)
         step = agent.forward_step if config.subgoal_distance is None else config.subgoal_distance
         self.subgoal_cells = step / self.res

@@ -27,7 +27,7 @@ import numpy as np
 from common.config import AgentConfig, ReasoningDatasetConfig
 from common.world.actions import Action
 from common.world.geodesic import geodesic_distance
-from common.world.noise import Pose
+from common.world.noise import Pose, wrap_angle
 
 LOOKAHEAD_M = 0.35
 PATIENCE_STEPS = 30
@@ -111,7 +111,7 @@ class WaypointFollower:
             return Action.LEFT
         ty, tx = (target[0] + 0.5) * self.res, (target[1] + 0.5) * self.res
         err = math.atan2(ty - pose.y, tx - pose.x) - pose.yaw
-        err = (err + math.pi) % (2 * math.pi) - math.pi
+        err = wrap_angle(err)
         if abs(err) > self.turn / 2:
             return Action.LEFT if err > 0 else Action.RIGHT  # LEFT = +yaw
         return Action.FORWARD

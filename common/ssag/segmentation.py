@@ -51,6 +51,7 @@ import numpy as np
 
 from common.config import SegmentationConfig
 from common.ssag import segmentation_kernels as kern
+from common.world.raster import disk
 
 __all__ = [
     "segment_rooms",
@@ -65,13 +66,6 @@ __all__ = [
 def width_to_radius(width_m: float, resolution: float) -> float:
     """The erosion radius in cells that cuts every opening up to ``width_m`` metres wide."""
     return (width_m / resolution + 1.0) / 2.0
-
-
-def disk(radius_cells: float) -> np.ndarray:
-    """uint8 disk structuring element: offsets (dy, dx) with dx² + dy² <= radius²."""
-    r = int(math.floor(radius_cells))
-    y, x = np.mgrid[-r : r + 1, -r : r + 1]
-    return ((x * x + y * y) <= radius_cells * radius_cells + 1e-9).astype(np.uint8)
 
 
 _DISK_CACHE: dict[float, np.ndarray] = {}

@@ -15,6 +15,18 @@ _DC = np.array([0, 0, -1, 1], dtype=np.int64)
 
 
 @njit(cache=True)
+def max_value(grid: np.ndarray) -> int:
+    """The largest value of an integer grid, at least 0 (one pass, no temporary)."""
+    h, w = grid.shape
+    top = 0
+    for r in range(h):
+        for c in range(w):
+            if grid[r, c] > top:
+                top = grid[r, c]
+    return top
+
+
+@njit(cache=True)
 def bfs_fill(labels: np.ndarray, domain: np.ndarray) -> None:
     """Multi-source geodesic wavefront, in place: every unlabelled (0) cell of ``domain`` that
     is 4-connected through ``domain`` to a labelled cell takes the label of the labelled cell
@@ -92,11 +104,7 @@ def priority_flood(labels: np.ndarray, level: np.ndarray) -> None:
     Ties go to the label queued first (raster order of the seeds, then FIFO).
     """
     h, w = labels.shape
-    top = 0
-    for r in range(h):
-        for c in range(w):
-            if level[r, c] > top:
-                top = level[r, c]
+    top = max_value(level)
     head = np.full(top + 1, -1, dtype=np.int64)
     tail = np.full(top + 1, -1, dtype=np.int64)
     nxt = np.empty(h * w, dtype=np.int32)  # FIFO links; set on every push
@@ -308,11 +316,7 @@ def relabel_in_raster_order(labels: np.ndarray, keep: np.ndarray) -> int:
     """In place: zero cells outside ``keep``, renumber the remaining labels 1..n in raster
     order of their first cell. Returns n."""
     h, w = labels.shape
-    top = 0
-    for r in range(h):
-        for c in range(w):
-            if labels[r, c] > top:
-                top = labels[r, c]
+    top = max_value(labels)
     new = np.zeros(top + 1, dtype=np.int32)
     n = 0
     for r in range(h):
@@ -332,11 +336,7 @@ def relabel_in_raster_order(labels: np.ndarray, keep: np.ndarray) -> int:
 def drop_small_labels(labels: np.ndarray, min_cells: int) -> None:
     """In place: labels with fewer than ``min_cells`` cells become 0."""
     h, w = labels.shape
-    top = 0
-    for r in range(h):
-        for c in range(w):
-            if labels[r, c] > top:
-                top = labels[r, c]
+    top = max_value(labels)
     area = np.zeros(top + 1, dtype=np.int64)
     for r in range(h):
         for c in range(w):
@@ -360,11 +360,7 @@ def label_leftover_components(labels: np.ndarray, domain: np.ndarray, min_cells:
     """In place: each 4-connected component of unlabelled ``domain`` cells with at least
     ``min_cells`` cells gets a new label (above the current maximum); smaller ones stay 0."""
     h, w = labels.shape
-    top = 0
-    for r in range(h):
-        for c in range(w):
-            if labels[r, c] > top:
-                top = labels[r, c]
+    top = max_value(labels)
     seen = np.zeros((h, w), dtype=np.uint8)
     stack = np.empty(h * w, dtype=np.int64)
     comp = np.empty(h * w, dtype=np.int64)

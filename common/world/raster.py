@@ -8,8 +8,19 @@ shape's rasterisation does not depend on how it was drawn.
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
+
+
+def disk(radius_cells: float) -> np.ndarray:
+    """uint8 disk structuring element: the cells ``(dr, dc)`` with ``dr² + dc² <= radius²``
+    (radius in cells; a single cell below 1). The one definition used by segmentation,
+    frontier clearance and the planner's obstacle dilation."""
+    r = int(math.floor(radius_cells + 1e-9))
+    d = np.arange(-r, r + 1)
+    return ((d[:, None] ** 2 + d[None, :] ** 2) <= radius_cells**2 + 1e-9).astype(np.uint8)
 
 
 def fill_polygon(mask: np.ndarray, polygon_m: np.ndarray, res: float, value: int = 1) -> None:
