@@ -116,8 +116,14 @@ def run(args: argparse.Namespace) -> dict:
     unknown = [a for a in agents if a not in AGENTS]
     if unknown:
         raise SystemExit(f"error: unknown agent(s) {unknown}; choose from {sorted(AGENTS)}")
+    if args.episodes < 1:
+        raise SystemExit(f"error: --episodes must be >= 1, got {args.episodes}")
     episodes = benchmark_episodes(cat, cfg, args.split, args.episodes, seed=args.seed,
                                   min_start_distance=args.min_start_distance)
+    if not episodes:
+        raise SystemExit(f"error: no valid episodes in split {args.split!r} for sources "
+                         f"{list(sources_from_args(args))} (min start distance "
+                         f"{args.min_start_distance:g} m)")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results = run_many(agents, cfg, episodes, sources_from_args(args), workers=args.workers,
