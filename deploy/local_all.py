@@ -136,6 +136,10 @@ def _monitor(config: SSAGConfig, progress: Progress, stop: threading.Event,
     with open_session(config.transport) as s:
         notices = s.inbox(keys.checkpoint)
         metrics = s.inbox(keys.metrics_latest)
+        # ready once the learner answers a liveliness query: the link to it is up, and the
+        # subscriptions declared above, sent on the same link before the query, are known there
+        while not stop.is_set() and not s.alive(keys.alive_role("learner"), timeout=1.0):
+            stop.wait(0.1)
         ready.set()
         while not stop.is_set():
             for it in notices.drain():
@@ -154,6 +158,14 @@ def _monitor(config: SSAGConfig, progress: Progress, stop: threading.Event,
                 with progress.lock:
                     progress.metrics.append(m)
             stop.wait(0.2)
+
+
+def _start_monitor(config: SSAGConfig, progress: Progress, stop: threading.Event,
+                   ready: threading.Event) -> threading.Thread:
+    mon = threading.Thread(target=_monitor, args=(config, progress, stop, ready), daemon=True,
+                           name="monitor")
+    mon.start()
+    return mon
 
 
 def _postfix(progress: Progress, t0: float) -> tuple[int, str]:
@@ -201,6 +213,7 @@ def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool
     t0 = time.monotonic()
     handles: list[Any] = []
     learner_alive: Any
+    mstop = threading.Event()
     if in_process:
         from services.actor.service import ActorService
         from services.learner.service import LearnerService
@@ -211,6 +224,7 @@ def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool
         if not learner.ready.wait(60):
             stop.set()
             raise RuntimeError("the learner did not come up within 60 s")
+        mon = _start_monitor(cfgs["other"], progress, mstop, monitor_ready)
         services: list[Any] = [ActorService(cfgs["other"], f"a{i}", env_factory=env_factory,
                                             seed=config.seed + 1000 * i) for i in range(actors)]
         if ev is not None:
@@ -219,6 +233,10 @@ def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool
             except (ImportError, AttributeError) as e:
                 log.warning("in-process: no services.evaluator.evaluator.Evaluator (%s); "
                             "evaluator not started", e)
+        if not monitor_ready.wait(60):
+            stop.set()
+            mstop.set()
+            raise RuntimeError("the monitor could not reach the learner within 60 s")
         for s in services:
             th = threading.Thread(target=s.run, args=(stop,), daemon=True,
                                   name=type(s).__name__)
@@ -246,15 +264,18 @@ def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool
         if ev is not None:
             procs.append(ctx.Process(target=run_module_main, name="evaluator", args=(
                 ev[0], ["--config", str(files["other"]), "--episodes", str(eval_episodes)])))
-        for p in procs:
+        # the learner first, then the monitor (so it sees the first checkpoint notice), then
+        # the rest; a learner that dies on start up ends the run instead of a wait
+        procs[0].start()
+        mon = _start_monitor(cfgs["other"], progress, mstop, monitor_ready)
+        while (not monitor_ready.wait(0.5) and procs[0].is_alive() and mon.is_alive()
+               and not stop.is_set()):
+            pass
+        for p in procs[1:]:
             p.start()
         handles = procs
         learner_alive = procs[0].is_alive
 
-    mstop = threading.Event()
-    mon = threading.Thread(target=_monitor, args=(cfgs["other"], progress, mstop,
-                                                  monitor_ready), daemon=True)
-    mon.start()
     status_path = rdir / "learner_status.json"
     bar = tqdm(desc="training", unit="step", disable=not progress_bar, total=None)
     try:

@@ -319,7 +319,10 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
         assert ev2.store.versions() == [1, 4]
         out = ev2.handle_notice(_notice(4, ckpt))
         assert out.status == "already_evaluated" and ev2.stats()["evaluated"] == 0
-        replies, _ = client.get(keys.metrics_latest)
+        # the new queryable needs a moment to reach the client's session: ask for up to 10 s
+        replies: list = []
+        assert _wait(lambda: replies.extend(client.get(keys.metrics_latest, timeout=1.0)[0])
+                     or bool(replies), 10)
         assert parse_metrics(replies[0].payload, LIMIT)["version"] == 4
     assert sorted(p.name for p in (run_dir / "eval").iterdir()) == [
         "index.json", "v1.json", "v4.json"]
