@@ -44,6 +44,17 @@ def _wait(cond, timeout: float) -> bool:
     return True
 
 
+def _answered(client, key: str, timeout: float = 10.0) -> tuple[list, list[str]]:
+    """``client.get(key)`` once something answers (a reply or an error), asking for up to
+    ``timeout`` s: a queryable declared a moment ago takes a while to reach another session."""
+    deadline = time.monotonic() + timeout
+    while True:
+        replies, errors = client.get(key, timeout=1.0)
+        if replies or errors or time.monotonic() > deadline:
+            return replies, errors
+        time.sleep(0.05)
+
+
 def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -193,7 +204,7 @@ def test_bad_notices_and_checkpoints_are_rejected_and_counted(setup, tmp_path):
         assert ev.store.versions() == []
         index = json.loads((tmp_path / "run" / "eval" / "index.json").read_text())
         assert index["counters"]["rejected_unloadable"] == 2 and index["versions"] == []
-        replies, errors = client.get(keys.metrics_latest)
+        replies, errors = _answered(client, keys.metrics_latest)
         assert replies == [] and len(errors) == 1 and "no checkpoint" in errors[0]
         replies, errors = client.get(keys.metrics_all)  # wildcard: nothing yet, no error
         assert replies == [] and errors == []
@@ -319,10 +330,7 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
         assert ev2.store.versions() == [1, 4]
         out = ev2.handle_notice(_notice(4, ckpt))
         assert out.status == "already_evaluated" and ev2.stats()["evaluated"] == 0
-        # the new queryable needs a moment to reach the client's session: ask for up to 10 s
-        replies: list = []
-        assert _wait(lambda: replies.extend(client.get(keys.metrics_latest, timeout=1.0)[0])
-                     or bool(replies), 10)
+        replies, _ = _answered(client, keys.metrics_latest)
         assert parse_metrics(replies[0].payload, LIMIT)["version"] == 4
     assert sorted(p.name for p in (run_dir / "eval").iterdir()) == [
         "index.json", "v1.json", "v4.json"]

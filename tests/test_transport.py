@@ -667,7 +667,12 @@ def test_two_sessions_exchange_chunks_metrics_and_liveliness():
             assert own_any.get(timeout=10) is not None
             assert own.get(timeout=0.3) is None
 
-            replies, errors = actor.get(keys.metrics_latest)
+            # the queryable was declared after the matched subscriber: it may still be on its
+            # way to the actor's session, so ask until it answers (up to 10 s)
+            answers: list = []
+            assert _wait(lambda: answers.append(actor.get(keys.metrics_latest, 1.0)) or
+                         answers[-1] != ([], []), 10)
+            replies, errors = answers[-1]
             assert errors == [] and len(replies) == 1
             assert replies[0].encoding == "application/json"
             assert parse_metrics(replies[0].payload, LIMIT) == {"query": "latest", "sr": 0.5}
