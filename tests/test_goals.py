@@ -186,6 +186,23 @@ def test_frontier_clearance_and_map_edge() -> None:
     assert not frontier_mask(g, RES, min_length=0.0).any()
 
 
+def test_also_explored_retires_frontier_cells_without_touching_the_map() -> None:
+    g = left_half_grid()
+    before = g.copy()
+    retired = np.zeros(g.shape[1:], dtype=bool)
+    retired[3:5, 4] = True  # the unknown cells right of (3, 3) and (4, 3)
+    f = frontier_mask(g, RES, min_length=0.0, also_explored=retired)
+    marked = g.copy()
+    marked[EXPLORED][retired] = 1.0
+    assert cells(f) == cells(frontier_mask(marked, RES, min_length=0.0))
+    assert (3, 3) not in cells(f) and (1, 3) in cells(f)
+    np.testing.assert_array_equal(g, before)  # the caller's map is not modified
+    with pytest.raises(ValueError, match="also_explored"):
+        frontier_mask(g, RES, also_explored=retired.astype(np.uint8))
+    with pytest.raises(ValueError, match="also_explored"):
+        frontier_mask(g, RES, also_explored=retired[:-1])
+
+
 def test_geometric_expert_values() -> None:
     f = np.array([[True, False], [False, True]])
     np.testing.assert_array_equal(geometric_expert(f, 0.01),

@@ -25,6 +25,7 @@ from common.planning import (
     distance_field,
     planner_step_timing,
 )
+from common.planning.fmm_planner import same_component
 from common.planning.stuck import Recovery
 from common.world.actions import Action
 
@@ -446,6 +447,50 @@ def test_fmm_distance_bounds_and_descent_stays_free(data):
     assert step.action != Action.STOP
     assert step.reachable == bool(fin[start])
     assert all(not obs[r, c] for r, c in step.path)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(box_maps(), st.floats(0.06, 3.0))
+def test_bounded_march_equals_the_unbounded_field_inside_its_band(data, bound):
+    obs, src, start = data
+    goal = np.zeros_like(obs)
+    goal[src] = True
+    full = distance_field(~obs, goal, RES)
+    part = distance_field(~obs, goal, RES, max_distance=bound)
+    inside = full <= bound - 1e-4
+    np.testing.assert_array_equal(part[inside], full[inside])
+    assert np.isinf(part[full > bound + 1e-4]).all() and (part[np.isfinite(part)] <= bound).all()
+    # reachability by labelling is exactly "the unbounded front reaches the start"
+    assert same_component(~obs, goal, start) == bool(np.isfinite(full[start]))
+
+
+def test_planner_field_is_the_unbounded_field_along_its_path():
+    """The planner marches only a band around the agent; its distance and path must be those
+    of the unbounded field (an L-shaped detour makes the geodesic far longer than the
+    straight line, so the first band is too short and must be widened)."""
+    obs = np.zeros((120, 120), dtype=bool)
+    obs[6:120, 58:62] = True  # a long wall between agent and goal, open at the top only
+    goal = np.zeros_like(obs)
+    goal[60, 70] = True
+    planner = LocalPlanner(PlanningConfig(dilation_radius=0.0, window_max_size=10.0), AGENT, RES)
+    step = planner.step(obs, np.ones_like(obs), (50 * RES + RES / 2, 60 * RES + RES / 2, 0.0),
+                        goal)
+    ref = distance_field(~obs, goal, RES)
+    assert step.reachable and step.distance == pytest.approx(float(ref[60, 50]), abs=1e-6)
+    assert step.distance > 1.5 * 20 * RES + 2.0  # longer than the first band
+    for r, c in step.path:
+        d_ref = ref[r, c]
+        assert np.isfinite(d_ref)
+    assert [ref[rc] for rc in step.path] == sorted((ref[rc] for rc in step.path), reverse=True)
+
+
+def test_max_distance_must_be_positive_and_finite():
+    trav = np.ones((5, 5), bool)
+    src = np.zeros_like(trav)
+    src[2, 2] = True
+    for bad in (0.0, -1.0, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="max_distance"):
+            distance_field(trav, src, RES, max_distance=bad)
 
 
 def test_step_timing_entry_point_reports_plan_ms():

@@ -218,14 +218,9 @@ class ModularAgent:
         rr, cc = np.ogrid[r0:r1, c0:c1]
         self.retired[r0:r1, c0:c1] |= (rr - r) ** 2 + (cc - c) ** 2 <= k * k
 
-    def _goal_grid(self) -> np.ndarray:
-        """The map for goal selection: retired frontier cells count as explored."""
-        grid = self.perception.map.grid
-        if self.retired is None or not self.retired.any():
-            return grid
-        g = grid.copy()
-        g[EXPLORED][self.retired] = 1.0
-        return g
+    def _retired_mask(self) -> np.ndarray | None:
+        """Retired frontier cells, counted as explored by goal selection (``also_explored``)."""
+        return self.retired if self.retired is not None and self.retired.any() else None
 
     # ---- long-term goals ---------------------------------------------------------------
 
@@ -243,7 +238,7 @@ class ModularAgent:
         return False
 
     def _select(self, truth: Truth | None) -> tuple[int, int] | None:
-        grid = self._goal_grid()
+        grid = self.perception.map.grid
         pose = self.perception.map.pose
         size = grid.shape[1]
         if self.strategy == "random":
@@ -253,7 +248,8 @@ class ModularAgent:
         graph = self.perception.graph
         probs = self.room_probs(graph, self, truth) if graph.num_nodes else np.zeros((0, 7))
         sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal, pose, self.res,
-                       self.config.goals, room_ids=graph.room_ids, rng=self.rng)
+                       self.config.goals, room_ids=graph.room_ids, rng=self.rng,
+                       also_explored=self._retired_mask())
         self.selection = sel
         return sel.goal_cell if sel.goal_cell is not None else self._random_cell(size, pose)
 
@@ -266,7 +262,8 @@ class ModularAgent:
 
     def _nearest_frontier(self, grid: np.ndarray, pose) -> tuple[int, int] | None:
         cfg = self.config.goals
-        f = frontier_mask(grid, self.res, cfg.frontier_min_length, cfg.clearance)
+        f = frontier_mask(grid, self.res, cfg.frontier_min_length, cfg.clearance,
+                          self._retired_mask())
         rr, cc = np.nonzero(f)
         if rr.size == 0:
             return None

@@ -140,7 +140,7 @@ class PolicyAgent(ModularAgent):
     def _select(self, truth: Truth | None) -> tuple[int, int] | None:
         if not getattr(self, "_decide_now", True):
             # between decisions (PolicyConfig.decide_at_interval): the nearest frontier
-            grid = self._goal_grid()
+            grid = self.perception.map.grid
             pose = self.perception.map.pose
             return self._nearest_frontier(grid, pose) or self._random_cell(grid.shape[1], pose)
         return self._decide(truth)
@@ -148,12 +148,14 @@ class PolicyAgent(ModularAgent):
     def _decide(self, truth: Truth | None) -> tuple[int, int] | None:
         """One policy decision (a PPO transition): PoE experts, π_θ, sample, goal cell."""
         per = self.perception
-        grid = self._goal_grid()
+        grid = per.map.grid
         pose = per.map.pose
+        retired = self._retired_mask()
         graph = per.graph
         probs = self._room_probs(graph, self, truth) if graph.num_nodes else np.zeros((0, 7))
         sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal, pose, self.res,
-                       self.config.goals, room_ids=graph.room_ids, rng=self.rng)
+                       self.config.goals, room_ids=graph.room_ids, rng=self.rng,
+                       also_explored=retired)
         self.selection = sel
         pobs = observation_from_perception(per, self.goal, self.config.policy)
         start = self._episode_start
@@ -174,7 +176,7 @@ class PolicyAgent(ModularAgent):
             self._close(done=False)
             self._open = Decision(pobs, a, logp, float(out.value[0]), log_prior, hidden_before,
                                   start, (pose.x, pose.y, pose.yaw))
-        cell, _ = block_goal_cell(grid, sel, a, pose, self.res, self.config.goals)
+        cell, _ = block_goal_cell(grid, sel, a, pose, self.res, self.config.goals, retired)
         return cell if cell is not None else self._random_cell(grid.shape[1], pose)
 
     def value_now(self) -> float:

@@ -47,12 +47,20 @@ def near_obstacle(obstacle: np.ndarray, resolution: float, clearance: float) -> 
     return out.view(bool)
 
 
-def cell_classes(grid: np.ndarray, resolution: float,
-                 clearance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def cell_classes(grid: np.ndarray, resolution: float, clearance: float,
+                 also_explored: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(explored, blocked, traversable)`` bool ``S×S``: blocked = obstacle or near-obstacle
-    (module docstring)."""
-    check_grid(grid)
+    (module docstring). ``also_explored``: bool ``S×S`` cells to count as explored as well
+    (an agent's retired frontier cells), so callers need not copy the map to mark them."""
+    size = check_grid(grid)
     explored = np.ascontiguousarray(grid[EXPLORED] > 0.5)
+    if also_explored is not None:
+        if not (isinstance(also_explored, np.ndarray) and also_explored.dtype == bool
+                and also_explored.shape == (size, size)):
+            got = getattr(also_explored, "shape", type(also_explored).__name__)
+            raise ValueError(f"also_explored: expected a bool ({size}, {size}) mask, got {got}")
+        explored |= also_explored
     obstacle = np.ascontiguousarray(grid[OBSTACLE] > 0.5)
     blocked = near_obstacle(obstacle, resolution, clearance)
     return explored, blocked, explored & ~blocked
@@ -66,10 +74,12 @@ def min_frontier_cells(min_length: float, resolution: float) -> int:
 
 
 def frontier_mask(grid: np.ndarray, resolution: float, min_length: float = 0.25,
-                  clearance: float = 0.0) -> np.ndarray:
+                  clearance: float = 0.0, also_explored: np.ndarray | None = None
+                  ) -> np.ndarray:
     """``F_frt`` of Eq. (13): traversable cells next to unknown space, small components
-    removed (module docstring). Returns bool ``S×S``."""
-    explored, _, traversable = cell_classes(grid, resolution, clearance)
+    removed (module docstring). Returns bool ``S×S``. ``also_explored``: as
+    :func:`cell_classes`."""
+    explored, _, traversable = cell_classes(grid, resolution, clearance, also_explored)
     return frontier_of(explored, traversable, min_frontier_cells(min_length, resolution))
 
 

@@ -185,7 +185,8 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
              object_given_room: np.ndarray, goal: int, agent: PositionLike, resolution: float,
              config: GoalConfig, *, room_ids: np.ndarray | None = None,
              policy: np.ndarray | None = None,
-             rng: np.random.Generator | None = None) -> GoalSelection:
+             rng: np.random.Generator | None = None,
+             also_explored: np.ndarray | None = None) -> GoalSelection:
     """Select a long-term goal by Eq. (11) (module docstring).
 
     ``grid`` (19, S, S); ``labels`` int (S, S) rooms (0 = none) with ``room_probs`` (n, 7)
@@ -193,7 +194,8 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
     ``P(o | room_c)`` (:func:`~common.goals.heatmap.object_given_room`); ``goal`` 0..5;
     ``agent`` the estimated map-frame position (``Pose`` or ``(x, y)`` m); ``policy`` π_θ
     (G, G) or ``None``; ``rng`` for ``selection="sample"`` (default: a generator seeded with
-    ``config.seed`` — pass one generator per episode for independent draws).
+    ``config.seed`` — pass one generator per episode for independent draws); ``also_explored``
+    bool (S, S): cells counted as explored too (no frontier there: an agent's retired cells).
     """
     size = check_grid(grid)
     res = check_resolution(resolution)
@@ -205,7 +207,7 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
     pi = check_policy(policy, g)
     cell = agent_cell(agent, res, size)
 
-    explored, blocked, traversable = cell_classes(grid, res, config.clearance)
+    explored, blocked, traversable = cell_classes(grid, res, config.clearance, also_explored)
     frontier = frontier_of(explored, traversable,
                            min_frontier_cells(config.frontier_min_length, res))
     if config.reachable_only:

@@ -143,9 +143,21 @@ def free_agent_cell(trav: np.ndarray, raw_blocked: np.ndarray, agent: tuple[int,
     trav[r, c] = True
 
 
-def distance_field(trav: np.ndarray, goal: np.ndarray, res: float) -> np.ndarray:
-    """Geodesic distance (m) from the goal cells through ``trav`` (FMM, §3.4)."""
-    return geodesic_distance(trav, goal, res)
+def distance_field(trav: np.ndarray, goal: np.ndarray, res: float,
+                   max_distance: float | None = None) -> np.ndarray:
+    """Geodesic distance (m) from the goal cells through ``trav`` (FMM, §3.4); with
+    ``max_distance`` (m) the march stops there and farther cells are ``inf``."""
+    return geodesic_distance(trav, goal, res, max_distance)
+
+
+def same_component(trav: np.ndarray, sources: np.ndarray, agent: tuple[int, int]) -> bool:
+    """True if a source cell is 4-connected to ``agent`` through ``trav | sources``: exactly the
+    cells the FMM front reaches (it moves between 4-neighbours), at the cost of one labelling."""
+    domain = trav | sources
+    if not domain[agent]:
+        return False
+    _, labels = cv2.connectedComponents(domain.astype(np.uint8), connectivity=4)
+    return bool((labels[sources] == labels[agent]).any())
 
 
 def nearest_reachable_cell(trav: np.ndarray, goal: np.ndarray,

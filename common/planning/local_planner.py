@@ -9,11 +9,16 @@ Each :meth:`LocalPlanner.step` (the grid steps are stated in :mod:`common.planni
 3. traversable = not dilated obstacle, not collision, (explored unless optimistic); the goal's
    dilation band (not its raw obstacle cells) is opened so a goal object on the map, itself an
    obstacle, can be approached; the agent's own cell is always freed;
-4. FMM distance from the goal (or proxy) cells; if the agent is not reached inside the window and
-   the window is not the whole map, plan again on the whole map; if still not reached, the
-   target becomes the cell of the agent's component nearest to the goal (``reachable=False``);
-   an agent enclosed by its own collision marks has them cleared within
-   ``recovery_clear_radius`` and plans once more;
+4. reachability by a 4-connected labelling (the cells the FMM front can reach); if the goal (or
+   proxy) is not reachable inside the window and the window is not the whole map, try the whole
+   map; if still not reachable, the target becomes the cell of the agent's component nearest to
+   the goal (``reachable=False``); an agent enclosed by its own collision marks has them cleared
+   within ``recovery_clear_radius`` and plans once more;
+   then the FMM distance from the target cells, marched only as far as needed: a narrow band
+   of the previous step's distance to the same goal + 1 m (else ``1.5 × straight-line distance
+   + 2 m``), grown ×1.5 until it holds the agent with two cells to spare, on the block of the
+   window within that band of the agent; exactly the unbounded field's values where the path
+   runs, at a fraction of the cost;
 5. the short-term subgoal is the end of the steepest-descent path ``subgoal_distance`` (one
    forward step) long; the action turns towards it when the heading error exceeds
    ``turn_threshold × turn`` (15°), else FORWARD;
@@ -66,7 +71,7 @@ class PlanStep:
 
 @dataclass
 class _Plan:
-    dist: np.ndarray
+    dist: np.ndarray | None  #: None until :meth:`LocalPlanner._finish` marches it
     trav: np.ndarray
     win: fp.Window
     sources: np.ndarray
@@ -104,7 +109,9 @@ class LocalPlanner:
         self.detector.reset()
         self.recovery.cancel()
         self._last_action: Action | None = None
-        self._cache: tuple[fp.Window, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._cache: tuple[fp.Window, np.ndarray, np.ndarray, float | None, np.ndarray] | None \
+            = None
+        self._hint: tuple[tuple, float] | None = None  # (goal key, last distance to it)
 
     # ---- input checks --------------------------------------------------------------------
 
@@ -132,15 +139,57 @@ class LocalPlanner:
 
     # ---- planning ------------------------------------------------------------------------
 
-    def _field(self, win: fp.Window, trav: np.ndarray, sources: np.ndarray) -> np.ndarray:
-        """FMM field, reused when the window, traversable cells and sources are unchanged."""
+    def _field(self, win: fp.Window, trav: np.ndarray, sources: np.ndarray,
+               agent: tuple[int, int], hint: float | None = None) -> np.ndarray:
+        """FMM field from ``sources`` that holds the (reachable) ``agent`` cell with two cells
+        to spare, marched only that far (module docstring, step 4); reused when the window,
+        traversable cells and sources are unchanged and the agent lies inside its band.
+        ``hint``: the agent's distance to these goal cells one step ago (m), the first guess."""
         if self._cache is not None:
-            w0, t0, s0, d0 = self._cache
-            if w0 == win and np.array_equal(t0, trav) and np.array_equal(s0, sources):
+            w0, t0, s0, bound0, d0 = self._cache
+            if (w0 == win and np.array_equal(t0, trav) and np.array_equal(s0, sources)
+                    and (bound0 is None or d0[agent] <= bound0 - 2 * self.res)):
                 return d0
-        d = fp.distance_field(trav, sources, self.res)
-        self._cache = (win, trav.copy(), sources.copy(), d)
+        rows, cols = np.nonzero(sources)
+        euclid = float(np.sqrt(((rows - agent[0]) ** 2 + (cols - agent[1]) ** 2).min())) \
+            * self.res
+        diagonal = math.hypot(*trav.shape) * self.res
+        bound: float | None = 1.5 * euclid + 2.0 if hint is None else max(hint, euclid) + 1.0
+        while True:
+            d = self._bounded(trav, sources, agent, bound)
+            if bound is None or d[agent] <= bound - 2 * self.res:
+                break
+            bound = 1.5 * bound if 1.5 * bound < 2 * diagonal else None  # then: the whole window
+        self._cache = (win, trav.copy(), sources.copy(), bound, d)
         return d
+
+    def _bounded(self, trav: np.ndarray, sources: np.ndarray, agent: tuple[int, int],
+                 bound: float | None) -> np.ndarray:
+        """The FMM field marched to ``bound`` m inside the ellipse ``|p − s| + |p − agent| ≤
+        bound`` + 2 cells (``s`` the nearest source; all of ``trav`` when ``bound`` is None).
+
+        Exact where the path runs: every path of length ≤ ``bound`` between a source and the
+        agent lies inside that ellipse (a path is no shorter than the straight line), and so do
+        the shortest paths of the cells next to the agent's path with a lower distance, whose
+        values steer the descent; what the ellipse cuts off is farther than ``bound``."""
+        if bound is None:
+            return fp.distance_field(trav, sources, self.res)
+        # the ellipse of a source s lies within bound/2 of the midpoint of agent and s
+        rows, cols = np.nonzero(sources)
+        half = bound / self.res / 2.0 + 2.0
+        r0 = max(0, int(math.floor((agent[0] + rows.min()) / 2.0 - half)))
+        r1 = min(trav.shape[0], int(math.ceil((agent[0] + rows.max()) / 2.0 + half)) + 1)
+        c0 = max(0, int(math.floor((agent[1] + cols.min()) / 2.0 - half)))
+        c1 = min(trav.shape[1], int(math.ceil((agent[1] + cols.max()) / 2.0 + half)) + 1)
+        src = sources[r0:r1, c0:c1]
+        to_src = fp.cv2.distanceTransform((~src).astype(np.uint8), fp.cv2.DIST_L2,
+                                          fp.cv2.DIST_MASK_PRECISE)
+        yy, xx = np.ogrid[r0 - agent[0]:r1 - agent[0], c0 - agent[1]:c1 - agent[1]]
+        ellipse = to_src + np.sqrt(yy * yy + xx * xx) <= bound / self.res + 2.0
+        out = np.full(trav.shape, np.inf, dtype=np.float32)
+        out[r0:r1, c0:c1] = fp.distance_field(trav[r0:r1, c0:c1] & ellipse, src, self.res,
+                                              bound)
+        return out
 
     def _plan_on(self, win: fp.Window, obstacle: np.ndarray, explored: np.ndarray,
                  goal: np.ndarray, agent_rc: tuple[int, int], rows: np.ndarray,
@@ -160,8 +209,8 @@ class LocalPlanner:
         trav |= band & ~raw
         a = win.local(*agent_rc)
         fp.free_agent_cell(trav, raw, a, self.dilation_cells)
-        dist = self._field(win, trav, sources)
-        return _Plan(dist, trav, win, sources, bool(np.isfinite(dist[a])), gap, clamped)
+        return _Plan(None, trav, win, sources, fp.same_component(trav, sources, a), gap,
+                     clamped)
 
     def _plan(self, obstacle: np.ndarray, explored: np.ndarray, goal: np.ndarray,
               agent_rc: tuple[int, int], x: float, y: float) -> _Plan:
@@ -172,16 +221,20 @@ class LocalPlanner:
         full = fp.Window(0, obstacle.shape[0], 0, obstacle.shape[1])
         if not plan.reachable and self.config.full_map_fallback and win != full:
             plan = self._plan_on(full, obstacle, explored, goal, agent_rc, rows, cols)
-        if plan.reachable:
-            return plan
         a = plan.win.local(*agent_rc)
+        if plan.reachable:
+            key = (bbox, int(rows.size), plan.clamped)
+            hint = self._hint[1] if self._hint is not None and self._hint[0] == key else None
+            plan.dist = self._field(plan.win, plan.trav, plan.sources, a, hint)
+            self._hint = (key, float(plan.dist[a]))
+            return plan
         target = fp.nearest_reachable_cell(plan.trav, plan.sources, a)
         if target == a and self.config.recovery_clear_radius > 0 and \
                 self.collisions.clear_disk(x, y, self.config.recovery_clear_radius):
             return self._plan(obstacle, explored, goal, agent_rc, x, y)  # enclosed by marks
         tmask = np.zeros_like(plan.trav)
         tmask[target] = True
-        dist = self._field(plan.win, plan.trav, tmask)
+        dist = self._field(plan.win, plan.trav, tmask, a)
         tr, tc = target[0] + plan.win.r0, target[1] + plan.win.c0
         gap = float(np.sqrt(((rows - tr) ** 2 + (cols - tc) ** 2).min())) * self.res
         return _Plan(dist, plan.trav, plan.win, tmask, False, gap, plan.clamped)
@@ -202,6 +255,7 @@ class LocalPlanner:
                 self.collisions.note_success()
 
         plan = self._plan(obstacle, explored, goal, agent_rc, x, y)
+        assert plan.dist is not None
         a = plan.win.local(*agent_rc)
         distance = float(plan.dist[a])
         local_path = fp.descend(plan.dist, a, self.subgoal_cells)

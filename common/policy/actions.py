@@ -62,12 +62,13 @@ def action_distribution(logits: Tensor, log_prior: Tensor | None = None) -> Cate
 
 
 def block_goal_cell(grid: np.ndarray, selection: GoalSelection, block: int,
-                    agent: PositionLike, resolution: float,
-                    config: GoalConfig) -> tuple[tuple[int, int] | None, str]:
+                    agent: PositionLike, resolution: float, config: GoalConfig,
+                    also_explored: np.ndarray | None = None
+                    ) -> tuple[tuple[int, int] | None, str]:
     """The map goal cell ``(row, col)`` of grid block ``block`` (row-major index) and its source
     (``"frontier"``, ``"traversable"``, ``"none"``): the reachable frontier cell of the block
     nearest its centre, else its reachable traversable cell nearest the centre (ties
-    row-major), as rule 6 of :func:`common.goals.poe.poe_goal`."""
+    row-major), as rule 6 of :func:`common.goals.poe.poe_goal` (``also_explored`` as there)."""
     g = selection.distribution.shape[0]
     if not 0 <= int(block) < g * g:
         raise ValueError(f"block: expected 0..{g * g - 1}, got {block}")
@@ -79,7 +80,8 @@ def block_goal_cell(grid: np.ndarray, selection: GoalSelection, block: int,
     if selection.frontier is not None and selection.frontier[rs, cs].any():
         cells, source = selection.frontier[rs, cs], "frontier"
     else:
-        _, blocked, traversable = cell_classes(grid, resolution, config.clearance)
+        _, blocked, traversable = cell_classes(grid, resolution, config.clearance,
+                                               also_explored)
         if config.reachable_only:
             traversable &= reachable_mask(blocked, agent_cell(agent, resolution,
                                                               grid.shape[1]), resolution)

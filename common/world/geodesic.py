@@ -91,13 +91,18 @@ LRU_SIZE = 24
 _FIELD_ARRAYS = ("object_distance", "navigable", "success_region", "distance_to_success")
 
 
-def geodesic_distance(traversable: np.ndarray, sources: np.ndarray, res: float) -> np.ndarray:
+def geodesic_distance(traversable: np.ndarray, sources: np.ndarray, res: float,
+                      max_distance: float | None = None) -> np.ndarray:
     """Geodesic distance (m, float32) from the nearest source cell through traversable cells.
 
     ``traversable`` and ``sources`` are bool grids of one shape; sources count as traversable.
     Source cells are ``0``; other cells hold the distance between cell centres (see the module
     docstring for the half-cell correction); cells no source reaches are ``inf``. No sources, or
     an empty grid, gives all ``inf`` (an empty array for an empty grid).
+
+    ``max_distance`` (m) stops the march there (skfmm's narrow band): cells farther than it are
+    ``inf`` and the cost grows with the cells inside it, not with the grid; inside it the values
+    are those of the unbounded march.
     """
     trav = np.asarray(traversable)
     src = np.asarray(sources)
@@ -109,6 +114,9 @@ def geodesic_distance(traversable: np.ndarray, sources: np.ndarray, res: float) 
         raise ValueError(f"traversable and sources must be bool, got {trav.dtype}, {src.dtype}")
     if not (math.isfinite(res) and res > 0):
         raise ValueError(f"resolution must be a finite positive number, got {res}")
+    if max_distance is not None and not (math.isfinite(max_distance) and max_distance > 0):
+        raise ValueError(f"max_distance must be a finite positive number of metres or None, "
+                         f"got {max_distance}")
     out = np.full(trav.shape, np.inf, dtype=np.float32)
     if trav.size == 0 or not src.any():
         return out
@@ -117,9 +125,14 @@ def geodesic_distance(traversable: np.ndarray, sources: np.ndarray, res: float) 
     if not _has_front(src, domain & ~src):
         return out  # no traversable non-source cell touches a source: nothing to march
     phi = np.ma.MaskedArray(np.where(src, -1.0, 1.0), mask=~domain)
-    d = skfmm.distance(phi, dx=1.0, order=2)  # in cells
+    if max_distance is None:
+        d = skfmm.distance(phi, dx=1.0, order=2)  # in cells
+    else:  # skfmm's narrow band is in cells of the raw (uncorrected) distance; 0 means "none"
+        d = skfmm.distance(phi, dx=1.0, order=2, narrow=max(max_distance / res - 0.5, 1.0))
     reached = domain & ~src & ~np.ma.getmaskarray(d)
     out[reached] = ((np.ma.getdata(d)[reached] + 0.5) * res).astype(np.float32)
+    if max_distance is not None:
+        out[out > max_distance] = np.inf
     return out
 
 
