@@ -39,7 +39,8 @@ SOURCES: tuple[str, ...] = ("r2v", "procthor", "generated")
 
 _SCENE_MODULES = (
     "scene.py", "raster.py", "r2v.py", "r2v_parse.py", "r2v_scale.py", "procthor.py",
-    "placement.py", "furniture.py", "generator.py",
+    "placement.py", "placement_geometry.py", "placement_state.py", "placement_poses.py",
+    "furniture.py", "generator.py", "generator_layout.py", "generator_doors.py",
 )
 
 
