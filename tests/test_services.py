@@ -160,6 +160,47 @@ def test_actor_chunks_continue_each_other_and_carry_their_version(tmp_path):
     assert torch.equal(buf.log_priors[:, 0], torch.from_numpy(chunks[-2].log_priors))
 
 
+def test_actor_keeps_a_bounded_episode_history_and_exact_totals(tmp_path):
+    """Beyond ``services.episode_history`` finished episodes the loop keeps only the newest,
+    while its totals, the service's stats and the episode log count every one (tallied here
+    from the environment's own terminal steps)."""
+    from services.actor.service import ActorService
+
+    cfg = tiny(tmp_path, "env.task.max_steps=4", "services.episode_history=2")
+    service = ActorService(cfg, "a0", env_factory=house_envs, seed=1)
+    env = service.loop.slots[0].env
+    env_step = env.step
+    ended: list[tuple[str, float]] = []
+
+    def tallied_step(action):
+        obs, reward, terminated, truncated, info = env_step(action)
+        if terminated or truncated:
+            if len(ended) % 2:  # mark every second episode a success: totals must see it
+                info["metrics"] = {**info["metrics"], "success": 1.0}
+            ended.append((str(info["goal_name"]), float(info["metrics"]["success"])))
+        return obs, reward, terminated, truncated, info
+
+    env.step = tallied_step
+    loop = service.loop
+    assert loop.offer_weights(LearnerCore(cfg, tmp_path / "learner").weights())
+    while len(ended) < 5:
+        loop.step()
+        service.record_episodes()
+        assert len(loop.episodes) <= 2
+    wins = sum(success > 0.5 for _, success in ended)
+    assert wins == 2 and len(loop.episodes) == 2
+    assert (loop.totals.episodes, loop.totals.successes) == (5, wins)
+    assert (service.stats.episodes, service.stats.successes) == (5, wins)
+    assert [(e.goal, e.success) for e in loop.episodes] == ended[-2:]
+    logged = read_jsonl(service.log_path)
+    assert [(e["goal"], e["success"]) for e in logged] == ended
+    assert loop.episodes_since(5) == [] and loop.episodes_since(4) == [loop.episodes[-1]]
+    with pytest.raises(ValueError, match="not all kept"):
+        loop.episodes_since(2)
+    with pytest.raises(ConfigError, match="episode_history"):
+        tiny(tmp_path, "services.envs_per_actor=3", "services.episode_history=2")
+
+
 def test_batch_geometry_is_checked_naming_both_fields(tmp_path):
     cfg = tiny(tmp_path, "services.batch_chunks=3", "ppo.num_minibatches=2")
     with pytest.raises(ConfigError, match="ppo.num_minibatches.*services.batch_chunks"):

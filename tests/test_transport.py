@@ -712,6 +712,46 @@ def test_queryable_errors_become_error_replies_and_sessions_close():
 
 
 @pytest.mark.timeout(30)
+def test_expected_query_misses_log_no_error_but_unexpected_failures_do(caplog):
+    """A handler's LookupError ("not evaluated") or KeyExprError (a key it does not serve) is
+    an error reply logged at DEBUG without a traceback; a RuntimeError (a bug) is an error
+    reply too, but logged at ERROR with its traceback."""
+    import logging
+
+    from common.transport.session import open_session
+    cfg = TransportConfig(run_id="t-miss", query_timeout_s=5.0)
+    keys = RunKeys("t-miss")
+
+    def handler(key: str, params: str):
+        q = keys.parse_metrics(key)  # "metrics/bogus" -> KeyExprError
+        if q.kind == "version":
+            raise LookupError(f"version {q.version} has not been evaluated")
+        if q.kind == "category":
+            raise RuntimeError("handler bug")
+        yield key, b"{}", "application/json"
+
+    caplog.set_level(logging.DEBUG, logger="common.transport.session")
+    with open_session(cfg) as s:
+        s.queryable(keys.metrics_all, handler)
+        replies, errors = s.get(keys.metrics_version(9))
+        assert replies == [] and errors == ["LookupError: version 9 has not been evaluated"]
+        replies, errors = s.get(f"{keys.prefix}/metrics/bogus")
+        assert replies == [] and len(errors) == 1 and errors[0].startswith("KeyExprError: ")
+        replies, errors = s.get(keys.metrics_latest)
+        assert errors == [] and [r.key for r in replies] == [keys.metrics_latest]
+        misses = [r for r in caplog.records if r.name == "common.transport.session"]
+        assert [r.levelno for r in misses] == [logging.DEBUG, logging.DEBUG]
+        assert all(r.exc_info is None for r in misses)
+        assert "version 9 has not been evaluated" in misses[0].getMessage()
+        caplog.clear()
+        replies, errors = s.get(keys.metrics_category("bed"))
+        assert replies == [] and errors == ["RuntimeError: handler bug"]
+        failures = [r for r in caplog.records if r.levelno >= logging.ERROR]
+        assert len(failures) == 1 and failures[0].exc_info is not None
+        assert failures[0].exc_info[0] is RuntimeError
+
+
+@pytest.mark.timeout(30)
 def test_sessions_that_cannot_open_raise_transport_errors():
     from common.transport.session import TransportError, open_session
     with open_session(TransportConfig()) as first:

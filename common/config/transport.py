@@ -79,5 +79,17 @@ class ServicesConfig(Strict):
                              "oldest are dropped (ours)")
     weights_timeout_s: float = Field(10.0, gt=0, le=600.0, description="s an actor waits for "
                                      "the learner's weights at start (late joiner)")
+    episode_history: int = Field(1000, ge=1, le=1_000_000, description="newest finished "
+                                 "training episodes an actor keeps in memory (all are in "
+                                 "<run>/actors/<id>.jsonl; totals are counted exactly; ours)")
+
+    @model_validator(mode="after")
+    def _history_holds_one_step(self) -> ServicesConfig:
+        # one actor step can end an episode in every environment; the service logs after
+        # each step, so the history must hold that many or records would be lost unlogged
+        if self.episode_history < self.envs_per_actor:
+            raise ValueError(f"episode_history ({self.episode_history}) must be >= "
+                             f"envs_per_actor ({self.envs_per_actor})")
+        return self
 
 

@@ -32,6 +32,7 @@ from typing import Any
 import zenoh
 
 from common.config import TransportConfig
+from common.transport.keys import KeyExprError
 from common.transport.messages import MSGPACK_ENCODING
 
 log = logging.getLogger(__name__)
@@ -53,6 +54,12 @@ class Received:
 #: A queryable handler: (query key, query parameters) -> [(reply key, payload, encoding)].
 QueryHandler = Callable[[str, str], Iterable[tuple[str, bytes, str]]]
 
+#: Exceptions a queryable handler raises for an expected miss, answered as an error reply
+#: without a traceback in the log: :class:`LookupError` (nothing stored under a well-formed
+#: key, e.g. "version 9 has not been evaluated") and
+#: :class:`~common.transport.keys.KeyExprError` (a key that is not one the handler serves).
+EXPECTED_QUERY_ERRORS: tuple[type[Exception], ...] = (LookupError, KeyExprError)
+
 
 def zenoh_config(config: TransportConfig) -> zenoh.Config:
     """The ``zenoh.Config`` of a :class:`TransportConfig`."""
@@ -73,6 +80,15 @@ def zenoh_config(config: TransportConfig) -> zenoh.Config:
 
 def _received(sample: zenoh.Sample) -> Received:
     return Received(str(sample.key_expr), sample.payload.to_bytes(), str(sample.encoding))
+
+
+def _reply_err(query: zenoh.Query, error: Exception) -> None:
+    """Answer ``query`` with ``"<Type>: <message>"`` (never raising into Zenoh)."""
+    try:
+        query.reply_err(f"{type(error).__name__}: {error}".encode(),
+                        encoding=zenoh.Encoding("text/plain"))
+    except zenoh.ZError as e:  # the session is closing: nobody to answer
+        log.debug("error reply to %s not sent: %s", query.key_expr, e)
 
 
 class Handle:
@@ -264,19 +280,24 @@ class TransportSession:
     # --- queries ------------------------------------------------------------------------------
     def queryable(self, key: str, handler: QueryHandler, *, remote_only: bool = False) -> Handle:
         """Answer ``get`` queries on ``key``: ``handler(query key, parameters)`` returns the
-        replies ``(key, payload, encoding)``; an exception becomes an error reply. Every
-        query is dropped afterwards so the asker never waits for its timeout."""
+        replies ``(key, payload, encoding)``; an exception becomes an error reply
+        ``"<Type>: <message>"``. An expected miss (:data:`EXPECTED_QUERY_ERRORS`) is logged at
+        DEBUG; anything else with its traceback. Every query is dropped afterwards so the
+        asker never waits for its timeout."""
 
         def on_query(query: zenoh.Query) -> None:
             with query:
+                asked = str(query.key_expr)
                 try:
-                    replies = list(handler(str(query.key_expr), str(query.parameters)))
+                    replies = list(handler(asked, str(query.parameters)))
                     for rkey, payload, encoding in replies:
                         query.reply(rkey, payload, encoding=zenoh.Encoding(encoding))
+                except EXPECTED_QUERY_ERRORS as e:
+                    log.debug("queryable on %s: no answer to %s: %s", key, asked, e)
+                    _reply_err(query, e)
                 except Exception as e:
-                    log.exception("queryable on %s failed", key)
-                    query.reply_err(f"{type(e).__name__}: {e}".encode(),
-                                    encoding=zenoh.Encoding("text/plain"))
+                    log.exception("queryable on %s failed on %s", key, asked)
+                    _reply_err(query, e)
 
         origin = zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY
         q = self.session.declare_queryable(key, on_query, allowed_origin=origin)

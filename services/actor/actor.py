@@ -9,7 +9,9 @@
 * :func:`chunk_from_decisions` packs T decisions (+ the bootstrap value V(s_T)) into a chunk.
 * :class:`ActorLoop` steps every environment once per :meth:`ActorLoop.step` and returns the
   chunks that became complete; :meth:`ActorLoop.offer_weights` hands new weights to every
-  agent (each loads them at its next chunk boundary).
+  agent (each loads them at its next chunk boundary). It keeps the newest
+  ``services.episode_history`` finished episodes (:attr:`ActorLoop.episodes`) and exact
+  totals over all of them (:attr:`ActorLoop.totals`).
 
 The bootstrap value of a chunk is the critic's value recorded with the decision that follows
 its last one (that decision is already taken when the last one closes), i.e. V(s_T) with the
@@ -165,6 +167,18 @@ class EpisodeRecord:
     time: float
 
 
+@dataclass
+class EpisodeTotals:
+    """Exact counts over every training episode an actor finished (not only those kept)."""
+
+    episodes: int = 0
+    successes: int = 0  # episodes with success > 0.5 (the agent's own success flag)
+
+    def add(self, record: EpisodeRecord) -> None:
+        self.episodes += 1
+        self.successes += int(record.success > 0.5)
+
+
 class ActorLoop:
     """K environments stepped in turn (module docstring). Pure: no transport."""
 
@@ -180,7 +194,10 @@ class ActorLoop:
         self.seq = 0
         self.env_steps = 0
         self.decisions = 0
-        self.episodes: list[EpisodeRecord] = []
+        #: the newest ``services.episode_history`` finished episodes, oldest first
+        self.episodes: collections.deque[EpisodeRecord] = collections.deque(
+            maxlen=config.services.episode_history)
+        self.totals = EpisodeTotals()
         self.version: int | None = None  # version of the newest weights offered
         self._created = -float("inf")
 
@@ -202,6 +219,15 @@ class ActorLoop:
             s.agent.offer_weights(weights.version, state)
         self.version, self._created = weights.version, float(weights.created)
         return True
+
+    def episodes_since(self, finished: int) -> list[EpisodeRecord]:
+        """The episodes finished after the first ``finished`` (``totals.episodes`` read
+        earlier), oldest first; a :class:`ValueError` if some of them are no longer kept."""
+        new = self.totals.episodes - finished
+        if new < 0 or new > len(self.episodes):
+            raise ValueError(f"episodes after the first {finished} of {self.totals.episodes} "
+                             f"are not all kept (history {self.episodes.maxlen})")
+        return list(self.episodes)[len(self.episodes) - new:]
 
     @property
     def acting_versions(self) -> list[int | None]:
@@ -228,10 +254,12 @@ class ActorLoop:
                 m = info["metrics"]
                 s.agent.finish(info, success=m["success"] > 0.5)
                 s.episodes += 1
-                self.episodes.append(EpisodeRecord(
+                record = EpisodeRecord(
                     i, str(info["scene"]), str(info["goal_name"]), int(info["steps"]),
                     float(m["success"]), float(m["spl"]),
-                    int(s.agent.version if s.agent.version is not None else -1), time.time()))
+                    int(s.agent.version if s.agent.version is not None else -1), time.time())
+                self.episodes.append(record)
+                self.totals.add(record)
                 s.obs = None
             s.pending += s.agent.decisions
             s.agent.decisions.clear()

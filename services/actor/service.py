@@ -7,7 +7,9 @@
   weights are hash-checked on decode and applied between rollouts (chunk boundaries);
 * publishes each chunk on ``ssag/<run>/traj/<id>`` (BLOCK + RELIABLE), timing encode + put
   against the whole loop (the transport overhead of ``bench train``);
-* appends finished training episodes to ``<run>/actors/<id>.jsonl``;
+* appends finished training episodes to ``<run>/actors/<id>.jsonl`` after every step (the
+  loop keeps only the newest ``services.episode_history``; the totals in :class:`ActorStats`
+  count them all);
 * stops when ``stop`` is set (SIGINT/SIGTERM in ``python -m services.actor``); the session
   is always closed.
 """
@@ -43,6 +45,8 @@ class ActorStats:
     weights_applied: int = 0
     bad_weights: int = 0
     version: int = -1
+    episodes: int = 0  # finished training episodes
+    successes: int = 0
 
 
 class ActorService:
@@ -61,6 +65,7 @@ class ActorService:
         self.stats = ActorStats()
         self.log_path: Path | None = (run_dir(config) / "actors" / f"{actor_id}.jsonl"
                                       if log_episodes else None)
+        self._logged = 0  # episodes of the loop already appended to log_path
 
     def _take_weights(self, payload: bytes) -> None:
         try:
@@ -85,6 +90,16 @@ class ActorService:
             if not self.loop.has_weights:
                 stop.wait(0.2)
 
+    def record_episodes(self) -> None:
+        """Append the episodes finished since the last call to ``log_path`` and update the
+        episode totals of :attr:`stats` (called after every loop step)."""
+        if self.log_path is not None:
+            for ep in self.loop.episodes_since(self._logged):
+                append_jsonl(self.log_path, {"actor": self.actor_id, **asdict(ep)})
+        self._logged = self.loop.totals.episodes
+        self.stats.episodes = self.loop.totals.episodes
+        self.stats.successes = self.loop.totals.successes
+
     def run(self, stop: threading.Event, session: TransportSession | None = None) -> ActorStats:
         """Act until ``stop``; opens (and closes) its own session unless one is given."""
         if session is None:
@@ -99,7 +114,6 @@ class ActorService:
         pub = session.publisher(self.keys.traj(self.actor_id))
         self._fetch_newest(session, stop)
         t_start = time.perf_counter()
-        logged = 0
         while not stop.is_set():
             for item in weights_in.drain():
                 self._take_weights(item.payload)
@@ -112,9 +126,6 @@ class ActorService:
                 self.stats.chunks += 1
                 self.stats.bytes_sent += len(payload)
             self.stats.env_steps = self.loop.env_steps
-            if self.log_path is not None:
-                for ep in self.loop.episodes[logged:]:
-                    append_jsonl(self.log_path, {"actor": self.actor_id, **asdict(ep)})
-            logged = len(self.loop.episodes)
+            self.record_episodes()
             self.stats.loop_s = time.perf_counter() - t_start
         return self.stats

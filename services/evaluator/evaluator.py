@@ -7,53 +7,54 @@ given (the caller opens and closes the session):
   (:class:`~common.transport.messages.CheckpointNotice`);
 * a queryable on ``ssag/<run>/metrics/**`` answering ``latest``, ``v/<N>`` and
   ``category/<cat>`` with JSON text (encoding ``application/json``); a wildcard query
-  (``metrics/**``, ``metrics/v/*``, ...) is answered with every concrete key it matches;
+  (``metrics/**``, ``metrics/v/*``, ...) is answered with every concrete key it matches
+  (:mod:`services.evaluator.queries`);
 * the liveliness token ``ssag/<run>/alive/evaluator/<id>``.
 
 For each notice (:meth:`Evaluator.handle_notice`): decode it (malformed → rejected, counted);
 skip a version already in the store (restart-safe: the store is reloaded from disk); read the
-checkpoint file and check its SHA-256 against the notice (missing file / mismatch → rejected,
-counted); load it with ``torch.load(weights_only=True)`` (:func:`common.policy.ppo.load_policy`;
-unloadable → rejected, counted); play the fixed held-out episode set (val split unless told
-otherwise; test only when asked for explicitly) with the greedy ``ssag-ppo`` agent in this
-process (:func:`common.agents.harness.run_episode`), summarise it as ``bench nav`` does
-(:func:`bench.nav.summarise`: SR, SPL, DTS with 95 % bootstrap intervals per goal and
-source), store the record atomically (:mod:`services.evaluator.store`) and publish it on
-``metrics/v/<N>``, ``metrics/latest`` and ``metrics/category/<cat>``.
+checkpoint, check its SHA-256 against the notice and load those same bytes with
+``torch.load(weights_only=True)`` (:mod:`services.evaluator.checkpoints`; missing file,
+mismatch, unloadable → rejected, counted); play the fixed held-out episode set (val split
+unless told otherwise; test only when asked for explicitly) with the greedy ``ssag-ppo``
+agent in this process (:func:`common.agents.harness.run_episode`), summarise it as ``bench
+nav`` does (:mod:`services.evaluator.records`: SR, SPL, DTS with 95 % bootstrap intervals per
+goal and source), store the record atomically (:mod:`services.evaluator.store`) and publish
+it on ``metrics/v/<N>``, ``metrics/latest`` and ``metrics/category/<cat>``.
 
 :meth:`Evaluator.poll` takes every notice waiting and evaluates only the newest version not yet
 evaluated; the older ones are counted as ``superseded`` (checkpoints arriving faster than they
-can be evaluated). The checkpoint bytes that were hashed are the bytes that are loaded (no
-second read of the file).
+can be evaluated).
 """
 
 from __future__ import annotations
 
-import hashlib
-import io
-import json
 import logging
 import os
 import threading
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from common.categories import GOAL_CLASSES
 from common.config import SSAGConfig
 from common.transport.codec import MessageError
-from common.transport.keys import RunKeys, category_chunk
-from common.transport.messages import JSON_ENCODING, CheckpointNotice, metrics_json
+from common.transport.keys import RunKeys
+from common.transport.messages import JSON_ENCODING, CheckpointNotice
 from common.transport.session import TransportSession
+from services.evaluator.checkpoints import CheckpointRejected, load_verified_policy, sha256_hex
+from services.evaluator.queries import MetricsReplies, key_matches
+from services.evaluator.records import (
+    AGENT_NAME,
+    RECORD_SCHEMA,
+    RECORD_SCHEMA_VERSION,
+    version_record,
+)
 from services.evaluator.store import EvalStore
 
 log = logging.getLogger(__name__)
 
-AGENT_NAME = "ssag-ppo"
-RECORD_SCHEMA = "ssag.metrics"
-RECORD_SCHEMA_VERSION = 1
 EVAL_SPLITS = ("train", "val", "test")
 #: Counter names (all start at 0; ``rejected_<reason>`` for malformed notices come from
 #: :class:`~common.transport.codec.Reason`).
@@ -76,62 +77,6 @@ class Outcome:
     reason: str | None = None
     detail: str = ""
     record: dict[str, Any] | None = field(default=None, repr=False)
-
-
-def sha256_hex(data: bytes) -> str:
-    """SHA-256 of ``data`` as 64 lowercase hex digits (the notice's ``content_hash``)."""
-    return hashlib.sha256(data).hexdigest()
-
-
-class _NamedBytes(io.BytesIO):
-    """Checkpoint bytes that print as the file they came from (in load errors)."""
-
-    def __init__(self, data: bytes, name: str) -> None:
-        super().__init__(data)
-        self.label = name
-
-    def __str__(self) -> str:
-        return self.label
-
-
-def _chunk_matches(pattern: str, chunk: str) -> bool:
-    if pattern == "*":
-        return bool(chunk)
-    if "$*" not in pattern:
-        return pattern == chunk
-    parts = pattern.split("$*")
-    if not chunk.startswith(parts[0]) or not chunk.endswith(parts[-1]):
-        return False
-    pos, end = len(parts[0]), len(chunk) - len(parts[-1])
-    for mid in parts[1:-1]:
-        found = chunk.find(mid, pos, end)
-        if found < 0:
-            return False
-        pos = found + len(mid)
-    return pos <= end
-
-
-def key_matches(pattern: str, key: str) -> bool:
-    """Whether the key expression ``pattern`` (``*`` = one chunk, ``**`` = any number of chunks,
-    ``$*`` = any part of a chunk) includes the concrete ``key``."""
-    p, k = pattern.split("/"), key.split("/")
-    memo: dict[tuple[int, int], bool] = {}
-
-    def match(i: int, j: int) -> bool:
-        if (i, j) not in memo:
-            if i == len(p):
-                memo[i, j] = j == len(k)
-            elif p[i] == "**":
-                memo[i, j] = match(i + 1, j) or (j < len(k) and match(i, j + 1))
-            else:
-                memo[i, j] = j < len(k) and _chunk_matches(p[i], k[j]) and match(i + 1, j + 1)
-        return memo[i, j]
-
-    return match(0, 0)
-
-
-def _is_wildcard(key: str) -> bool:
-    return "*" in key
 
 
 class Evaluator:
@@ -171,6 +116,7 @@ class Evaluator:
         self.checkpoint_root = Path(checkpoint_root) if checkpoint_root is not None else None
         self.store = EvalStore(self.run_dir / "eval")
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
+        self.replies = MetricsReplies(self.keys, self.store, self.stats)
         self._lock = threading.RLock()  # store + counters: evaluation vs. Zenoh callbacks
         self._closed = threading.Event()
         self._stop_event: threading.Event | None = None
@@ -292,33 +238,18 @@ class Evaluator:
         return self.checkpoint_root / p
 
     def evaluate_notice(self, notice: CheckpointNotice) -> Outcome:
-        """Verify, load, benchmark, store and publish one decoded notice."""
-        from common.policy.network import PolicyNetwork
-        from common.policy.ppo import load_policy
-
+        """Verify, load (:func:`~services.evaluator.checkpoints.load_verified_policy`),
+        benchmark, store and publish one decoded notice."""
         v = notice.version
         if self.store.has(v):
             self._count("already_evaluated")
             return Outcome("already_evaluated", v)
         path = self._resolve(notice.path)
         try:
-            data = path.read_bytes()
-        except OSError as e:
-            return self._reject(v, "rejected_missing_file", f"cannot read {path}: {e}")
-        digest = sha256_hex(data)
-        if digest != notice.content_hash:
-            return self._reject(v, "rejected_hash_mismatch", f"{path}: SHA-256 {digest[:12]}… "
-                                f"!= notice {notice.content_hash[:12]}…")
-        cfg = self.config
-        network = PolicyNetwork(cfg.policy, cfg.reasoning, cfg.goals.goal_grid_size)
-        try:
-            # load_policy hands its argument to torch.load(weights_only=True), which reads a
-            # file object as well as a path: these are exactly the bytes that were hashed.
-            stored_counters = load_policy(_NamedBytes(data, str(path)),  # type: ignore[arg-type]
-                                          network)
-        except ValueError as e:
-            return self._reject(v, "rejected_unloadable", str(e))
-        network.eval()
+            network, stored_counters = load_verified_policy(self.config, path,
+                                                            notice.content_hash)
+        except CheckpointRejected as e:
+            return self._reject(v, e.reason, e.detail)
         record = self._benchmark(notice, network, stored_counters, str(path))
         with self._lock:
             self.store.put(record, self.counters)
@@ -342,8 +273,8 @@ class Evaluator:
 
     def _benchmark(self, notice: CheckpointNotice, network: Any,
                    stored_counters: dict[str, int | float], path: str) -> dict[str, Any]:
-        """Play the episode set greedily with ``network`` and build the version's record."""
-        from bench.nav import summarise
+        """Play the episode set greedily with ``network`` and build the version's record
+        (:func:`~services.evaluator.records.version_record`)."""
         from common.agents.harness import run_episode
         from common.agents.policy_agent import PolicyAgent
         from common.world.env import ObjectNavEnv
@@ -358,117 +289,37 @@ class Evaluator:
             agent = PolicyAgent(self.config, self._cooccurrence, network, seed=ep.seed,
                                 sample=False)
             results.append(run_episode(env, agent, ep, keep_trajectory=False))
-        s = summarise({AGENT_NAME: results})[AGENT_NAME]
-        overall = s["overall"]
-        record = {
-            "schema": RECORD_SCHEMA, "schema_version": RECORD_SCHEMA_VERSION,
-            "run": self.keys.run, "version": notice.version, "agent": AGENT_NAME,
-            "split": self.split, "seed": self.seed, "episodes": len(results),
-            **_headline(overall),
-            "overall": overall, "per_goal": s["per_goal"], "per_source": s["per_source"],
-            "wrong_stops": s["wrong_stops"], "mean_collisions": s["mean_collisions"],
-            "mean_episode_wall_s": s["mean_wall_s"],
-            "training": {**stored_counters, **notice.counters},
-            "checkpoint": {"path": path, "sha256": notice.content_hash,
-                           "created": notice.created},
-            "evaluator": self.evaluator_id, "evaluated_at": time.time(),
-            "eval_wall_s": time.perf_counter() - t0,
-            "per_episode": [{"episode_id": r.episode_id, "scene": r.scene, "source": r.source,
-                             "goal": r.goal, "stopped": r.stopped, "collisions": r.collisions,
-                             **r.metrics} for r in results],
-        }
-        return json.loads(metrics_json(record))  # JSON-clean: NaN/inf → null, numpy → numbers
+        return version_record(run=self.keys.run, notice=notice, split=self.split,
+                              seed=self.seed, evaluator_id=self.evaluator_id, results=results,
+                              stored_counters=stored_counters, path=path,
+                              wall_s=time.perf_counter() - t0)
 
     # --- replies ------------------------------------------------------------------------------
     def _publish(self, record: dict[str, Any]) -> None:
-        for key, payload in self._replies(record_only=record):
+        """Put the keys the new ``record`` changed (v/<N>, latest, its categories)."""
+        with self._lock:
+            replies = list(self.replies.concrete(record_only=record))
+        for key, payload in replies:
             self.session.put(key, payload, JSON_ENCODING)
 
     def latest_reply(self) -> dict[str, Any] | None:
-        """The ``metrics/latest`` reply: the newest record plus the current counters."""
-        rec = self.store.latest()
-        return None if rec is None else {**rec, "evaluator_counters": self.stats()}
+        """The ``metrics/latest`` reply (:meth:`~services.evaluator.queries.MetricsReplies.
+        latest`)."""
+        with self._lock:
+            return self.replies.latest()
 
     def category_reply(self, chunk: str) -> dict[str, Any] | None:
-        """The ``metrics/category/<chunk>`` reply: that goal's metrics in the newest version
-        that has episodes of it (None if none has)."""
-        names = {category_chunk(g): g for g in GOAL_CLASSES}
-        if chunk not in names:
-            raise LookupError(f"unknown goal category {chunk!r}; known: {sorted(names)}")
-        name = names[chunk]
-        for v in reversed(self.store.versions()):
-            rec = self.store.get(v)
-            assert rec is not None
-            if name in rec.get("per_goal", {}):
-                agg = rec["per_goal"][name]
-                return {"schema": RECORD_SCHEMA, "schema_version": RECORD_SCHEMA_VERSION,
-                        "run": rec["run"], "version": v, "category": name,
-                        "split": rec["split"], "episodes": int(agg["success"]["n"]),
-                        **_headline(agg), "metrics": agg, "training": rec.get("training", {})}
-        return None
-
-    def _replies(self, record_only: dict[str, Any] | None = None
-                 ) -> Iterable[tuple[str, bytes]]:
-        """Every concrete metrics key with its JSON payload (or those of one new record)."""
+        """The ``metrics/category/<chunk>`` reply (:meth:`~services.evaluator.queries.
+        MetricsReplies.category`)."""
         with self._lock:
-            return list(self._replies_locked(record_only))
-
-    def _replies_locked(self, record_only: dict[str, Any] | None
-                        ) -> Iterable[tuple[str, bytes]]:
-        versions = self.store.versions()
-        if record_only is not None:
-            versions = [record_only["version"]]
-        latest = self.latest_reply()
-        if latest is not None and (record_only is None or latest["version"] in versions):
-            yield self.keys.metrics_latest, metrics_json(latest)
-        for v in versions:
-            rec = self.store.get(v)
-            if rec is not None:
-                yield self.keys.metrics_version(v), metrics_json(rec)
-        goals = GOAL_CLASSES if record_only is None else tuple(record_only.get("per_goal", {}))
-        for g in goals:
-            reply = self.category_reply(category_chunk(g))
-            if reply is not None:
-                yield self.keys.metrics_category(g), metrics_json(reply)
+            return self.replies.category(chunk)
 
     def _answer(self, key: str, parameters: str) -> list[tuple[str, bytes, str]]:
         """Queryable handler (runs in a Zenoh thread; reads only the in-memory store)."""
         with self._lock:
-            return self._answer_locked(key)
-
-    def _answer_locked(self, key: str) -> list[tuple[str, bytes, str]]:
-        if _is_wildcard(key):
-            return [(k, p, JSON_ENCODING) for k, p in self._replies() if key_matches(key, k)]
-        q = self.keys.parse_metrics(key)  # KeyExprError → error reply naming the key
-        if q.kind == "latest":
-            reply = self.latest_reply()
-            what = "no checkpoint has been evaluated yet"
-        elif q.kind == "version":
-            assert q.version is not None
-            rec = self.store.get(q.version)
-            reply = rec
-            what = f"version {q.version} has not been evaluated (evaluated: " \
-                   f"{self.store.versions()})"
-        else:
-            assert q.category is not None
-            reply = self.category_reply(q.category)
-            what = f"no evaluated version has episodes of category {q.category!r}"
-        if reply is None:
-            raise LookupError(what)
-        return [(key, metrics_json(reply), JSON_ENCODING)]
+            return self.replies.answer(key)
 
 
-def _headline(agg: dict[str, Any]) -> dict[str, Any]:
-    """``SR``, ``SPL``, ``DTS`` means and their 95 % intervals from an aggregate."""
-    out: dict[str, Any] = {}
-    ci: dict[str, list[Any]] = {}
-    for name, m in (("SR", "success"), ("SPL", "spl"), ("DTS", "dts")):
-        a = agg.get(m, {})
-        out[name] = a.get("mean")
-        ci[name] = [a.get("ci_low"), a.get("ci_high")]
-    out["ci95"] = ci
-    return out
-
-
-__all__ = ["AGENT_NAME", "COUNTERS", "EvaluationInterrupted", "Evaluator", "Outcome",
-           "key_matches", "sha256_hex"]
+# RECORD_SCHEMA*, key_matches and sha256_hex are re-exported: they were defined here first.
+__all__ = ["AGENT_NAME", "COUNTERS", "EVAL_SPLITS", "EvaluationInterrupted", "Evaluator",
+           "Outcome", "RECORD_SCHEMA", "RECORD_SCHEMA_VERSION", "key_matches", "sha256_hex"]

@@ -1,0 +1,74 @@
+"""The evaluator's JSON records (schema ``ssag.metrics`` version 1): one per evaluated
+checkpoint version, summarised as ``bench nav`` does (:func:`bench.nav.summarise`: SR, SPL,
+DTS with 95 % bootstrap intervals, per goal and per source), and the per-category view of
+one record that ``metrics/category/<cat>`` answers."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from common.transport.messages import CheckpointNotice, metrics_json
+
+AGENT_NAME = "ssag-ppo"
+RECORD_SCHEMA = "ssag.metrics"
+RECORD_SCHEMA_VERSION = 1
+
+
+def headline(agg: Mapping[str, Any]) -> dict[str, Any]:
+    """``SR``, ``SPL``, ``DTS`` means and their 95 % intervals (``ci95``) from an aggregate
+    of :func:`bench.nav.summarise` (``success`` / ``spl`` / ``dts``)."""
+    out: dict[str, Any] = {}
+    ci: dict[str, list[Any]] = {}
+    for name, m in (("SR", "success"), ("SPL", "spl"), ("DTS", "dts")):
+        a = agg.get(m, {})
+        out[name] = a.get("mean")
+        ci[name] = [a.get("ci_low"), a.get("ci_high")]
+    out["ci95"] = ci
+    return out
+
+
+def version_record(*, run: str, notice: CheckpointNotice, split: str, seed: int,
+                   evaluator_id: str, results: Sequence[Any],
+                   stored_counters: Mapping[str, int | float], path: str,
+                   wall_s: float) -> dict[str, Any]:
+    """The record of checkpoint ``notice`` from the episode ``results``
+    (:class:`~common.agents.harness.EpisodeResult`), JSON-clean (NaN/inf → null, numpy →
+    numbers). ``training`` merges the checkpoint's own counters with the notice's."""
+    from bench.nav import summarise
+
+    s = summarise({AGENT_NAME: list(results)})[AGENT_NAME]
+    overall = s["overall"]
+    record = {
+        "schema": RECORD_SCHEMA, "schema_version": RECORD_SCHEMA_VERSION,
+        "run": run, "version": notice.version, "agent": AGENT_NAME,
+        "split": split, "seed": seed, "episodes": len(results),
+        **headline(overall),
+        "overall": overall, "per_goal": s["per_goal"], "per_source": s["per_source"],
+        "wrong_stops": s["wrong_stops"], "mean_collisions": s["mean_collisions"],
+        "mean_episode_wall_s": s["mean_wall_s"],
+        "training": {**stored_counters, **notice.counters},
+        "checkpoint": {"path": path, "sha256": notice.content_hash, "created": notice.created},
+        "evaluator": evaluator_id, "evaluated_at": time.time(), "eval_wall_s": wall_s,
+        "per_episode": [{"episode_id": r.episode_id, "scene": r.scene, "source": r.source,
+                         "goal": r.goal, "stopped": r.stopped, "collisions": r.collisions,
+                         **r.metrics} for r in results],
+    }
+    return json.loads(metrics_json(record))
+
+
+def category_record(record: Mapping[str, Any], goal: str) -> dict[str, Any] | None:
+    """Goal ``goal``'s metrics in one version ``record`` (None if it has no such episode)."""
+    agg = record.get("per_goal", {}).get(goal)
+    if agg is None:
+        return None
+    return {"schema": RECORD_SCHEMA, "schema_version": RECORD_SCHEMA_VERSION,
+            "run": record["run"], "version": record["version"], "category": goal,
+            "split": record["split"], "episodes": int(agg["success"]["n"]), **headline(agg),
+            "metrics": agg, "training": record.get("training", {})}
+
+
+__all__ = ["AGENT_NAME", "RECORD_SCHEMA", "RECORD_SCHEMA_VERSION", "category_record",
+           "headline", "version_record"]
