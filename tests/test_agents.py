@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -9,6 +11,7 @@ from common.agents.harness import EpisodeResult, benchmark_episodes, run_episode
 from common.agents.oracle_path import OraclePathAgent
 from common.agents.registry import make_agent
 from common.config import load_config
+from common.world.actions import Action
 from common.world.catalog import SceneCatalog
 from tests.scenes import needs_data
 from tests.test_env import QUIET, episode, make
@@ -94,10 +97,10 @@ def test_map_based_agents_find_the_bed_in_the_next_room_and_stop(name):
     assert r.metrics["steps"] < 200
 
 
-def _fake_bed_ahead(verify: bool):
+def _fake_bed_ahead(verify: bool, *overrides: str):
     from common.mapping.channels import semantic_channel
 
-    over = [*QUIET, f"goals.verify_before_stop={str(verify).lower()}"]
+    over = [*QUIET, f"goals.verify_before_stop={str(verify).lower()}", *overrides]
     cfg = load_config(overrides=over)
     env = make(QUIET)
     ep = episode(env, 2.0, 2.5, 0.0, goal="bed")
@@ -130,6 +133,47 @@ def test_look_before_stop_rejects_a_false_detection():
         obs, _, terminated, _, _ = env.step(a)
         assert not terminated
     assert 0 not in actions and agent.rejections == 1
+
+
+def test_look_before_stop_votes_over_facing_frames():
+    """The detector draws a confidence per frame, so a true goal can fall under the threshold
+    in one frame: one failed facing frame must not reject it. The agent turns away and back
+    between facing frames and STOPs on a majority of frames that show the goal confidently."""
+    from common.world.noise import Pose
+
+    env, agent, obs = _fake_bed_ahead(True, "goals.verify_frames=3", "goals.verify_min_passes=2")
+    pose = agent.perception.map.pose
+    mask = np.zeros(agent.perception.map.grid.shape[1:], dtype=bool)
+    r0, c0 = agent.perception.map.agent_cell
+    mask[r0 - 6:r0 + 6, c0 + 8:c0 + 20] = True
+    shape = np.asarray(obs["semantic"]).shape
+
+    def frame(confidence: float) -> dict:
+        return {**obs, "semantic": np.full(shape, 3, dtype=np.int16),  # bed everywhere
+                "confidence": np.full(shape, confidence, dtype=np.float32),
+                "depth": np.full(shape, 0.6, dtype=np.float32)}
+
+    facing = Pose(pose.x, pose.y, 0.0)
+    turned = Pose(pose.x, pose.y, math.radians(30.0))
+    # a majority: 2 of 3 facing frames
+    assert agent._verify(frame(0.86), mask, facing) == Action.LEFT  # under 0.9: look again
+    assert agent._verify(frame(0.0), mask, turned) == Action.RIGHT  # back to face it
+    assert agent._verify(frame(0.95), mask, facing) == Action.LEFT  # 1 of 3: look again
+    assert agent._verify(frame(0.0), mask, turned) == Action.RIGHT
+    assert agent._verify(frame(0.95), mask, facing) == Action.STOP  # 2 of 3
+    assert agent.rejections == 0
+    # two failed facing frames reject the blob
+    agent.verify_failures = agent.verify_turns = agent.verify_passes = 0
+    assert agent._verify(frame(0.97), mask, facing) == Action.LEFT
+    assert agent._verify(frame(0.0), mask, turned) == Action.RIGHT
+    assert agent._verify(frame(0.86), mask, facing) == Action.LEFT
+    assert agent._verify(frame(0.0), mask, turned) == Action.RIGHT
+    assert agent._verify(frame(0.5), mask, facing) is None and agent.rejections == 1
+    # the default (any of 2 facing frames): one confident facing frame is enough
+    _, agent, _ = _fake_bed_ahead(True)
+    assert agent._verify(frame(0.86), mask, facing) == Action.LEFT
+    assert agent._verify(frame(0.0), mask, turned) == Action.RIGHT
+    assert agent._verify(frame(0.95), mask, facing) == Action.STOP
 
 
 def _play_policy_agent(record: bool, sample: bool, overrides=()):

@@ -95,6 +95,8 @@ class ModularAgent:
         self.retired: np.ndarray | None = None  # bool (S, S): frontier cells given up on
         self.rejected: np.ndarray | None = None  # bool (S, S): goal cells that failed a check
         self.verify_failures = 0
+        self.verify_turns = 0  # verification steps spent on the current blob
+        self.verify_passes = 0  # facing frames that showed it
         self.rejections = 0
 
     # ---- episode -----------------------------------------------------------------------
@@ -122,9 +124,13 @@ class ModularAgent:
     def _verify(self, obs: Mapping[str, Any], goal_mask: np.ndarray, pose) -> Action | None:
         """Look before STOP (``GoalConfig.verify_*``): face the nearest goal cell, then STOP if
         the current frame shows the goal class (>= ``verify_min_pixels`` pixels above the
-        confidence threshold, no deeper than the blob's distance + ``verify_depth_slack``); after
-        ``verify_frames`` frames without it the blob is rejected
-        (a confusion or a false positive) and ``None`` lets the search go on."""
+        confidence threshold, no deeper than the blob's distance + ``verify_depth_slack``) in
+        ``verify_min_passes`` of up to ``verify_frames`` facing frames; between frames the agent
+        turns LEFT and back for a fresh detection. A detector misjudges single frames both ways
+        (ours: a visible true goal is missed or under the 0.9 threshold in some frames, a
+        confused one is above it in ≈ 31 %), so the vote trades missed goals against wrong
+        stops. Once the passes can no longer be reached, the blob is rejected (a confusion or a
+        false positive) and ``None`` lets the search go on."""
         cfg = self.config.goals
         if not cfg.verify_before_stop:
             return Action.STOP
@@ -133,7 +139,11 @@ class ModularAgent:
         k = int(np.argmin(d2))
         bearing = math.atan2((rr[k] + 0.5) * self.res - pose.y, (cc[k] + 0.5) * self.res - pose.x)
         err = wrap_angle(bearing - pose.yaw)
-        if abs(err) > math.radians(cfg.verify_heading_deg) and self.verify_failures == 0:
+        self.verify_turns += 1
+        facing = abs(err) <= math.radians(cfg.verify_heading_deg)
+        # turning towards the goal is bounded too: a blob the agent cannot face (the pose
+        # estimate moves while turning) is rejected like one it cannot see
+        if not facing and self.verify_turns <= 2 * cfg.verify_frames + 6:
             return Action.LEFT if err > 0 else Action.RIGHT
         labels = np.asarray(obs["semantic"])
         conf = np.asarray(obs["confidence"])
@@ -141,11 +151,16 @@ class ModularAgent:
         near = depth <= math.sqrt(float(d2[k])) + cfg.verify_depth_slack
         seen = int(np.count_nonzero((labels == self.goal) & near &
                                     (conf > self.config.perception.mapping.confidence_threshold)))
+        need = cfg.verify_min_passes
         if seen >= cfg.verify_min_pixels:
-            return Action.STOP
-        self.verify_failures += 1
-        if self.verify_failures < cfg.verify_frames:
-            return Action.LEFT if self.verify_failures % 2 else Action.RIGHT
+            self.verify_passes += 1
+            if self.verify_passes >= need:
+                return Action.STOP
+        else:
+            self.verify_failures += 1
+        if self.verify_failures <= cfg.verify_frames - need and \
+                self.verify_turns <= 2 * cfg.verify_frames + 6:
+            return Action.LEFT  # the next call turns back to face the goal: a fresh frame
         # reject the blob holding the nearest goal cell
         import cv2
 
@@ -155,7 +170,7 @@ class ModularAgent:
             self.rejected = np.zeros_like(goal_mask)
         self.rejected |= blob
         self.rejections += 1
-        self.verify_failures = 0
+        self.verify_failures = self.verify_turns = self.verify_passes = 0
         return None
 
     def act(self, obs: Mapping[str, Any], truth: Truth | None, collided: bool) -> Action:
@@ -177,8 +192,11 @@ class ModularAgent:
         if found:
             if self.goal_seen_at is None:
                 self.goal_seen_at = self.steps
-            if should_stop(pose, goal_mask, self.res, self.config.env.task.success_distance,
-                           self.config.goals.stop_margin):
+            if not should_stop(pose, goal_mask, self.res, self.config.env.task.success_distance,
+                               self.config.goals.stop_margin):
+                # out of range: the next verification starts afresh
+                self.verify_failures = self.verify_turns = self.verify_passes = 0
+            else:
                 verdict = self._verify(obs, goal_mask, pose)
                 if verdict is not None:
                     self._time("goal", t0)

@@ -59,13 +59,25 @@ class GoalConfig(Strict):
     stop_margin: float = Field(0.25, ge=0, lt=1.0, description="m below the success distance")
     # Look before STOP (ours; common/agents/modular.py): once within the stop distance, face
     # the goal and STOP only if the current frame shows the goal class on at least
-    # verify_min_pixels pixels (640×480; a chair 0.75 m away covers ~20,000); after
-    # verify_frames frames without it the blob is rejected as a confusion / false positive.
+    # verify_min_pixels pixels (640×480; a chair 0.75 m away covers ~20,000) in
+    # verify_min_passes of up to verify_frames frames facing the goal (the agent turns away and
+    # back between them for a fresh detection); else the blob is rejected (confusion / false
+    # positive).
     verify_before_stop: bool = Field(True, description="check the current frame before STOP")
     verify_min_pixels: int = Field(300, ge=1, description="goal pixels in the current frame")
-    verify_frames: int = Field(2, ge=1, description="frames looked at before rejecting")
+    # Measured on val (50 episodes, ssag, noise on): frames/passes 2/1 SR 0.90 SPL 0.435, 2
+    # wrong stops; 3/2: 0.88, 0.420, 0; 1/1: 0.90, 0.403, 2 (differences within the CIs).
+    verify_frames: int = Field(2, ge=1, description="facing frames voting on the goal")
+    verify_min_passes: int = Field(1, ge=1, description="frames that must show the goal")
     verify_heading_deg: float = Field(20.0, gt=0, le=180, description="deg, facing the goal")
     verify_depth_slack: float = Field(1.0, ge=0, description="m beyond the blob's distance")
+
+    @model_validator(mode="after")
+    def _passes_within_frames(self) -> GoalConfig:
+        if self.verify_min_passes > self.verify_frames:
+            raise ValueError(f"verify_min_passes ({self.verify_min_passes}) must be <= "
+                             f"verify_frames ({self.verify_frames})")
+        return self
 
 
 # --------------------------------------------------------------------------------------------
