@@ -308,8 +308,10 @@ def test_graph_set_bad_files_give_clear_errors(tmp_path):
 
 def test_tiny_training_run_decreases_the_loss():
     graphs = GraphSet.concat(synthetic_parts(32)).to_pyg()
+    # plain cross-entropy: label smoothing puts the loss floor at the smoothed target's
+    # entropy (about 0.8 nats for 0.2 over 7 classes), not near 0
     cfg = SMALL.model_copy(update={"training": SMALL.training.model_copy(
-        update={"batch_size": 16, "lr": 2e-2})})
+        update={"batch_size": 16, "lr": 2e-2, "label_smoothing": 0.0})})
     result = train_model(graphs, cfg, graphs[:4], epochs=15, progress=False)
     first, last = result.history[0].train_loss, result.history[-1].train_loss
     assert last < 0.5 * first
@@ -324,6 +326,48 @@ def test_training_refuses_unlabelled_data():
         p["y"] = np.full_like(p["y"], -1)
     with pytest.raises(ValueError, match="no labelled node"):
         train_model(GraphSet.concat(parts).to_pyg(), SMALL, epochs=1, progress=False)
+
+
+def test_node_weights_balance_observation_bins_and_classes():
+    from torch_geometric.data import Data
+
+    from common.reasoning.train import NodeWeights
+
+    # 6 labelled nodes: observed bins 0,0,0,0,3,3 and classes 0,0,0,1,1,2; one unlabelled
+    y = torch.tensor([0, 0, 0, 1, 1, 2, -1])
+    obs = torch.tensor([0.1, 0.0, 0.2, 0.24, 0.8, 1.0, float("nan")])
+    graphs = [Data(x=torch.zeros(7, NODE_DIM), y=y, observed=obs, num_nodes=7)]
+    tcfg = SMALL.training
+
+    w = NodeWeights.fit(graphs, tcfg.model_copy(update={"observed_balance": 1.0}))(y, obs)
+    # power 1: both occupied bins carry the same total weight (3 each), mean 1, label -1 is 0
+    assert torch.allclose(w, torch.tensor([0.75, 0.75, 0.75, 0.75, 1.5, 1.5, 0.0]))
+    w = NodeWeights.fit(graphs, tcfg.model_copy(update={"class_balance": 1.0}))(y, obs)
+    # classes of 3, 2 and 1 nodes: each carries 2 (= 6 nodes / 3 classes)
+    assert torch.allclose(w, torch.tensor([2 / 3, 2 / 3, 2 / 3, 1.0, 1.0, 2.0, 0.0]))
+    w = NodeWeights.fit(graphs, tcfg.model_copy(update={"observed_balance": 0.5}))(y, obs)
+    # power 1/2: weights ∝ (4/6)^-1/2 and (2/6)^-1/2, ratio √2
+    assert torch.isclose(w[4] / w[0], torch.tensor(2.0).sqrt()) and torch.isclose(
+        w[:6].mean(), torch.tensor(1.0))
+    w = NodeWeights.fit(graphs, tcfg)(y, obs)  # powers 0: plain cross-entropy
+    assert torch.equal(w, torch.tensor([1.0, 1, 1, 1, 1, 1, 0]))
+
+
+def test_training_loss_smooths_labels_and_skips_unlabelled_nodes():
+    from common.reasoning.train import _masked_ce
+
+    logits = torch.tensor([[2.0, 0.0, -1.0, 0, 0, 0, 0], [0.0, 3.0, 0, 0, 0, 0, 1.0],
+                           [5.0, 0, 0, 0, 0, 0, 0]])
+    y = torch.tensor([0, 6, -1])
+    logp = torch.log_softmax(logits[:2], dim=1)
+    nll = -logp[[0, 1], [0, 6]]
+    eps = 0.2
+    # smoothed target: (1 - eps) on the label + eps / 7 on every class
+    expect = ((1 - eps) * nll + eps * (-logp).mean(dim=1)).sum()
+    loss, n = _masked_ce(logits, y, label_smoothing=eps)
+    assert n == 2 and torch.isclose(loss, expect)
+    plain, _ = _masked_ce(logits, y, weight=torch.tensor([2.0, 0.5, 9.0]))
+    assert torch.isclose(plain, 2.0 * nll[0] + 0.5 * nll[1])
 
 
 def test_checkpoint_round_trip_with_weights_only(tmp_path):
@@ -426,3 +470,29 @@ def test_accuracy_table_bins_by_observed_fraction():
     assert t["per_class"]["bathroom"]["gat"] == 1.0
     md = markdown_table(t)
     assert "| <0.25 | 2 | 1 | 50.0 | 50.0 | 100.0 | +50.0 |" in md
+
+
+def test_accuracy_table_counts_rooms_and_resamples_them():
+    from common.reasoning.evaluate import accuracy_table, markdown_table, room_groups
+
+    eye = np.eye(7)
+    # room A (episode 0, room 5): 8 snapshots, the fusion right and the prior wrong on all;
+    # room B (episode 1, room 5): 2 snapshots, both right. Nodes say 80 % gain, rooms 50 %.
+    y = np.zeros(10, np.int64)
+    pred = {"y": y, "observed": np.full(10, 0.1),
+            "prior": np.stack([eye[1]] * 8 + [eye[0]] * 2),
+            "gat": np.stack([eye[0]] * 10), "fused": np.stack([eye[0]] * 10)}
+    groups = room_groups(np.array([0] * 8 + [1] * 2), np.full(10, 5))
+    assert len(np.unique(groups)) == 2
+    t = accuracy_table(pred, groups=groups)
+    low = t["bins"]["<0.25"]
+    assert low["rooms"] == 2 and low["fused"] - low["prior"] == pytest.approx(0.8)
+    lo, hi = low["ci_fused_minus_prior"]
+    # resampling 2 rooms: the mean is 0 (B, B), 0.8 (A, B) or 1 (A, A), never outside
+    assert lo == pytest.approx(0.0) and hi == pytest.approx(1.0)
+    assert t["bins"]["0.25-0.5"]["rooms"] == 0
+    assert t["bins"]["0.25-0.5"]["ci_fused_minus_prior"] is None
+    assert "| <0.25 | 10 | 0 | 20.0 | 100.0 | 100.0 | +80.0 | 2 | +0.0 … +100.0 |" in (
+        markdown_table(t))
+    with pytest.raises(ValueError, match="groups"):
+        accuracy_table(pred, groups=groups[:3])

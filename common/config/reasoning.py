@@ -29,7 +29,7 @@ class ReasoningDatasetConfig(Strict):
     waypoint_reach: float = Field(0.3, gt=0, description="m, waypoint counts as reached")
     spin_prob: float = Field(0.5, ge=0, le=1, description="P(a 360° look-around at a "
                              "reached waypoint) (driver)")
-    train_episodes: int = Field(360, ge=1, description="episodes of the train split")
+    train_episodes: int = Field(720, ge=1, description="episodes of the train split")
     val_episodes: int = Field(80, ge=1, description="episodes of the val split (reporting)")
     workers: int = Field(2, ge=1, le=64, description="spawned generator processes")
 
@@ -44,6 +44,19 @@ class ReasoningTrainingConfig(Strict):
     lr: float = Field(3e-3, gt=0, lt=1, description="AdamW learning rate")
     weight_decay: float = Field(0.05, ge=0, lt=1, description="AdamW weight decay")
     seed: int = Field(0, ge=0, description="torch / shuffling seed")
+    # Node weights of the loss (ours; the paper trains plain cross-entropy). Rooms seen < 25 %
+    # are ~3 % of the nodes, so the loss barely sees the case the reasoner exists for.
+    observed_balance: float = Field(0.0, ge=0, le=1, description="weight a node by "
+                                    "(share of its observed-fraction bin)^-power, the bins of "
+                                    "common.reasoning.evaluate (0: unweighted, 1: every bin "
+                                    "weighs the same)")
+    class_balance: float = Field(0.0, ge=0, le=1, description="weight a node by (share of "
+                                 "its true room type)^-power (0: unweighted)")
+    # 0.2 (ours): the snapshots of one episode are near-duplicates and plain cross-entropy
+    # makes the GAT over-confident on barely observed rooms (val, rooms < 25 % observed:
+    # fusion 51 -> 60 %, 3 seeds, 720 train episodes; common/reasoning/data/*.metrics.json).
+    label_smoothing: float = Field(0.2, ge=0, lt=1, description="label smoothing of the "
+                                   "cross-entropy (0: the paper's plain cross-entropy)")
 
 
 class ReasoningConfig(Strict):

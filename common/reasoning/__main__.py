@@ -40,7 +40,9 @@ def _graphs(cfg, split: str, episodes: int, args):
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from common.reasoning.evaluate import accuracy_table, markdown_table
+    import numpy as np
+
+    from common.reasoning.evaluate import accuracy_table, markdown_table, room_groups
     from common.reasoning.train import predict, train_model, write_run
 
     cfg = config_from_args(args)
@@ -69,7 +71,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         "final_train_loss": result.history[-1].train_loss,
     }
     if val_set is not None:
-        table = accuracy_table(predict(result.model, val_graphs))
+        episode = np.repeat(val_set.episode, np.diff(val_set.node_ptr))
+        table = accuracy_table(predict(result.model, val_graphs),
+                               groups=room_groups(episode, val_set.room))
         metrics["val"] = {"split": "val", "episodes": n_val, "seed": args.seed,
                           "graphs": val_set.num_graphs, "nodes": val_set.num_nodes,
                           "accuracy": table}
@@ -84,8 +88,10 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from common.reasoning.checkpoint import CheckpointError, load_checkpoint
-    from common.reasoning.evaluate import accuracy_table, markdown_table
+    from common.reasoning.evaluate import accuracy_table, markdown_table, room_groups
     from common.reasoning.train import predict
 
     cfg = config_from_args(args)
@@ -96,7 +102,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     episodes = args.episodes or cfg.reasoning.dataset.val_episodes
     gs = _graphs(cfg, args.split, episodes, args)
     lam = loaded.config.fusion_lambda if args.fusion_lambda is None else args.fusion_lambda
-    table = accuracy_table(predict(loaded.model, gs.to_pyg(), lam))
+    episode = np.repeat(gs.episode, np.diff(gs.node_ptr))
+    table = accuracy_table(predict(loaded.model, gs.to_pyg(), lam),
+                           groups=room_groups(episode, gs.room))
     md = markdown_table(table, f"{args.split} split, {episodes} episodes (seed {args.seed}), "
                                f"λ = {lam}")
     print(md)

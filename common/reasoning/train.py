@@ -2,7 +2,13 @@
 
 Loss: cross-entropy of the GAT's logits (p̂^gnn of §3.2.4) against the true room type of each
 labelled node (label −1 ignored), AdamW, mini-batches of whole graphs (torch_geometric
-``DataLoader``). The last epoch's weights are kept: the val split only reports (no model
+``DataLoader``), with label smoothing ``ReasoningTrainingConfig.label_smoothing`` (the
+reported val loss is plain cross-entropy). Optionally each node's term is weighted
+(:class:`NodeWeights`, ``ReasoningTrainingConfig.observed_balance`` / ``class_balance``): by
+the inverse share of its
+observed-fraction bin and / or of its true room type in the training set, raised to a power,
+normalised to mean 1 over the labelled training nodes (so the loss scale stays that of plain
+cross-entropy). The last epoch's weights are kept: the val split only reports (no model
 selection on it). Per epoch: mean train loss, and on the val set loss and accuracy of the
 prior, the GAT and the fusion (Eq. 8).
 """
@@ -21,12 +27,14 @@ import torch
 from torch.nn import functional as F
 from tqdm import tqdm
 
-from common.config import ReasoningConfig
+from common.categories import NUM_ROOM_CLASSES
+from common.config import ReasoningConfig, ReasoningTrainingConfig
 from common.reasoning.checkpoint import save_checkpoint
+from common.reasoning.evaluate import BINS
 from common.reasoning.model import RoomTypeGAT, fuse
 from common.ssag.node_features import PRIOR
 
-__all__ = ["EpochStats", "TrainResult", "evaluate_loss", "predict", "train_model"]
+__all__ = ["EpochStats", "NodeWeights", "TrainResult", "evaluate_loss", "predict", "train_model"]
 
 
 @dataclass
@@ -50,12 +58,60 @@ def _loader(graphs: Sequence, batch_size: int, shuffle: bool, seed: int):
     return DataLoader(list(graphs), batch_size=batch_size, shuffle=shuffle, generator=gen)
 
 
-def _masked_ce(logits: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, int]:
+def observed_bin(observed: torch.Tensor) -> torch.Tensor:
+    """Index into :data:`~common.reasoning.evaluate.BINS` of each observed fraction (NaN and
+    values below the first bin: 0)."""
+    edges = torch.tensor([lo for _, lo, _ in BINS[1:]], dtype=observed.dtype)
+    return torch.bucketize(torch.nan_to_num(observed, nan=0.0), edges, right=True)
+
+
+@dataclass(frozen=True)
+class NodeWeights:
+    """Loss weight of a labelled node: ``w = c · share_bin^−a · share_class^−b`` (module
+    docstring), ``a = observed_balance``, ``b = class_balance``, shares over the labelled
+    training nodes, ``c`` making the mean weight 1. An empty bin or class gets weight 0."""
+
+    by_bin: torch.Tensor  #: (len(BINS),)
+    by_class: torch.Tensor  #: (NUM_ROOM_CLASSES,)
+
+    @classmethod
+    def fit(cls, graphs: Sequence, config: ReasoningTrainingConfig) -> NodeWeights:
+        ys = torch.cat([g.y for g in graphs])
+        obs = torch.cat([g.observed for g in graphs])
+        keep = ys >= 0
+        b = observed_bin(obs[keep])
+        y = ys[keep]
+        n = max(int(keep.sum()), 1)
+
+        def inv_share(idx: torch.Tensor, size: int, power: float) -> torch.Tensor:
+            share = torch.bincount(idx, minlength=size).double() / n
+            return torch.where(share > 0, share.clamp_min(1e-12) ** -power, 0.0)
+
+        by_bin = inv_share(b, len(BINS), config.observed_balance)
+        by_class = inv_share(y, NUM_ROOM_CLASSES, config.class_balance)
+        mean = float((by_bin[b] * by_class[y]).mean()) if len(y) else 1.0
+        return cls((by_bin / mean).float(), by_class.float())
+
+    def __call__(self, y: torch.Tensor, observed: torch.Tensor) -> torch.Tensor:
+        """Weights (N,) of nodes with labels ``y`` (−1: weight 0) and observed fractions."""
+        keep = y >= 0
+        w = self.by_bin[observed_bin(observed)] * self.by_class[y.clamp_min(0)]
+        return torch.where(keep, w, 0.0)
+
+
+def _masked_ce(logits: torch.Tensor, y: torch.Tensor, weight: torch.Tensor | None = None,
+               label_smoothing: float = 0.0) -> tuple[torch.Tensor, int]:
+    """Summed (optionally weighted, label-smoothed) cross-entropy over labelled nodes, and
+    their count."""
     keep = y >= 0
     n = int(keep.sum())
     if n == 0:
         return logits.sum() * 0.0, 0
-    return F.cross_entropy(logits[keep], y[keep], reduction="sum"), n
+    ce = F.cross_entropy(logits[keep], y[keep], reduction="none",
+                         label_smoothing=label_smoothing)
+    if weight is not None:
+        ce = ce * weight[keep]
+    return ce.sum(), n
 
 
 @torch.no_grad()
@@ -108,6 +164,8 @@ def train_model(train_graphs: Sequence, config: ReasoningConfig,
         raise ValueError("train_graphs is empty: nothing to train on")
     if not any(bool((g.y >= 0).any()) for g in train_graphs):
         raise ValueError("train_graphs hold no labelled node (all labels are -1)")
+    weighted = tcfg.observed_balance > 0 or tcfg.class_balance > 0
+    weights = NodeWeights.fit(train_graphs, tcfg) if weighted else None
     torch.manual_seed(tcfg.seed)
     model = RoomTypeGAT(config)
     opt = torch.optim.AdamW(model.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
@@ -118,7 +176,9 @@ def train_model(train_graphs: Sequence, config: ReasoningConfig,
         model.train()
         total, count = 0.0, 0
         for batch in _loader(train_graphs, tcfg.batch_size, True, tcfg.seed + epoch):
-            loss, n = _masked_ce(model.forward_data(batch).logits, batch.y)
+            w = weights(batch.y, batch.observed) if weights is not None else None
+            loss, n = _masked_ce(model.forward_data(batch).logits, batch.y, w,
+                                 tcfg.label_smoothing)
             if n == 0:
                 continue
             opt.zero_grad()
