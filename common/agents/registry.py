@@ -11,7 +11,7 @@ with / without the graph stream and PoE (``policy.checkpoint``).
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -85,11 +85,21 @@ def gat_room_probs_factory(cfg: SSAGConfig
         model = load_default_reasoner()
     model.eval()
     lam = float(cfg.reasoning.fusion_lambda)
+    # The graph only changes when perception rebuilds it (a new RoomGraph object every
+    # graph_interval steps) while goals are re-selected far more often: one inference per graph.
+    cache: dict[str, Any] = {"graph": None, "probs": None, "hits": 0, "misses": 0}
 
     def probs(graph: RoomGraph, agent: ModularAgent, truth: Truth | None) -> np.ndarray:
-        with torch.no_grad():
-            return model.fused(graph.to_pyg(), lam=lam).double().numpy()
+        if cache["graph"] is not graph:
+            with torch.no_grad():
+                out = model.fused(graph.to_pyg(), lam=lam).double().numpy()
+            cache.update(graph=graph, probs=out)
+            cache["misses"] += 1
+        else:
+            cache["hits"] += 1
+        return cache["probs"].copy()
 
+    probs.cache = cache  # type: ignore[attr-defined]  # for tests and profiling
     return probs
 
 
