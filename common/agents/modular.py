@@ -141,9 +141,10 @@ class ModularAgent:
         err = wrap_angle(bearing - pose.yaw)
         self.verify_turns += 1
         facing = abs(err) <= math.radians(cfg.verify_heading_deg)
-        # turning towards the goal is bounded too: a blob the agent cannot face (the pose
+        # the steps spent on one blob are bounded: a blob the agent cannot face (the pose
         # estimate moves while turning) is rejected like one it cannot see
-        if not facing and self.verify_turns <= 2 * cfg.verify_frames + 6:
+        in_budget = self.verify_turns <= 2 * cfg.verify_frames + 6
+        if not facing and in_budget:
             return Action.LEFT if err > 0 else Action.RIGHT
         labels = np.asarray(obs["semantic"])
         conf = np.asarray(obs["confidence"])
@@ -158,8 +159,7 @@ class ModularAgent:
                 return Action.STOP
         else:
             self.verify_failures += 1
-        if self.verify_failures <= cfg.verify_frames - need and \
-                self.verify_turns <= 2 * cfg.verify_frames + 6:
+        if self.verify_failures <= cfg.verify_frames - need and in_budget:
             return Action.LEFT  # the next call turns back to face the goal: a fresh frame
         # reject the blob holding the nearest goal cell
         import cv2

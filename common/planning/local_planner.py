@@ -16,9 +16,9 @@ Each :meth:`LocalPlanner.step` (the grid steps are stated in :mod:`common.planni
    within ``recovery_clear_radius`` and plans once more;
    then the FMM distance from the target cells, marched only as far as needed: a narrow band
    of the previous step's distance to the same goal + 1 m (else ``1.5 × straight-line distance
-   + 2 m``), grown ×1.5 until it holds the agent with two cells to spare, on the block of the
-   window within that band of the agent; exactly the unbounded field's values where the path
-   runs, at a fraction of the cost;
+   + 2 m``), grown ×1.5 until it holds the agent with two cells to spare, inside the ellipse
+   of cells whose distances to a source and to the agent sum to at most that band; exactly the
+   unbounded field's values where the path runs, at a fraction of the cost;
 5. the short-term subgoal is the end of the steepest-descent path ``subgoal_distance`` (one
    forward step) long; the action turns towards it when the heading error exceeds
    ``turn_threshold × turn`` (15°), else FORWARD;
@@ -71,7 +71,7 @@ class PlanStep:
 
 @dataclass
 class _Plan:
-    dist: np.ndarray | None  #: None until :meth:`LocalPlanner._finish` marches it
+    dist: np.ndarray | None  #: None until :meth:`LocalPlanner._plan` marches it
     trav: np.ndarray
     win: fp.Window
     sources: np.ndarray
@@ -156,17 +156,18 @@ class LocalPlanner:
         diagonal = math.hypot(*trav.shape) * self.res
         bound: float | None = 1.5 * euclid + 2.0 if hint is None else max(hint, euclid) + 1.0
         while True:
-            d = self._bounded(trav, sources, agent, bound)
+            d = self._bounded(trav, sources, rows, cols, agent, bound)
             if bound is None or d[agent] <= bound - 2 * self.res:
                 break
             bound = 1.5 * bound if 1.5 * bound < 2 * diagonal else None  # then: the whole window
         self._cache = (win, trav.copy(), sources.copy(), bound, d)
         return d
 
-    def _bounded(self, trav: np.ndarray, sources: np.ndarray, agent: tuple[int, int],
-                 bound: float | None) -> np.ndarray:
+    def _bounded(self, trav: np.ndarray, sources: np.ndarray, rows: np.ndarray,
+                 cols: np.ndarray, agent: tuple[int, int], bound: float | None) -> np.ndarray:
         """The FMM field marched to ``bound`` m inside the ellipse ``|p − s| + |p − agent| ≤
-        bound`` + 2 cells (``s`` the nearest source; all of ``trav`` when ``bound`` is None).
+        bound`` + 2 cells (``s`` the source nearest ``p``; ``rows, cols`` the source cells; all
+        of ``trav`` when ``bound`` is None).
 
         Exact where the path runs: every path of length ≤ ``bound`` between a source and the
         agent lies inside that ellipse (a path is no shorter than the straight line), and so do
@@ -175,7 +176,6 @@ class LocalPlanner:
         if bound is None:
             return fp.distance_field(trav, sources, self.res)
         # the ellipse of a source s lies within bound/2 of the midpoint of agent and s
-        rows, cols = np.nonzero(sources)
         half = bound / self.res / 2.0 + 2.0
         r0 = max(0, int(math.floor((agent[0] + rows.min()) / 2.0 - half)))
         r1 = min(trav.shape[0], int(math.ceil((agent[0] + rows.max()) / 2.0 + half)) + 1)

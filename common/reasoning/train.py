@@ -5,12 +5,11 @@ labelled node (label −1 ignored), AdamW, mini-batches of whole graphs (torch_g
 ``DataLoader``), with label smoothing ``ReasoningTrainingConfig.label_smoothing`` (the
 reported val loss is plain cross-entropy). Optionally each node's term is weighted
 (:class:`NodeWeights`, ``ReasoningTrainingConfig.observed_balance`` / ``class_balance``): by
-the inverse share of its
-observed-fraction bin and / or of its true room type in the training set, raised to a power,
-normalised to mean 1 over the labelled training nodes (so the loss scale stays that of plain
-cross-entropy). The last epoch's weights are kept: the val split only reports (no model
-selection on it). Per epoch: mean train loss, and on the val set loss and accuracy of the
-prior, the GAT and the fusion (Eq. 8).
+the inverse share of its observed-fraction bin and / or of its true room type in the training
+set, raised to a power, normalised to mean 1 over the labelled training nodes (so the loss
+scale stays that of plain cross-entropy). The last epoch's weights are kept: the val split
+only reports (no model selection on it). Per epoch: mean train loss, and on the val set loss
+and accuracy of the prior, the GAT and the fusion (Eq. 8).
 """
 
 from __future__ import annotations
