@@ -1,7 +1,7 @@
 """The evaluator's JSON records (schema ``ssag.metrics`` version 1): one per evaluated
-checkpoint version, summarised as ``bench nav`` does (:func:`bench.nav.summarise`: SR, SPL,
-DTS with 95 % bootstrap intervals, per goal and per source), and the per-category view of
-one record that ``metrics/category/<cat>`` answers."""
+checkpoint version, summarised as ``bench nav`` does (:func:`common.agents.summary.summarise`:
+SR, SPL, DTS with 95 % bootstrap intervals, per goal and per source), and the per-category view
+of one record that ``metrics/category/<cat>`` answers."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ RECORD_SCHEMA_VERSION = 1
 
 def headline(agg: Mapping[str, Any]) -> dict[str, Any]:
     """``SR``, ``SPL``, ``DTS`` means and their 95 % intervals (``ci95``) from an aggregate
-    of :func:`bench.nav.summarise` (``success`` / ``spl`` / ``dts``)."""
+    of :func:`common.agents.summary.summarise` (``success`` / ``spl`` / ``dts``)."""
     out: dict[str, Any] = {}
     ci: dict[str, list[Any]] = {}
     for name, m in (("SR", "success"), ("SPL", "spl"), ("DTS", "dts")):
@@ -37,7 +37,7 @@ def version_record(*, run: str, notice: CheckpointNotice, split: str, seed: int,
     """The record of checkpoint ``notice`` from the episode ``results``
     (:class:`~common.agents.harness.EpisodeResult`), JSON-clean (NaN/inf → null, numpy →
     numbers). ``training`` merges the checkpoint's own counters with the notice's."""
-    from bench.nav import summarise
+    from common.agents.summary import summarise
 
     s = summarise({AGENT_NAME: list(results)})[AGENT_NAME]
     overall = s["overall"]
