@@ -165,7 +165,7 @@ def test_json_round_trip(tmp_path: Path) -> None:
 
 def _good_file() -> dict:
     eps = generate_episodes(SCENE, "train", 3, 0, AGENT, TASK)
-    return {"schema": EPISODE_SCHEMA,
+    return {"schema": EPISODE_SCHEMA, "meta": {},
             "episodes": [json.loads(json.dumps(e.__dict__ | {"goal": e.goal_name,
                                                             "start": list(e.start)}))
                          for e in eps]}
@@ -187,6 +187,8 @@ def _drop(field: str):
 
 MALFORMED = [
     (lambda d: d | {"schema": "ssag.episodes/0"}, "field 'schema'"),
+    (lambda d: d | {"schema": "ssag.episodes/1"}, "field 'schema'"),
+    (lambda d: d | {"meta": []}, "field 'meta' must be an object"),
     (lambda d: d | {"episodes": {}}, "field 'episodes' must be a list"),
     (lambda d: d | {"extra": 1}, "unknown top-level field"),
     (_drop("seed"), r"episode 1: missing field\(s\) \['seed'\]"),
@@ -216,7 +218,7 @@ def test_malformed_files_name_file_episode_and_field(tmp_path: Path, edit, messa
 
 def test_unparseable_files(tmp_path: Path) -> None:
     path = tmp_path / "bad.json"
-    path.write_text('{"schema": "ssag.episodes/1",\n "episodes": [\n')
+    path.write_text('{"schema": "ssag.episodes/2",\n "episodes": [\n')
     with pytest.raises(EpisodeFileError, match="invalid JSON at line 3"):
         load_episodes(path)
     path.write_text(json.dumps(_good_file()).replace('"start_distance": ',

@@ -5,6 +5,9 @@
 * ``show SCENE --out scene.png [--episode N]``: a top-down drawing; with ``--episode`` also the
   first-person RGB / depth / semantic frames of that episode's start and a turn in place;
 * ``episodes --split S --per-scene K --seed N --out FILE``: write an episode set (JSON);
+* ``episode-set --protocol semexp|habitat|long --split S --count N --out FILE``: a standard
+  episode set (:mod:`common.world.episode_sets`) with its header, and a PNG of its start-distance
+  distribution against SemExp's;
 * ``demo --out DIR``: one episode of a random agent, written as PNGs, with its metrics.
 """
 
@@ -99,6 +102,52 @@ def cmd_episodes(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_episode_set(args: argparse.Namespace) -> int:
+    from common.world.episode_sets import (
+        SEMEXP_STATS,
+        episode_set_meta,
+        get_protocol,
+        save_distribution_png,
+        select_episodes,
+        start_distance_summary,
+    )
+    from common.world.episodes import save_episodes
+
+    if args.split == "all":
+        sys.exit("error: --split must be one split (train, val or test), not 'all'")
+    if args.count < 1:
+        sys.exit(f"error: --count must be >= 1, got {args.count}")
+    try:
+        protocol = get_protocol(args.protocol)
+    except ValueError as e:
+        sys.exit(f"error: {e}")
+    cfg, cat = _catalog(args)
+    scenes, rejected = cat.load_many(cat.refs(args.split), progress=True)
+    episodes = select_episodes(scenes, args.split, args.count, protocol, cfg, seed=args.seed,
+                               progress=True)
+    command = (f"python -m common.world episode-set --protocol {args.protocol} --split "
+               f"{args.split} --count {args.count} --seed {args.seed} --sources {args.sources} "
+               f"--out {args.out}")
+    meta = episode_set_meta(protocol, args.split, tuple(args.sources.split(",")), args.seed,
+                            episodes, scenes, cfg, command)
+    save_episodes(args.out, episodes, meta)
+    png = Path(args.out).with_suffix(".png")
+    summary = start_distance_summary(episodes)
+    save_distribution_png(episodes, png, f"{Path(args.out).name}: {protocol.name} protocol, "
+                          f"{args.split}, {len(episodes)} episodes, mean "
+                          f"{summary.get('mean', 0):.2f} m (SemExp {SEMEXP_STATS['mean']} m)")
+    print(f"wrote {len(episodes)} episodes ({args.count} asked) from "
+          f"{len({e.scene for e in episodes})} scenes to {args.out} and {png}")
+    print(json.dumps({"protocol": protocol.name, "split": args.split, "episodes": len(episodes),
+                      "start_distance": {k: round(v, 3) for k, v in summary.items()},
+                      "semexp": SEMEXP_STATS,
+                      "per_goal": {GOAL_CLASSES[g]: sum(1 for e in episodes if e.goal == g)
+                                   for g in sorted({e.goal for e in episodes})},
+                      "per_source": {s: sum(1 for e in episodes if e.source == s)
+                                     for s in sorted({e.source for e in episodes})}}))
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from common.world.demo import run_random_agent_demo
 
@@ -134,6 +183,14 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_episodes)
+
+    s = sub.add_parser("episode-set", help="write a standard episode set (protocol)")
+    add_scene_args(s)
+    s.add_argument("--protocol", default="semexp", help="semexp, habitat or long")
+    s.add_argument("--count", type=int, default=300)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", required=True)
+    s.set_defaults(func=cmd_episode_set)
 
     s = sub.add_parser("demo", help="one episode of a random agent, as PNGs")
     add_scene_args(s)

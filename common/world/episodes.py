@@ -20,11 +20,14 @@ Generation (:func:`generate_episodes`), §4.1 "the agent is randomly placed in a
   depend on ``count``. Its ``seed`` field (for the environment's noise) comes from the same
   stream. Ids are ``f"{scene}:{k:04d}"``.
 
-Episode files are JSON ``{"schema": "ssag.episodes/1", "episodes": [...]}`` with one object per
-episode: ``episode_id``, ``scene``, ``source``, ``split``, ``goal`` (the category *name*, e.g.
-``"bed"``), ``start`` (``[x, y, yaw]``), ``start_distance``, ``seed``. They are written atomically
-and read strictly: any problem raises :class:`EpisodeFileError` naming the file, the episode
-index and the field; a file is never returned in part.
+Episode files are JSON ``{"schema": "ssag.episodes/2", "meta": {...}, "episodes": [...]}``:
+``meta`` is an object describing how the set was made (for standard sets, the protocol, the
+scenes' content hashes and the settings they were generated with:
+:mod:`common.world.episode_sets`; may be empty), then one object per episode: ``episode_id``,
+``scene``, ``source``, ``split``, ``goal`` (the category *name*, e.g. ``"bed"``), ``start``
+(``[x, y, yaw]``), ``start_distance``, ``seed``. They are written atomically and read strictly:
+any problem raises :class:`EpisodeFileError` naming the file, the episode index and the field;
+a file is never returned in part.
 """
 
 from __future__ import annotations
@@ -52,7 +55,7 @@ from common.config import AgentConfig, TaskConfig
 from common.world.geodesic import goal_field
 from common.world.scene import Scene
 
-EPISODE_SCHEMA = "ssag.episodes/1"
+EPISODE_SCHEMA = "ssag.episodes/2"
 
 _FIELDS = ("episode_id", "scene", "source", "split", "goal", "start", "start_distance", "seed")
 
@@ -182,19 +185,23 @@ def _episode_json(e: Episode) -> dict[str, Any]:
     }
 
 
-def save_episodes(path: str | Path, episodes: Sequence[Episode]) -> None:
-    """Write episodes as JSON atomically (temp file in the same folder, then rename)."""
+def save_episodes(path: str | Path, episodes: Sequence[Episode],
+                  meta: dict[str, Any] | None = None) -> None:
+    """Write episodes (and the ``meta`` header, default empty) as JSON atomically (temp file in
+    the same folder, then rename)."""
     path = Path(path)
     ids = [e.episode_id for e in episodes]
     if len(set(ids)) != len(ids):
         raise ValueError(f"episode file {path}: duplicate episode ids")
-    text = json.dumps({"schema": EPISODE_SCHEMA, "episodes": [_episode_json(e) for e in episodes]},
+    text = json.dumps({"schema": EPISODE_SCHEMA, "meta": dict(meta or {}),
+                       "episodes": [_episode_json(e) for e in episodes]},
                       indent=1, allow_nan=False)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text + "\n")
+        os.chmod(tmp, 0o644)  # mkstemp's 0600 would make a shared episode set private
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -255,6 +262,11 @@ def _parse_episode(raw: Any, where: str) -> Episode:
 def load_episodes(path: str | Path) -> list[Episode]:
     """Read an episode file written by :func:`save_episodes`; any problem raises
     :class:`EpisodeFileError` naming the file (and episode index and field)."""
+    return load_episode_file(path)[0]
+
+
+def load_episode_file(path: str | Path) -> tuple[list[Episode], dict[str, Any]]:
+    """``(episodes, meta)`` of an episode file (:func:`load_episodes`)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -272,9 +284,12 @@ def load_episodes(path: str | Path) -> list[Episode]:
     if data.get("schema") != EPISODE_SCHEMA:
         raise EpisodeFileError(f"episode file {path}: field 'schema' is {data.get('schema')!r}, "
                                f"expected {EPISODE_SCHEMA!r}")
-    extra = sorted(set(data) - {"schema", "episodes"})
+    extra = sorted(set(data) - {"schema", "meta", "episodes"})
     if extra:
         raise EpisodeFileError(f"episode file {path}: unknown top-level field(s) {extra}")
+    meta = data.get("meta")
+    if not isinstance(meta, dict):
+        raise EpisodeFileError(f"episode file {path}: field 'meta' must be an object")
     raw_eps = data.get("episodes")
     if not isinstance(raw_eps, list):
         raise EpisodeFileError(f"episode file {path}: field 'episodes' must be a list")
@@ -288,4 +303,4 @@ def load_episodes(path: str | Path) -> list[Episode]:
                                    f"episode {seen[ep.episode_id]}")
         seen[ep.episode_id] = i
         episodes.append(ep)
-    return episodes
+    return episodes, meta
