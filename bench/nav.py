@@ -1,93 +1,266 @@
-"""Navigation benchmark: agents on held-out episodes (paper Tables 2–6).
+"""Navigation benchmark: agents on held-out episodes, compared paired (paper Tables 2–6).
 
-``python -m bench nav --agents frontier,ssag-prior,ssag --split val --episodes N --json``
+``python -m bench nav --agents frontier,ssag-prior,ssag
+--episodes-file bench/episodes/val_std.json``
 
-Every agent plays the same deterministic episode set (:func:`~common.agents.harness.
-benchmark_episodes`: one episode per scene, scenes round-robin over the sources) in
-``--workers`` spawn processes. Reported per agent: SR, SPL, DTS with 95 % percentile-bootstrap
-intervals (:func:`common.world.metrics.aggregate`), the same per goal category (Table 6 form)
-and per source, wrong stops (STOP called outside the success region), and the number of
-episodes. Written to ``--out``: ``nav.md`` (Markdown tables), ``nav.json`` (all per-episode
-results) and PNGs of the first ``--pngs`` episodes per agent: the top-down scene with the
-trajectory and the success region, and the agent's final semantic map, room segmentation and
-room graph with the room types it inferred (paper Fig. 1/5). Default noise: pose and detector
-noise on (the config's default presets).
+Episodes: a standard set from a file (``--episodes-file``, written by ``python -m common.world
+episode-set``; its header is checked against the scenes and settings of this run, and
+``--episodes N`` takes its first N, a representative subsample since files are shuffled), or
+generated (:func:`~common.agents.harness.benchmark_episodes`: one per scene, sources
+round-robin; ``--min-start-distance``). Every agent plays the same episodes in ``--workers``
+spawn processes; a progress bar shows each agent's running SR / SPL.
+
+Reported: per agent SR, SPL, DTS with 95 % bootstrap intervals, per goal category and per source,
+wrong stops; for every pair of agents (or each against ``--baseline``) the mean difference of SR,
+SPL and DTS on the same episodes with a 95 % *paired* bootstrap interval and the ratio of SPL
+means; SR and SPL against start distance (table and ``spl_by_distance.png``). Written to
+``--out``: ``nav.md``, ``nav.json`` (schema ``ssag.bench_nav/1``: the run record with git commit
+and full config, summaries, paired table, every per-episode result), ``progress.jsonl`` (each
+result as it arrives: ``--resume`` continues an interrupted run without replaying finished
+episodes, and refuses a run of other settings) and PNGs of the first ``--pngs`` episodes per
+agent (trajectory; final map, rooms and graph).
+
+``--compare A/nav.json B/nav.json`` plays nothing: it sets two runs side by side on their common
+episodes, paired, and writes ``compare.md`` / ``compare.json`` to ``--out``.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
+import time
+from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
+from bench.nav_report import (
+    NAV_SCHEMA,
+    compare_runs,
+    config_differences,
+    distance_table,
+    git_commit,
+    paired_lines,
+    save_distance_png,
+    write_compare_markdown,
+    write_markdown,
+)
+from common.agents.harness import EpisodeResult
+from common.agents.summary import METRICS, comparison_pairs, paired_table, summarise
 from common.cli import add_scene_args, catalog_from_args, sources_from_args
-from common.world.metrics import aggregate
 
-METRICS = ("success", "spl", "dts")
+PROGRESS_SCHEMA = "ssag.bench_nav.progress/1"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_scene_args(p, default_split="val")
     p.add_argument("--agents", default="frontier,ssag-prior,ssag",
-                   help="comma-separated: random, frontier, ssag-prior, ssag, oracle-rooms, "
-                        "oracle-path")
-    p.add_argument("--episodes", type=int, default=30)
-    p.add_argument("--seed", type=int, default=0)
+                   help="comma-separated, e.g. random-actions, random, frontier, ssag-prior, "
+                        "ssag, oracle-rooms, oracle-path")
+    p.add_argument("--episodes-file", default=None,
+                   help="a standard episode set (bench/episodes/val_std.json, val_long.json)")
+    p.add_argument("--episodes", type=int, default=None,
+                   help="episodes to play (default: all of --episodes-file, else 30)")
+    p.add_argument("--seed", type=int, default=0, help="generated episodes only")
     p.add_argument("--min-start-distance", type=float, default=0.0,
-                   help="m; only episodes starting at least this far from the goal")
+                   help="m; generated episodes only: starts at least this far from the goal")
+    p.add_argument("--baseline", default=None,
+                   help="compare every agent against this one (default: every pair)")
+    p.add_argument("--compare", nargs=2, metavar=("A_NAV_JSON", "B_NAV_JSON"), default=None,
+                   help="compare two runs' nav.json on their common episodes; plays nothing")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out (same settings), skipping finished episodes")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--out", default="out/bench_nav")
     p.add_argument("--pngs", type=int, default=3, help="episode PNGs per agent")
 
 
-def _table(rows: list[tuple[str, dict]], key_name: str) -> list[str]:
-    lines = [f"| {key_name} | n | SR | SPL | DTS (m) |", "|---|---|---|---|---|"]
-    for key, agg in rows:
-        cells = []
-        for m in METRICS:
-            a = agg[m]
-            cells.append(f"{a['mean']:.3f} [{a['ci_low']:.3f}, {a['ci_high']:.3f}]")
-        lines.append(f"| {key} | {int(agg['success']['n'])} | " + " | ".join(cells) + " |")
-    return lines
+# ---- episodes ------------------------------------------------------------------------------
 
 
-def summarise(results) -> dict:
-    """Per agent: overall, per goal category and per source aggregates, wrong stops."""
-    out = {}
-    for agent, rs in results.items():
-        ms = [{m: r.metrics[m] for m in METRICS} for r in rs]
-        by_goal, by_source = {}, {}
-        for r, m in zip(rs, ms, strict=True):
-            by_goal.setdefault(r.goal, []).append(m)
-            by_source.setdefault(r.source, []).append(m)
-        wrong = sum(1 for r in rs if r.stopped and r.metrics["success"] < 0.5)
-        out[agent] = {
-            "episodes": len(rs),
-            "overall": aggregate(ms),
-            "per_goal": {g: aggregate(v) for g, v in sorted(by_goal.items())},
-            "per_source": {s: aggregate(v) for s, v in sorted(by_source.items())},
-            "wrong_stops": wrong,
-            "mean_collisions": sum(r.collisions for r in rs) / max(len(rs), 1),
-            "mean_wall_s": sum(r.wall_s for r in rs) / max(len(rs), 1),
-        }
-    return out
+def _episodes(args: argparse.Namespace, cfg, cat) -> tuple[list, dict[str, Any]]:
+    """The episodes to play and a description of where they came from."""
+    from common.agents.harness import benchmark_episodes
+
+    if args.episodes is not None and args.episodes < 1:
+        raise SystemExit(f"error: --episodes must be >= 1, got {args.episodes}")
+    if args.episodes_file:
+        from common.world.episode_sets import check_episode_set
+        from common.world.episodes import EpisodeFileError, load_episode_file
+
+        try:
+            episodes, meta = load_episode_file(args.episodes_file)
+            check_episode_set(meta, args.episodes_file, episodes,
+                              lambda name: cat.load(cat.find(name)), cfg)
+        except EpisodeFileError as e:
+            raise SystemExit(f"error: {e}") from None
+        if args.episodes is not None:
+            episodes = episodes[: args.episodes]
+        source = {"file": str(args.episodes_file), "protocol": meta["protocol"],
+                  "split": meta.get("split")}
+    else:
+        episodes = benchmark_episodes(cat, cfg, args.split, args.episodes or 30, seed=args.seed,
+                                      min_start_distance=args.min_start_distance)
+        source = {"generated": True, "split": args.split, "seed": args.seed,
+                  "min_start_distance": args.min_start_distance}
+    if not episodes:
+        raise SystemExit(f"error: no valid episodes ({source}) for sources "
+                         f"{list(sources_from_args(args))}")
+    digest = hashlib.sha256(json.dumps([asdict(e) for e in episodes],
+                                       sort_keys=True).encode()).hexdigest()
+    return episodes, {**source, "count": len(episodes), "sha256": digest}
 
 
-def write_markdown(summary: dict, path: Path, header: str) -> None:
-    lines = [f"# Navigation benchmark\n\n{header}\n", "## Overall\n"]
-    lines += _table([(a, s["overall"]) for a, s in summary.items()], "agent")
-    lines.append("\nWrong stops (STOP outside the success region): " + ", ".join(
-        f"{a} {s['wrong_stops']}/{s['episodes']}" for a, s in summary.items()))
-    for agent, s in summary.items():
-        lines += [f"\n## {agent}: per goal category\n"]
-        lines += _table(list(s["per_goal"].items()), "goal")
-        lines += [f"\n## {agent}: per source\n"]
-        lines += _table(list(s["per_source"].items()), "source")
-    path.write_text("\n".join(lines) + "\n")
+# ---- progress file (resume) -----------------------------------------------------------------
 
 
-def write_pngs(results, catalog, config, out: Path, per_agent: int) -> list[str]:
+def _read_progress(path: Path, settings: dict[str, Any]) -> list[EpisodeResult]:
+    """Results already in ``path``; refuse a file of other settings (naming what differs)."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    try:
+        head = json.loads(lines[0]) if lines else None
+    except json.JSONDecodeError:
+        head = None
+    if not isinstance(head, dict) or head.get("schema") != PROGRESS_SCHEMA:
+        raise SystemExit(f"error: {path} is not a bench nav progress file ({PROGRESS_SCHEMA}); "
+                         "run without --resume to start over")
+    diff = config_differences(head.get("settings", {}), settings)
+    if diff:
+        raise SystemExit(f"error: --resume: the run in {path.parent} was made with other "
+                         f"settings ({', '.join(diff[:8])}{' ...' if len(diff) > 8 else ''}); "
+                         "use another --out or the same settings")
+    done = []
+    for k, line in enumerate(lines[1:], start=2):
+        try:
+            done.append(EpisodeResult.from_json(line))
+        except (json.JSONDecodeError, TypeError, KeyError):
+            if k == len(lines):  # the line being written when the run was interrupted
+                print(f"note: {path}: ignoring the incomplete last line {k}")
+                continue
+            raise SystemExit(f"error: {path}: line {k} is not an episode result") from None
+    return done
+
+
+def _open_progress(out: Path, settings: dict[str, Any], resume: bool
+                   ) -> tuple[list[EpisodeResult], Any]:
+    path = out / "progress.jsonl"
+    done = _read_progress(path, settings) if resume and path.exists() else []
+    if resume and not path.exists():
+        print(f"note: --resume: no {path} yet, starting a new run")
+    if done:
+        text = "\n".join([json.dumps({"schema": PROGRESS_SCHEMA, "settings": settings})]
+                         + [r.to_json() for r in done]) + "\n"
+        path.write_text(text, encoding="utf-8")  # drops an incomplete last line
+        f = path.open("a", encoding="utf-8")
+    else:
+        f = path.open("w", encoding="utf-8")
+        f.write(json.dumps({"schema": PROGRESS_SCHEMA, "settings": settings}) + "\n")
+        f.flush()
+    return done, f
+
+
+# ---- the run -------------------------------------------------------------------------------
+
+
+def _compact(summary: dict, paired: dict) -> dict[str, Any]:
+    agents = {a: {m: round(s["overall"][m]["mean"], 4) for m in METRICS}
+              | {f"{m}_ci": [round(s["overall"][m]["ci_low"], 4),
+                             round(s["overall"][m]["ci_high"], 4)] for m in METRICS}
+              | {"episodes": s["episodes"], "wrong_stops": s["wrong_stops"],
+                 "per_goal_success": {g: round(v["success"]["mean"], 3)
+                                      for g, v in s["per_goal"].items()}}
+              for a, s in summary.items()}
+    pairs = {name: {"episodes": p["episodes"],
+                    **{f"d_{m}": [round(p[m][k], 4) for k in ("diff", "ci_low", "ci_high")]
+                       for m in METRICS},
+                    "spl_ratio": [round(p["spl"][k], 3)
+                                  for k in ("ratio", "ratio_ci_low", "ratio_ci_high")]}
+             for name, p in paired.items()}
+    return {"agents": agents, "paired": pairs}
+
+
+def run(args: argparse.Namespace) -> dict:
+    if args.compare:
+        return _run_compare(args)
+    from common.agents.harness import run_many
+    from common.agents.registry import AGENTS
+
+    cfg, cat = catalog_from_args(args)
+    agents = [a.strip() for a in args.agents.split(",") if a.strip()]
+    unknown = [a for a in agents if a not in AGENTS]
+    if unknown:
+        raise SystemExit(f"error: unknown agent(s) {unknown}; choose from {sorted(AGENTS)}")
+    if args.baseline is not None and args.baseline not in agents:
+        raise SystemExit(f"error: --baseline {args.baseline!r} is not among --agents {agents}")
+    episodes, episode_source = _episodes(args, cfg, cat)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    sources = list(sources_from_args(args))
+    settings = {"config": cfg.model_dump(mode="json"), "episodes": episode_source,
+                "agents": agents, "sources": sources}
+    done, progress = _open_progress(out, settings, args.resume)
+
+    def record(r: EpisodeResult) -> None:
+        progress.write(r.to_json() + "\n")
+        progress.flush()
+
+    t0 = time.perf_counter()
+    try:
+        new = run_many(agents, cfg, episodes, sources, workers=args.workers, png_dir=str(out),
+                       pngs_per_agent=args.pngs, skip={(r.agent, r.episode_id) for r in done},
+                       on_result=record)
+    finally:
+        progress.close()
+    wall = time.perf_counter() - t0
+    order = {e.episode_id: i for i, e in enumerate(episodes)}
+    results = {a: sorted([r for r in done if r.agent == a] + new[a],
+                         key=lambda r: order[r.episode_id]) for a in agents}
+    summary = summarise(results)
+    paired = paired_table(results, comparison_pairs(agents, args.baseline))
+    by_distance = distance_table(results)
+    desc = (f"`{episode_source['file']}` ({episode_source['protocol']})"
+            if "file" in episode_source else
+            f"generated, split `{args.split}`, start ≥ {args.min_start_distance:g} m, "
+            f"seed {args.seed}")
+    header = (f"{len(episodes)} episodes: {desc}; noise `{cfg.env.noise.preset}`, detector "
+              f"`{cfg.env.detector.preset}`; commit {git_commit()['commit']}")
+    write_markdown(summary, paired, by_distance, out / "nav.md", header)
+    png = save_distance_png(by_distance, out / "spl_by_distance.png",
+                            f"SR and SPL against start distance ({len(episodes)} episodes)")
+    (out / "nav.json").write_text(json.dumps({
+        "schema": NAV_SCHEMA,
+        "run": {"git": git_commit(), "created": time.time(), "wall_s": wall,
+                "workers": args.workers, **settings},
+        "summary": summary, "paired": paired, "by_distance": by_distance,
+        "episodes": {a: [json.loads(r.to_json()) for r in rs] for a, rs in results.items()},
+    }))
+    pngs = _write_episode_pngs(results, cat, cfg, out, args.pngs)
+    print("\n".join(paired_lines(paired)) if paired else "")
+    return {"split": args.split, "episodes": len(episodes), "episode_set": episode_source,
+            "wall_s": round(wall, 1), "resumed": sum(1 for _ in done),
+            **_compact(summary, paired), "markdown": str(out / "nav.md"),
+            "json_file": str(out / "nav.json"), "distance_png": str(png), "pngs": pngs}
+
+
+def _run_compare(args: argparse.Namespace) -> dict:
+    cmp = compare_runs(*args.compare)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_compare_markdown(cmp, out / "compare.md")
+    (out / "compare.json").write_text(json.dumps(cmp))
+    print((out / "compare.md").read_text())
+    return {"compare": args.compare, "commits": cmp["commits"],
+            "config_differences": cmp["config_differences"],
+            "per_agent": {a: {"episodes": p["episodes"],
+                              **{f"d_{m}": [round(p[m][k], 4)
+                                            for k in ("diff", "ci_low", "ci_high")]
+                                 for m in METRICS}}
+                          for a, p in cmp["per_agent"].items()},
+            "markdown": str(out / "compare.md")}
+
+
+def _write_episode_pngs(results, catalog, config, out: Path, per_agent: int) -> list[str]:
     from common.categories import goal_index
     from common.world.draw import save_scene_png
     from common.world.geodesic import goal_field
@@ -105,45 +278,3 @@ def write_pngs(results, catalog, config, out: Path, per_agent: int) -> list[str]
                                  f"{r.metrics['success']:.0f}, SPL {r.metrics['spl']:.2f}")
             written.append(str(p))
     return written
-
-
-def run(args: argparse.Namespace) -> dict:
-    from common.agents.harness import benchmark_episodes, run_many
-    from common.agents.registry import AGENTS
-
-    cfg, cat = catalog_from_args(args)
-    agents = [a.strip() for a in args.agents.split(",") if a.strip()]
-    unknown = [a for a in agents if a not in AGENTS]
-    if unknown:
-        raise SystemExit(f"error: unknown agent(s) {unknown}; choose from {sorted(AGENTS)}")
-    if args.episodes < 1:
-        raise SystemExit(f"error: --episodes must be >= 1, got {args.episodes}")
-    episodes = benchmark_episodes(cat, cfg, args.split, args.episodes, seed=args.seed,
-                                  min_start_distance=args.min_start_distance)
-    if not episodes:
-        raise SystemExit(f"error: no valid episodes in split {args.split!r} for sources "
-                         f"{list(sources_from_args(args))} (min start distance "
-                         f"{args.min_start_distance:g} m)")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    results = run_many(agents, cfg, episodes, sources_from_args(args), workers=args.workers,
-                       png_dir=str(out), pngs_per_agent=args.pngs)
-    summary = summarise(results)
-    header = (f"split `{args.split}`, {len(episodes)} episodes (start ≥ "
-              f"{args.min_start_distance:g} m), seed {args.seed}, noise "
-              f"`{cfg.env.noise.preset}`, detector `{cfg.env.detector.preset}`")
-    write_markdown(summary, out / "nav.md", header)
-    (out / "nav.json").write_text(json.dumps({
-        "summary": summary,
-        "episodes": {a: [json.loads(r.to_json()) for r in rs] for a, rs in results.items()},
-    }))
-    pngs = write_pngs(results, cat, cfg, out, args.pngs)
-    compact = {a: {m: round(s["overall"][m]["mean"], 4) for m in METRICS}
-               | {f"{m}_ci": [round(s["overall"][m]["ci_low"], 4),
-                              round(s["overall"][m]["ci_high"], 4)] for m in METRICS}
-               | {"episodes": s["episodes"], "wrong_stops": s["wrong_stops"],
-                  "per_goal_success": {g: round(v["success"]["mean"], 3)
-                                       for g, v in s["per_goal"].items()}}
-               for a, s in summary.items()}
-    return {"split": args.split, "episodes": len(episodes), "agents": compact,
-            "markdown": str(out / "nav.md"), "json_file": str(out / "nav.json"), "pngs": pngs}

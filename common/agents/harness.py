@@ -13,10 +13,9 @@
 from __future__ import annotations
 
 import json
-import math
 import multiprocessing as mp
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Collection, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -140,6 +139,32 @@ def _episode_to_dict(e: Episode) -> dict[str, Any]:
     return asdict(e)
 
 
+#: Per worker process: the last catalog and scenes it built (jobs of one run share them).
+_WORKER_CACHE: dict[str, Any] = {}
+
+
+def _worker_scene(cfg: SSAGConfig, sources: list[str], name: str):
+    """The scene ``name`` from the process's catalog for (config, sources), kept between jobs
+    (a benchmark run sends thousands of jobs with one config)."""
+    key = json.dumps([cfg.world.model_dump(mode="json"), cfg.env.agent.model_dump(mode="json"),
+                      sources], sort_keys=True)
+    if _WORKER_CACHE.get("key") != key:
+        _WORKER_CACHE.clear()
+        _WORKER_CACHE.update(key=key, scenes={}, catalog=SceneCatalog(
+            cfg.world, cfg.env.agent, sources=tuple(sources)))
+    scenes = _WORKER_CACHE["scenes"]
+    if name not in scenes:
+        if len(scenes) >= WORKER_SCENE_CACHE:
+            scenes.pop(next(iter(scenes)))
+        cat = _WORKER_CACHE["catalog"]
+        scenes[name] = cat.load(cat.find(name))
+    return scenes[name]
+
+
+#: Scenes a worker process keeps loaded (each a few MB).
+WORKER_SCENE_CACHE = 16
+
+
 def _worker(job_json: str) -> str:
     """One job in a worker process: JSON in (config, catalog folders, agent, episode), JSON
     result out."""
@@ -149,8 +174,7 @@ def _worker(job_json: str) -> str:
     job = json.loads(job_json)
     cfg = _Cfg.model_validate(job["config"])
     ep = Episode(**{**job["episode"], "start": tuple(job["episode"]["start"])})
-    cat = SceneCatalog(cfg.world, cfg.env.agent, sources=tuple(job["sources"]))
-    scene = cat.load(cat.find(ep.scene))
+    scene = _worker_scene(cfg, job["sources"], ep.scene)
     env = ObjectNavEnv(cfg, scenes=[scene], episodes=[ep])
     agent = make_agent(job["agent"], cfg, seed=ep.seed)
     result = run_episode(env, agent, ep, keep_trajectory=job["trajectory"])
@@ -177,37 +201,48 @@ def save_agent_map_png(agent, path: str, title: str) -> None:
 def run_many(agent_names: Sequence[str], config: SSAGConfig, episodes: Sequence[Episode],
              sources: Sequence[str], workers: int = 1, progress: bool = True,
              trajectories: bool = True, png_dir: str | None = None,
-             pngs_per_agent: int = 0) -> dict[str, list[EpisodeResult]]:
-    """Every agent on every episode; ``workers`` spawn processes (1: in this process). With
-    ``png_dir``, the first ``pngs_per_agent`` episodes of each agent also write the agent's
-    final map / rooms / graph PNG there."""
+             pngs_per_agent: int = 0, skip: Collection[tuple[str, str]] = (),
+             on_result: Callable[[EpisodeResult], None] | None = None
+             ) -> dict[str, list[EpisodeResult]]:
+    """Every agent on every episode except the ``(agent, episode_id)`` pairs in ``skip``;
+    ``workers`` spawn processes (1: in this process). ``on_result`` sees each result as it
+    arrives (e.g. to append it to a file a resumed run reads back). With ``png_dir``, the
+    first ``pngs_per_agent`` episodes of each agent also write the agent's final map / rooms /
+    graph PNG there. The progress bar shows the running SR / SPL of every agent."""
     cfg_dict = config.model_dump(mode="json")
+    skip = set(skip)
 
     def png(a: str, k: int, e: Episode) -> str | None:
         if png_dir is None or k >= pngs_per_agent:
             return None
         return f"{png_dir}/{a}_{e.episode_id.replace(':', '_')}_map.png"
 
+    # episode-major order: every agent's running figures cover the same episodes as they grow
     jobs = [json.dumps({"config": cfg_dict, "sources": list(sources), "agent": a,
                         "episode": _episode_to_dict(e), "trajectory": trajectories,
                         "png": png(a, k, e)})
-            for a in agent_names for k, e in enumerate(episodes)]
+            for k, e in enumerate(episodes) for a in agent_names
+            if (a, e.episode_id) not in skip]
     results: dict[str, list[EpisodeResult]] = {a: [] for a in agent_names}
     bar = tqdm(total=len(jobs), desc="episodes", unit="ep", disable=not progress)
+
+    def take(r: EpisodeResult) -> None:
+        results[r.agent].append(r)
+        if on_result is not None:
+            on_result(r)
+        bar.update(1)
+        bar.set_postfix_str(" ".join(
+            f"{a} {_mean(rs, 'success'):.2f}/{_mean(rs, 'spl'):.2f}"
+            for a, rs in results.items() if rs))
+
     if workers <= 1:
         for j in jobs:
-            r = EpisodeResult.from_json(_worker(j))
-            results[r.agent].append(r)
-            bar.update(1)
+            take(EpisodeResult.from_json(_worker(j)))
     else:
         with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
             futures = [ex.submit(_worker, j) for j in jobs]
             for f in as_completed(futures):
-                r = EpisodeResult.from_json(f.result())
-                results[r.agent].append(r)
-                bar.update(1)
-                sr = [x.metrics["success"] for x in results[r.agent]]
-                bar.set_postfix_str(f"{r.agent} SR {sum(sr) / len(sr):.2f}")
+                take(EpisodeResult.from_json(f.result()))
     bar.close()
     order = {e.episode_id: i for i, e in enumerate(episodes)}
     for a in results:
@@ -215,5 +250,5 @@ def run_many(agent_names: Sequence[str], config: SSAGConfig, episodes: Sequence[
     return results
 
 
-def finite_or_none(v: float) -> float | None:
-    return v if math.isfinite(v) else None
+def _mean(rs: Sequence[EpisodeResult], metric: str) -> float:
+    return sum(r.metrics[metric] for r in rs) / len(rs)

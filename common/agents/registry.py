@@ -1,11 +1,13 @@
 """Agents by name, as ``bench nav --agents`` and the harness workers build them.
 
-``random``, ``frontier``: geometric baselines; ``ssag-prior``: PoE with the heuristic room-type
-prior only (the paper's "w/o GAT"); ``ssag``: PoE with the GAT fused with the prior by Eq. (8)
-(needs a trained reasoner, :mod:`common.reasoning`); ``oracle-rooms``: PoE with the true room
-type under each room (privileged: the ceiling for room reasoning); ``oracle-path``: follows the
-true geodesic (privileged: the SPL ceiling); ``ssag-ppo`` / ``semexp``: a trained PPO policy
-with / without the graph stream and PoE (``policy.checkpoint``).
+``random-actions``: a uniformly random action per step (SemExp's "Random" row, the floor);
+``random``, ``frontier``: geometric baselines (random / nearest-frontier long-term goals);
+``ssag-prior``: PoE with the heuristic room-type prior only (the paper's "w/o GAT"); ``ssag``:
+PoE with the GAT fused with the prior by Eq. (8) (needs a trained reasoner,
+:mod:`common.reasoning`); ``oracle-rooms``: PoE with the true room type under each room
+(privileged: the ceiling for room reasoning); ``oracle-path``: follows the true geodesic
+(privileged: the SPL ceiling); ``ssag-ppo`` / ``semexp``: a trained PPO policy with / without
+the graph stream and PoE (``policy.checkpoint``).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 from common.agents.agent import Agent, Truth
 from common.agents.modular import ModularAgent
 from common.agents.oracle_path import OraclePathAgent
+from common.agents.random_actions import RandomActionsAgent
 from common.categories import NUM_ROOM_CLASSES
 from common.config import SSAGConfig
 from common.ssag.cooccurrence import load_cooccurrence
@@ -111,6 +114,10 @@ def _modular(cls: type[ModularAgent], strategy: str, probs=None):
     return factory
 
 
+def _random_actions(cfg: SSAGConfig, seed: int) -> Agent:
+    return RandomActionsAgent(seed)
+
+
 def _oracle_path(cfg: SSAGConfig, seed: int) -> Agent:
     return OraclePathAgent(cfg.env.agent)
 
@@ -145,6 +152,7 @@ def _policy_agent(semexp: bool):
 
 #: name → factory(config, seed).
 AGENTS: dict[str, Callable[[SSAGConfig, int], Agent]] = {
+    "random-actions": _random_actions,
     "random": _modular(RandomAgent, "random"),
     "frontier": _modular(FrontierAgent, "frontier"),
     "ssag-prior": _modular(PriorAgent, "poe", heuristic_room_probs),
