@@ -10,15 +10,16 @@ generated (:func:`~common.agents.harness.benchmark_episodes`: one per scene, sou
 round-robin; ``--min-start-distance``). Every agent plays the same episodes in ``--workers``
 spawn processes; a progress bar shows each agent's running SR / SPL.
 
-Reported: per agent SR, SPL, DTS with 95 % bootstrap intervals, per goal category and per source,
-wrong stops; for every pair of agents (or each against ``--baseline``) the mean difference of SR,
-SPL and DTS on the same episodes with a 95 % *paired* bootstrap interval and the ratio of SPL
-means; SR and SPL against start distance (table and ``spl_by_distance.png``). Written to
-``--out``: ``nav.md``, ``nav.json`` (schema ``ssag.bench_nav/1``: the run record with git commit
-and full config, summaries, paired table, every per-episode result), ``progress.jsonl`` (each
-result as it arrives: ``--resume`` continues an interrupted run without replaying finished
-episodes, and refuses a run of other settings) and PNGs of the first ``--pngs`` episodes per
-agent (trajectory; final map, rooms and graph).
+Reported: per agent SR, SPL, DTS with 95 % bootstrap intervals, per goal category and per
+source, wrong stops; for every pair of agents (or each against the ``--baseline`` agents) the
+mean difference of SR, SPL and DTS on the same episodes with a 95 % *paired* bootstrap interval
+and the ratio of SPL means; SR and SPL against start distance (table and
+``spl_by_distance.png``). Written to ``--out``: ``nav.md``, ``nav.json`` (schema
+``ssag.bench_nav/1``: the run record with git commit and full config, summaries, paired table,
+every per-episode result), ``progress.jsonl`` (each result as it arrives: ``--resume`` continues
+an interrupted run without replaying finished episodes, may add agents, and refuses a run of
+other settings) and
+PNGs of the first ``--pngs`` episodes per agent (trajectory; final map, rooms and graph).
 
 ``--compare A/nav.json B/nav.json`` plays nothing: it sets two runs side by side on their common
 episodes, paired, and writes ``compare.md`` / ``compare.json`` to ``--out``.
@@ -66,7 +67,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--min-start-distance", type=float, default=0.0,
                    help="m; generated episodes only: starts at least this far from the goal")
     p.add_argument("--baseline", default=None,
-                   help="compare every agent against this one (default: every pair)")
+                   help="comma-separated: compare every agent against each of these "
+                        "(default: every pair)")
     p.add_argument("--compare", nargs=2, metavar=("A_NAV_JSON", "B_NAV_JSON"), default=None,
                    help="compare two runs' nav.json on their common episodes; plays nothing")
     p.add_argument("--resume", action="store_true",
@@ -115,8 +117,10 @@ def _episodes(args: argparse.Namespace, cfg, cat) -> tuple[list, dict[str, Any]]
 # ---- progress file (resume) -----------------------------------------------------------------
 
 
-def _read_progress(path: Path, settings: dict[str, Any]) -> list[EpisodeResult]:
-    """Results already in ``path``; refuse a file of other settings (naming what differs)."""
+def _read_progress(path: Path, settings: dict[str, Any]
+                   ) -> tuple[dict[str, Any], list[EpisodeResult]]:
+    """The header and results already in ``path``; refuse a file of other settings (naming
+    what differs)."""
     lines = path.read_text(encoding="utf-8").splitlines()
     try:
         head = json.loads(lines[0]) if lines else None
@@ -125,6 +129,10 @@ def _read_progress(path: Path, settings: dict[str, Any]) -> list[EpisodeResult]:
     if not isinstance(head, dict) or head.get("schema") != PROGRESS_SCHEMA:
         raise SystemExit(f"error: {path} is not a bench nav progress file ({PROGRESS_SCHEMA}); "
                          "run without --resume to start over")
+    commit = git_commit()["commit"]
+    if head.get("commit") != commit:
+        print(f"warning: --resume: {path} was started at commit {head.get('commit')}, this is "
+              f"{commit}; results of both are mixed (nav.json records this commit)")
     diff = config_differences(head.get("settings", {}), settings)
     if diff:
         raise SystemExit(f"error: --resume: the run in {path.parent} was made with other "
@@ -139,23 +147,26 @@ def _read_progress(path: Path, settings: dict[str, Any]) -> list[EpisodeResult]:
                 print(f"note: {path}: ignoring the incomplete last line {k}")
                 continue
             raise SystemExit(f"error: {path}: line {k} is not an episode result") from None
-    return done
+    return head, done
 
 
 def _open_progress(out: Path, settings: dict[str, Any], resume: bool
                    ) -> tuple[list[EpisodeResult], Any]:
     path = out / "progress.jsonl"
-    done = _read_progress(path, settings) if resume and path.exists() else []
+    head = {"schema": PROGRESS_SCHEMA, "commit": git_commit()["commit"], "settings": settings}
+    done: list[EpisodeResult] = []
+    if resume and path.exists():
+        head, done = _read_progress(path, settings)
     if resume and not path.exists():
         print(f"note: --resume: no {path} yet, starting a new run")
     if done:
-        text = "\n".join([json.dumps({"schema": PROGRESS_SCHEMA, "settings": settings})]
+        text = "\n".join([json.dumps(head)]
                          + [r.to_json() for r in done]) + "\n"
         path.write_text(text, encoding="utf-8")  # drops an incomplete last line
         f = path.open("a", encoding="utf-8")
     else:
         f = path.open("w", encoding="utf-8")
-        f.write(json.dumps({"schema": PROGRESS_SCHEMA, "settings": settings}) + "\n")
+        f.write(json.dumps(head) + "\n")
         f.flush()
     return done, f
 
@@ -191,14 +202,17 @@ def run(args: argparse.Namespace) -> dict:
     unknown = [a for a in agents if a not in AGENTS]
     if unknown:
         raise SystemExit(f"error: unknown agent(s) {unknown}; choose from {sorted(AGENTS)}")
-    if args.baseline is not None and args.baseline not in agents:
-        raise SystemExit(f"error: --baseline {args.baseline!r} is not among --agents {agents}")
+    baselines = [b.strip() for b in (args.baseline or "").split(",") if b.strip()]
+    missing = [b for b in baselines if b not in agents]
+    if missing:
+        raise SystemExit(f"error: --baseline {missing} not among --agents {agents}")
     episodes, episode_source = _episodes(args, cfg, cat)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     sources = list(sources_from_args(args))
+    # agents are not settings: a resumed run may add agents (or report on fewer)
     settings = {"config": cfg.model_dump(mode="json"), "episodes": episode_source,
-                "agents": agents, "sources": sources}
+                "sources": sources}
     done, progress = _open_progress(out, settings, args.resume)
 
     def record(r: EpisodeResult) -> None:
@@ -214,10 +228,10 @@ def run(args: argparse.Namespace) -> dict:
         progress.close()
     wall = time.perf_counter() - t0
     order = {e.episode_id: i for i, e in enumerate(episodes)}
-    results = {a: sorted([r for r in done if r.agent == a] + new[a],
+    results = {a: sorted([r for r in done if r.agent == a] + new[a],  # agents asked for only
                          key=lambda r: order[r.episode_id]) for a in agents}
     summary = summarise(results)
-    paired = paired_table(results, comparison_pairs(agents, args.baseline))
+    paired = paired_table(results, comparison_pairs(agents, baselines))
     by_distance = distance_table(results)
     desc = (f"`{episode_source['file']}` ({episode_source['protocol']})"
             if "file" in episode_source else
@@ -237,8 +251,11 @@ def run(args: argparse.Namespace) -> dict:
     }))
     pngs = _write_episode_pngs(results, cat, cfg, out, args.pngs)
     print("\n".join(paired_lines(paired)) if paired else "")
+    cpu = sum(r.cpu_s for rs in results.values() for r in rs)
     return {"split": args.split, "episodes": len(episodes), "episode_set": episode_source,
-            "wall_s": round(wall, 1), "resumed": sum(1 for _ in done),
+            "wall_s": round(wall, 1), "resumed": sum(1 for r in done if r.agent in agents),
+            # the run's cost on a machine of its own: CPU seconds spread over the workers
+            "cpu_s": round(cpu, 1), "quiet_wall_s_estimate": round(cpu / max(args.workers, 1), 1),
             **_compact(summary, paired), "markdown": str(out / "nav.md"),
             "json_file": str(out / "nav.json"), "distance_png": str(png), "pngs": pngs}
 

@@ -46,6 +46,10 @@ def test_run_resume_and_compare(tmp_path: Path, capsys) -> None:
     assert again["resumed"] == 2
     assert again["agents"] == first["agents"]  # the same episodes, the same results
 
+    # agents are not settings: a resumed run may report on fewer (or add more)
+    only = _nav(capsys, "--agents", "oracle-path", *common[2:6], "--out", str(out), "--resume")
+    assert list(only["agents"]) == ["oracle-path"] and only["resumed"] == 3
+
     with pytest.raises(SystemExit, match="other settings.*config.env.noise.preset"):
         _nav(capsys, *common, "--resume", "--set", "env.noise.preset=off")
 

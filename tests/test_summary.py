@@ -82,10 +82,12 @@ def test_comparison_matches_episodes_by_id_and_ignores_unshared_ones() -> None:
 
 
 def test_pairs_every_pair_or_against_the_baseline() -> None:
-    assert comparison_pairs(["x", "y", "z"], None) == [("y", "x"), ("z", "x"), ("z", "y")]
-    assert comparison_pairs(["x", "y", "z"], "y") == [("x", "y"), ("z", "y")]
+    assert comparison_pairs(["x", "y", "z"]) == [("y", "x"), ("z", "x"), ("z", "y")]
+    assert comparison_pairs(["x", "y", "z"], ["y"]) == [("x", "y"), ("z", "y")]
+    assert comparison_pairs(["x", "y", "z"], ["y", "x"]) == [("x", "y"), ("z", "y"), ("y", "x"),
+                                                              ("z", "x")]
     with pytest.raises(ValueError, match="baseline agent 'w'"):
-        comparison_pairs(["x"], "w")
+        comparison_pairs(["x"], ["w"])
 
 
 def test_distance_bins_and_summary() -> None:

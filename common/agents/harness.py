@@ -46,6 +46,9 @@ class EpisodeResult:
     wall_s: float
     trajectory: list[tuple[float, float]] = field(default_factory=list)
     agent_stats: dict[str, Any] = field(default_factory=dict)
+    #: CPU seconds of this process for the episode: what it costs on a machine of its own
+    #: (``wall_s`` also counts waiting for the cores when other work shares them).
+    cpu_s: float = 0.0
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -60,7 +63,7 @@ class EpisodeResult:
 def run_episode(env: ObjectNavEnv, agent: Agent, episode: Episode,
                 keep_trajectory: bool = True) -> EpisodeResult:
     """Play ``episode`` to its end (STOP or the step limit) with ``agent``."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     obs, info = env.reset(seed=episode.seed, options={"episode": episode})
     assert env.scene is not None and env.goal_field is not None
 
@@ -87,7 +90,8 @@ def run_episode(env: ObjectNavEnv, agent: Agent, episode: Episode,
                          episode.goal_name, episode.start_distance,
                          {k: float(v) for k, v in info["metrics"].items()}, collisions,
                          stopped, time.perf_counter() - t0,
-                         [(round(x, 3), round(y, 3)) for x, y in traj], stats)
+                         [(round(x, 3), round(y, 3)) for x, y in traj], stats,
+                         time.process_time() - c0)
 
 
 def benchmark_episodes(catalog: SceneCatalog, config: SSAGConfig, split: str, count: int,

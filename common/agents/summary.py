@@ -55,6 +55,7 @@ def summarise(results: Mapping[str, Sequence[Any]]) -> dict[str, dict[str, Any]]
             "wrong_stops": wrong,
             "mean_collisions": sum(r.collisions for r in rs) / max(len(rs), 1),
             "mean_wall_s": sum(r.wall_s for r in rs) / max(len(rs), 1),
+            "mean_cpu_s": sum(getattr(r, "cpu_s", 0.0) for r in rs) / max(len(rs), 1),
         }
     return out
 
@@ -110,13 +111,15 @@ def paired_comparison(a: Sequence[Any], b: Sequence[Any]) -> dict[str, Any]:
     return out
 
 
-def comparison_pairs(agents: Sequence[str], baseline: str | None) -> list[tuple[str, str]]:
-    """``(a, b)`` pairs to compare: every other agent against ``baseline``, or every pair in
-    the given order (later against earlier) without one."""
-    if baseline is not None:
-        if baseline not in agents:
-            raise ValueError(f"baseline agent {baseline!r} is not among the agents {list(agents)}")
-        return [(a, baseline) for a in agents if a != baseline]
+def comparison_pairs(agents: Sequence[str], baselines: Sequence[str] = ()
+                     ) -> list[tuple[str, str]]:
+    """``(a, b)`` pairs to compare: every other agent against each of ``baselines``, or every
+    pair in the given order (later against earlier) without any."""
+    for b in baselines:
+        if b not in agents:
+            raise ValueError(f"baseline agent {b!r} is not among the agents {list(agents)}")
+    if baselines:
+        return [(a, b) for b in baselines for a in agents if a != b]
     return [(agents[j], agents[i]) for i in range(len(agents)) for j in range(i + 1, len(agents))]
 
 
