@@ -46,10 +46,6 @@ def test_run_resume_and_compare(tmp_path: Path, capsys) -> None:
     assert again["resumed"] == 2
     assert again["agents"] == first["agents"]  # the same episodes, the same results
 
-    # agents are not settings: a resumed run may report on fewer (or add more)
-    only = _nav(capsys, "--agents", "oracle-path", *common[2:6], "--out", str(out), "--resume")
-    assert list(only["agents"]) == ["oracle-path"] and only["resumed"] == 3
-
     with pytest.raises(SystemExit, match="other settings.*config.env.noise.preset"):
         _nav(capsys, *common, "--resume", "--set", "env.noise.preset=off")
 
@@ -59,6 +55,10 @@ def test_run_resume_and_compare(tmp_path: Path, capsys) -> None:
         assert cmp["per_agent"][agent]["episodes"] == 3
         assert cmp["per_agent"][agent]["d_spl"] == [0.0, 0.0, 0.0]
     assert cmp["config_differences"] == []
+
+    # agents are not settings: a resumed run may report on fewer (or add more)
+    only = _nav(capsys, "--agents", "oracle-path", *common[2:6], "--out", str(out), "--resume")
+    assert list(only["agents"]) == ["oracle-path"] and only["resumed"] == 3
 
 
 def test_compare_refuses_files_that_are_not_nav_runs(tmp_path: Path, capsys) -> None:
