@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 
 from bench.timing import pin_one_core
 from common.cli import add_scene_args, catalog_from_args
@@ -27,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from common.agents.harness import benchmark_episodes
+    from common.agents.harness import EpisodeRun, benchmark_episodes
     from common.agents.registry import make_agent
     from common.world.env import ObjectNavEnv
 
@@ -39,31 +38,13 @@ def run(args: argparse.Namespace) -> dict:
     for ep in episodes:
         scene = cat.load(cat.find(ep.scene))
         env = ObjectNavEnv(cfg, scenes=[scene], episodes=[ep])
-        obs, info = env.reset(seed=ep.seed, options={"episode": ep})
-        truth = None
-        if agent.privileged:
-            from common.agents.agent import Truth
-            truth = Truth(env.scene, env.goal_field, info["pose"])
-        agent.reset(obs, truth)
-        t_env = t_act = 0.0
-        steps, collided = 0, False
-        while True:
-            t0 = time.perf_counter()
-            action = agent.act(obs, truth, collided)
-            t1 = time.perf_counter()
-            obs, _, term, trunc, info = env.step(action)
-            t2 = time.perf_counter()
-            t_act += t1 - t0
-            t_env += t2 - t1
-            env_ms.append((t2 - t1) * 1e3)
-            steps += 1
-            collided = bool(info["collided"])
-            if agent.privileged:
-                truth = Truth(env.scene, env.goal_field, info["pose"])
-            if term or trunc:
-                break
-        steps_total += steps
-        per_episode.append((t_env + t_act) * 1e3 / steps)
+        timings: dict[str, list[float]] = {}
+        run = EpisodeRun(env, agent, ep, keep_trajectory=False, timings=timings)
+        while not run.step():
+            pass
+        steps_total += run.steps
+        env_ms += timings["env"]
+        per_episode.append((sum(timings["env"]) + sum(timings["act"])) / run.steps)
     stats = agent.stats() if hasattr(agent, "stats") else {}
     interval = cfg.perception.graph_interval
     parts = {

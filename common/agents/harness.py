@@ -1,8 +1,10 @@
 """The navigation harness: one episode loop for every agent, run in parallel processes.
 
-* :func:`run_episode` plays one episode of an :class:`~common.agents.agent.Agent` in an
-  :class:`~common.world.env.ObjectNavEnv` and returns an :class:`EpisodeResult` (the env's
-  metrics: success, SPL, DTS, path length, steps; the trajectory; timings);
+* :class:`EpisodeRun` is the episode loop, a step at a time (``bench agent`` times it through
+  its ``timings`` hook); :func:`run_episode` plays one episode of an
+  :class:`~common.agents.agent.Agent` in an :class:`~common.world.env.ObjectNavEnv` and returns
+  an :class:`EpisodeResult` (the env's metrics: success, SPL, DTS, path length, steps; the
+  trajectory; timings);
 * :func:`benchmark_episodes` picks a deterministic episode set of a split, interleaving the
   sources so that every source is represented in the first episodes;
 * :func:`run_many` runs (agent, episode) jobs in ``spawn`` worker processes. Jobs and results
@@ -60,38 +62,72 @@ class EpisodeResult:
         return EpisodeResult(**d)
 
 
+class EpisodeRun:
+    """One episode played a step at a time: the episode loop of every caller (``run_episode``,
+    ``bench agent``'s timers). ``reset`` happens on construction; :meth:`step` acts once and
+    steps the env, tracking collisions, the trajectory and the end (STOP or the step limit);
+    :meth:`result` is the :class:`EpisodeResult`. With ``timings`` (a dict), the milliseconds of
+    each ``agent.act`` and each ``env.step`` are appended under ``"act"`` and ``"env"``."""
+
+    def __init__(self, env: ObjectNavEnv, agent: Agent, episode: Episode,
+                 keep_trajectory: bool = True,
+                 timings: dict[str, list[float]] | None = None) -> None:
+        self.env, self.agent, self.episode = env, agent, episode
+        self.keep_trajectory, self.timings = keep_trajectory, timings
+        self._t0, self._c0 = time.perf_counter(), time.process_time()
+        self.obs, self.info = env.reset(seed=episode.seed, options={"episode": episode})
+        assert env.scene is not None and env.goal_field is not None
+        self.collided, self.collisions, self.stopped, self.done = False, 0, False, False
+        self.steps = 0
+        self.trajectory = [tuple(self.info["pose"][:2])]
+        agent.reset(self.obs, self._truth())
+
+    def _truth(self) -> Truth | None:
+        if not self.agent.privileged:
+            return None
+        return Truth(self.env.scene, self.env.goal_field, self.info["pose"])
+
+    def step(self) -> bool:
+        """One action and env step; ``True`` once the episode has ended."""
+        if self.done:
+            raise RuntimeError(f"episode {self.episode.episode_id} has ended; no more steps")
+        t0 = time.perf_counter()
+        action = self.agent.act(self.obs, self._truth(), self.collided)
+        t1 = time.perf_counter()
+        self.obs, _, terminated, truncated, self.info = self.env.step(action)
+        if self.timings is not None:
+            self.timings.setdefault("act", []).append((t1 - t0) * 1e3)
+            self.timings.setdefault("env", []).append((time.perf_counter() - t1) * 1e3)
+        self.steps += 1
+        self.collided = bool(self.info["collided"])
+        self.collisions += int(self.collided)
+        if self.keep_trajectory:
+            self.trajectory.append(tuple(self.info["pose"][:2]))
+        if terminated or truncated:
+            self.stopped = Action(int(action)) == Action.STOP
+            self.done = True
+        return self.done
+
+    def result(self) -> EpisodeResult:
+        if not self.done:
+            raise RuntimeError(f"episode {self.episode.episode_id} is still running")
+        e, agent = self.episode, self.agent
+        stats = agent.stats() if hasattr(agent, "stats") else {}
+        return EpisodeResult(agent.name, e.episode_id, e.scene, e.source, e.goal_name,
+                             e.start_distance,
+                             {k: float(v) for k, v in self.info["metrics"].items()},
+                             self.collisions, self.stopped, time.perf_counter() - self._t0,
+                             [(round(x, 3), round(y, 3)) for x, y in self.trajectory], stats,
+                             time.process_time() - self._c0)
+
+
 def run_episode(env: ObjectNavEnv, agent: Agent, episode: Episode,
                 keep_trajectory: bool = True) -> EpisodeResult:
     """Play ``episode`` to its end (STOP or the step limit) with ``agent``."""
-    t0, c0 = time.perf_counter(), time.process_time()
-    obs, info = env.reset(seed=episode.seed, options={"episode": episode})
-    assert env.scene is not None and env.goal_field is not None
-
-    def truth() -> Truth | None:
-        if not agent.privileged:
-            return None
-        return Truth(env.scene, env.goal_field, info["pose"])
-
-    agent.reset(obs, truth())
-    collided, collisions, stopped = False, 0, False
-    traj = [tuple(info["pose"][:2])]
-    while True:
-        action = agent.act(obs, truth(), collided)
-        obs, _, terminated, truncated, info = env.step(action)
-        collided = bool(info["collided"])
-        collisions += int(collided)
-        if keep_trajectory:
-            traj.append(tuple(info["pose"][:2]))
-        if terminated or truncated:
-            stopped = Action(int(action)) == Action.STOP
-            break
-    stats = agent.stats() if hasattr(agent, "stats") else {}
-    return EpisodeResult(agent.name, episode.episode_id, episode.scene, episode.source,
-                         episode.goal_name, episode.start_distance,
-                         {k: float(v) for k, v in info["metrics"].items()}, collisions,
-                         stopped, time.perf_counter() - t0,
-                         [(round(x, 3), round(y, 3)) for x, y in traj], stats,
-                         time.process_time() - c0)
+    run = EpisodeRun(env, agent, episode, keep_trajectory)
+    while not run.step():
+        pass
+    return run.result()
 
 
 def benchmark_episodes(catalog: SceneCatalog, config: SSAGConfig, split: str, count: int,
