@@ -252,7 +252,8 @@ def run(args: argparse.Namespace) -> dict:
     pngs = _write_episode_pngs(results, cat, cfg, out, args.pngs)
     print("\n".join(paired_lines(paired)) if paired else "")
     cpu = sum(r.cpu_s for rs in results.values() for r in rs)
-    return {"split": args.split, "episodes": len(episodes), "episode_set": episode_source,
+    return {"split": episode_source.get("split"), "episodes": len(episodes),
+            "episode_set": episode_source,
             "wall_s": round(wall, 1), "resumed": sum(1 for r in done if r.agent in agents),
             # the run's cost on a machine of its own: CPU seconds spread over the workers
             "cpu_s": round(cpu, 1), "quiet_wall_s_estimate": round(cpu / max(args.workers, 1), 1),

@@ -113,8 +113,6 @@ def cmd_episode_set(args: argparse.Namespace) -> int:
     )
     from common.world.episodes import save_episodes
 
-    if args.split == "all":
-        sys.exit("error: --split must be one split (train, val or test), not 'all'")
     if args.count < 1:
         sys.exit(f"error: --count must be >= 1, got {args.count}")
     try:
