@@ -165,6 +165,7 @@ def setup(tmp_path_factory):
 
 def _evaluator(setup, run_dir: Path, **kw) -> Evaluator:
     kw.setdefault("episodes", 2)
+    kw.setdefault("baseline", None)  # the baseline is checked where it is the subject
     return Evaluator(setup["cfg"], setup["ev_session"], run_dir, sources=SOURCES, **kw)
 
 
@@ -223,7 +224,7 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
     keys = RunKeys(RUN)
     run_dir = tmp_path / "run"
     published = client.inbox(keys.metrics_all)
-    with _evaluator(setup, run_dir, evaluator_id="ev0") as ev:
+    with _evaluator(setup, run_dir, evaluator_id="ev0", baseline="frontier") as ev:
         # the token needs a moment to reach the other session: poll for up to 10 s
         deadline, alive = time.monotonic() + 10, []
         while time.monotonic() < deadline and not alive:
@@ -259,7 +260,8 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
         from common.world.env import ObjectNavEnv
 
         cat = SceneCatalog(cfg.world, cfg.env.agent, sources=SOURCES)
-        eps = benchmark_episodes(cat, cfg, "val", 2, seed=0)
+        eps = benchmark_episodes(cat, cfg, "val", 2, seed=0, min_start_distance=3.0)
+        assert all(e.start_distance >= 3.0 for e in eps)
         direct = []
         for ep in eps:
             env = ObjectNavEnv(cfg, scenes=[cat.load(cat.find(ep.scene))], episodes=[ep])
@@ -273,6 +275,23 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
                 assert p[m] == pytest.approx(r.metrics[m])
         sr = sum(r.metrics["success"] for r in direct) / 2
         assert latest["SR"] == pytest.approx(sr)
+
+        # paired against the baseline agent, played once on the same episodes and stored
+        from common.agents.registry import make_agent
+
+        base = []
+        for ep in eps:
+            env = ObjectNavEnv(cfg, scenes=[cat.load(cat.find(ep.scene))], episodes=[ep])
+            base.append(run_episode(env, make_agent("frontier", cfg, seed=ep.seed), ep))
+        paired = latest["paired_vs_baseline"]
+        assert paired["agent"] == "frontier" and paired["episodes"] == 2
+        spl = [r.metrics["spl"] for r in direct]
+        base_spl = [r.metrics["spl"] for r in base]
+        assert paired["SPL"]["diff"] == pytest.approx((sum(spl) - sum(base_spl)) / 2)
+        assert paired["SPL"]["baseline"] == pytest.approx(sum(base_spl) / 2)
+        lo, hi = paired["SPL"]["ci95"]
+        assert lo <= paired["SPL"]["diff"] <= hi
+        assert (run_dir / "eval" / "baseline_frontier.json").exists()
         assert latest["SPL"] == pytest.approx(sum(r.metrics["spl"] for r in direct) / 2)
         assert latest["DTS"] == pytest.approx(sum(r.metrics["dts"] for r in direct) / 2)
         assert latest["ci95"]["SR"][0] <= latest["SR"] <= latest["ci95"]["SR"][1]
@@ -333,7 +352,7 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
         replies, _ = _answered(client, keys.metrics_latest)
         assert parse_metrics(replies[0].payload, LIMIT)["version"] == 4
     assert sorted(p.name for p in (run_dir / "eval").iterdir()) == [
-        "index.json", "v1.json", "v4.json"]
+        "baseline_frontier.json", "index.json", "v1.json", "v4.json"]
     published.close()
 
 

@@ -77,7 +77,12 @@ def serve(argv: list[str]) -> int:
                                 description="SSAG evaluator service (issue 5).")
     add_scene_args(p, default_split="val")
     _transport_args(p)
-    p.add_argument("--episodes", type=int, default=6, help="held-out episodes per checkpoint")
+    p.add_argument("--episodes", type=int, default=40, help="held-out episodes per checkpoint")
+    p.add_argument("--min-start-distance", type=float, default=3.0,
+                   help="m; the episodes start at least this far from the goal")
+    p.add_argument("--baseline", default="ssag",
+                   help="agent played once on the same episodes; every version is reported "
+                        "paired against it ('none': no baseline)")
     p.add_argument("--seed", type=int, default=0, help="episode-set seed")
     p.add_argument("--run-dir", default=None,
                    help="run folder (default: <services.runs_dir>/<run id>, i.e. runs/<run id>)")
@@ -112,6 +117,8 @@ def serve(argv: list[str]) -> int:
     try:
         with open_session(cfg.transport) as session:
             with Evaluator(cfg, session, run_dir, episodes=args.episodes, split=args.split,
+                           min_start_distance=args.min_start_distance,
+                           baseline=None if args.baseline == "none" else args.baseline,
                            seed=args.seed, sources=sources_from_args(args),
                            evaluator_id=args.id, checkpoint_root=args.checkpoint_root) as ev:
                 if cfg.transport.adminspace:

@@ -95,7 +95,8 @@ class Evaluator:
                  seed: int = 0, sources: Sequence[str] = ("r2v", "procthor", "generated"),
                  evaluator_id: str | None = None,
                  checkpoint_root: str | os.PathLike[str] | None = None,
-                 max_waiting_notices: int = 64, catalog: Any = None) -> None:
+                 max_waiting_notices: int = 64, catalog: Any = None,
+                 min_start_distance: float = 3.0, baseline: str | None = "ssag") -> None:
         from common.agents.harness import benchmark_episodes
         from common.ssag.cooccurrence import load_cooccurrence
         from common.world.catalog import SceneCatalog
@@ -122,9 +123,18 @@ class Evaluator:
         self._stop_event: threading.Event | None = None
         self.catalog = catalog or SceneCatalog(config.world, config.env.agent,
                                                sources=tuple(sources))
-        self.episodes = benchmark_episodes(self.catalog, config, split, episodes, seed=seed)
+        self.episodes = benchmark_episodes(self.catalog, config, split, episodes, seed=seed,
+                                           min_start_distance=min_start_distance)
         if not self.episodes:
-            raise ValueError(f"no {split} episodes in sources {list(sources)}")
+            raise ValueError(f"no {split} episodes starting >= {min_start_distance:g} m in "
+                             f"sources {list(sources)}")
+        if baseline is not None:
+            from common.agents.registry import AGENTS
+
+            if baseline not in AGENTS:
+                raise ValueError(f"unknown baseline agent {baseline!r}; known: {sorted(AGENTS)}")
+        self.baseline = baseline
+        self._baseline_results: list[Any] | None = None
         self._scenes: dict[str, Any] = {}
         self._cooccurrence = load_cooccurrence()
         self._handles: list[Any] = []
@@ -289,10 +299,46 @@ class Evaluator:
             agent = PolicyAgent(self.config, self._cooccurrence, network, seed=ep.seed,
                                 sample=False)
             results.append(run_episode(env, agent, ep, keep_trajectory=False))
+        paired = None
+        if self.baseline is not None:
+            from services.evaluator.baseline import paired_against
+
+            paired = paired_against(results, self._baseline(), self.baseline)
         return version_record(run=self.keys.run, notice=notice, split=self.split,
                               seed=self.seed, evaluator_id=self.evaluator_id, results=results,
                               stored_counters=stored_counters, path=path,
-                              wall_s=time.perf_counter() - t0)
+                              wall_s=time.perf_counter() - t0, paired=paired)
+
+    def _baseline(self) -> list[Any]:
+        """The baseline agent's results on the episode set: played once per run (on the first
+        version evaluated) and kept in ``eval/baseline_<agent>.json``
+        (:mod:`services.evaluator.baseline`)."""
+        from common.agents.harness import run_episode
+        from common.agents.registry import make_agent
+        from common.world.env import ObjectNavEnv
+        from services.evaluator.baseline import baseline_key, load_or_play_baseline
+
+        assert self.baseline is not None
+        if self._baseline_results is None:
+            def play() -> list[Any]:
+                log.info("playing the baseline %s on %d episodes (once per run)",
+                         self.baseline, len(self.episodes))
+                out = []
+                for ep in self.episodes:
+                    if self._stopping():
+                        raise EvaluationInterrupted("stopped while playing the baseline")
+                    env = ObjectNavEnv(self.config, scenes=[self._scene(ep.scene)],
+                                       episodes=[ep])
+                    agent = make_agent(self.baseline, self.config, seed=ep.seed)
+                    out.append(run_episode(env, agent, ep, keep_trajectory=False))
+                return out
+
+            key = baseline_key(self.baseline, self.episodes,
+                               self.config.model_dump(mode="json", exclude={"transport"}))
+            self._baseline_results = load_or_play_baseline(
+                self.run_dir / "eval" / f"baseline_{self.baseline}.json", self.baseline, key,
+                play)
+        return self._baseline_results
 
     # --- replies ------------------------------------------------------------------------------
     def _publish(self, record: dict[str, Any]) -> None:

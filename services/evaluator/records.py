@@ -33,10 +33,12 @@ def headline(agg: Mapping[str, Any]) -> dict[str, Any]:
 def version_record(*, run: str, notice: CheckpointNotice, split: str, seed: int,
                    evaluator_id: str, results: Sequence[Any],
                    stored_counters: Mapping[str, int | float], path: str,
-                   wall_s: float) -> dict[str, Any]:
+                   wall_s: float, paired: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The record of checkpoint ``notice`` from the episode ``results``
     (:class:`~common.agents.harness.EpisodeResult`), JSON-clean (NaN/inf → null, numpy →
-    numbers). ``training`` merges the checkpoint's own counters with the notice's."""
+    numbers). ``training`` merges the checkpoint's own counters with the notice's; ``paired``
+    (:func:`~services.evaluator.baseline.paired_against`) is the version against the run's
+    baseline agent on the same episodes, or ``None``."""
     from common.agents.summary import summarise
 
     s = summarise({AGENT_NAME: list(results)})[AGENT_NAME]
@@ -46,6 +48,7 @@ def version_record(*, run: str, notice: CheckpointNotice, split: str, seed: int,
         "run": run, "version": notice.version, "agent": AGENT_NAME,
         "split": split, "seed": seed, "episodes": len(results),
         **headline(overall),
+        "paired_vs_baseline": dict(paired) if paired is not None else None,
         "overall": overall, "per_goal": s["per_goal"], "per_source": s["per_source"],
         "wrong_stops": s["wrong_stops"], "mean_collisions": s["mean_collisions"],
         "mean_episode_wall_s": s["mean_wall_s"],
