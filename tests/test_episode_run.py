@@ -44,3 +44,13 @@ def test_random_actions_are_uniform_seeded_and_stop_early():
     env = make()
     r = run_episode(env, RandomActionsAgent(seed=1), episode(env, 1.5, 1.0, 3.0, goal="bed"))
     assert r.stopped and r.metrics["success"] == 0.0  # STOP comes long before the bed
+
+
+def test_a_long_lived_agents_timings_stay_bounded():
+    from common.agents.modular import TIMING_WINDOW
+
+    agent = make_agent("frontier", load_config(), seed=0)
+    for _ in range(TIMING_WINDOW + 50):
+        agent._time("plan", 0.0)
+    assert len(agent.timings["plan"]) == TIMING_WINDOW
+    assert agent.stats()["plan_calls"] == TIMING_WINDOW + 50

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from typing import Any, ClassVar
 
@@ -45,6 +46,10 @@ from common.ssag.perception import SSAGPerception
 from common.ssag.room_graph import RoomGraph
 from common.world.actions import Action
 from common.world.noise import wrap_angle
+
+#: Calls per stage whose times ``stats`` medians: a window, so that a long-lived agent (an
+#: actor's, for hours) keeps constant memory.
+TIMING_WINDOW = 4096
 
 #: (graph, agent, truth) → P(room_c | R_i) (n, 7) for the PoE; None = not a PoE strategy.
 RoomProbs = Callable[[RoomGraph, "ModularAgent", Truth | None], np.ndarray]
@@ -82,7 +87,8 @@ class ModularAgent:
         self.res = float(config.perception.mapping.resolution)
         self.planner = LocalPlanner(config.planning, config.env.agent, self.res)
         self.seed = int(seed)
-        self.timings: dict[str, list[float]] = {}
+        self.timings: dict[str, deque[float]] = {}  # the last TIMING_WINDOW calls per stage
+        self.calls: dict[str, int] = {}
         self.reset_counters()
 
     def reset_counters(self) -> None:
@@ -111,12 +117,17 @@ class ModularAgent:
         self._time("perception", t0)
 
     def _time(self, part: str, t0: float) -> None:
-        self.timings.setdefault(part, []).append((time.perf_counter() - t0) * 1e3)
+        if part not in self.timings:
+            self.timings[part] = deque(maxlen=TIMING_WINDOW)
+            self.calls[part] = 0
+        self.timings[part].append((time.perf_counter() - t0) * 1e3)
+        self.calls[part] += 1
 
     def stats(self) -> dict[str, Any]:
-        """Median ms per stage and call counts (for ``bench agent`` / the harness)."""
+        """Median ms per stage over its last :data:`TIMING_WINDOW` calls, and call counts (for
+        ``bench agent`` / the harness)."""
         out: dict[str, Any] = {f"{k}_ms": float(np.median(v)) for k, v in self.timings.items()}
-        out.update({f"{k}_calls": len(v) for k, v in self.timings.items()})
+        out.update({f"{k}_calls": n for k, n in self.calls.items()})
         out["goal_seen_at"] = self.goal_seen_at
         out["stop_rejections"] = self.rejections
         return out
