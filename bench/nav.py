@@ -81,8 +81,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 # ---- episodes ------------------------------------------------------------------------------
 
 
-def _episodes(args: argparse.Namespace, cfg, cat) -> tuple[list, dict[str, Any]]:
-    """The episodes to play and a description of where they came from."""
+def _digest(episodes) -> str:
+    return hashlib.sha256(json.dumps([asdict(e) for e in episodes],
+                                     sort_keys=True).encode()).hexdigest()
+
+
+def _episodes(args: argparse.Namespace, cfg, cat) -> tuple[list, dict[str, Any], dict[str, Any]]:
+    """The episodes to play, where they come from (the whole file or generator: a setting of
+    the run, so a resumed run may play more or fewer of them) and which of them (count and
+    digest, for the run record)."""
     from common.agents.harness import benchmark_episodes
 
     if args.episodes is not None and args.episodes < 1:
@@ -97,10 +104,10 @@ def _episodes(args: argparse.Namespace, cfg, cat) -> tuple[list, dict[str, Any]]
                               lambda name: cat.load(cat.find(name)), cfg)
         except EpisodeFileError as e:
             raise SystemExit(f"error: {e}") from None
+        source = {"file": str(args.episodes_file), "protocol": meta["protocol"],
+                  "split": meta.get("split"), "file_sha256": _digest(episodes)}
         if args.episodes is not None:
             episodes = episodes[: args.episodes]
-        source = {"file": str(args.episodes_file), "protocol": meta["protocol"],
-                  "split": meta.get("split")}
     else:
         episodes = benchmark_episodes(cat, cfg, args.split, args.episodes or 30, seed=args.seed,
                                       min_start_distance=args.min_start_distance)
@@ -109,9 +116,7 @@ def _episodes(args: argparse.Namespace, cfg, cat) -> tuple[list, dict[str, Any]]
     if not episodes:
         raise SystemExit(f"error: no valid episodes ({source}) for sources "
                          f"{list(sources_from_args(args))}")
-    digest = hashlib.sha256(json.dumps([asdict(e) for e in episodes],
-                                       sort_keys=True).encode()).hexdigest()
-    return episodes, {**source, "count": len(episodes), "sha256": digest}
+    return episodes, source, {"count": len(episodes), "sha256": _digest(episodes)}
 
 
 # ---- progress file (resume) -----------------------------------------------------------------
@@ -206,7 +211,7 @@ def run(args: argparse.Namespace) -> dict:
     missing = [b for b in baselines if b not in agents]
     if missing:
         raise SystemExit(f"error: --baseline {missing} not among --agents {agents}")
-    episodes, episode_source = _episodes(args, cfg, cat)
+    episodes, episode_source, chosen = _episodes(args, cfg, cat)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     sources = list(sources_from_args(args))
@@ -214,6 +219,8 @@ def run(args: argparse.Namespace) -> dict:
     settings = {"config": cfg.model_dump(mode="json"), "episodes": episode_source,
                 "sources": sources}
     done, progress = _open_progress(out, settings, args.resume)
+    wanted = {e.episode_id for e in episodes}
+    done = [r for r in done if r.episode_id in wanted]  # a resumed run may play fewer
 
     def record(r: EpisodeResult) -> None:
         progress.write(r.to_json() + "\n")
@@ -245,7 +252,8 @@ def run(args: argparse.Namespace) -> dict:
     (out / "nav.json").write_text(json.dumps({
         "schema": NAV_SCHEMA,
         "run": {"git": git_commit(), "created": time.time(), "wall_s": wall,
-                "workers": args.workers, **settings},
+                "workers": args.workers, "agents": agents, **settings,
+                "episodes": {**episode_source, **chosen}},
         "summary": summary, "paired": paired, "by_distance": by_distance,
         "episodes": {a: [json.loads(r.to_json()) for r in rs] for a, rs in results.items()},
     }))
@@ -253,7 +261,7 @@ def run(args: argparse.Namespace) -> dict:
     print("\n".join(paired_lines(paired)) if paired else "")
     cpu = sum(r.cpu_s for rs in results.values() for r in rs)
     return {"split": episode_source.get("split"), "episodes": len(episodes),
-            "episode_set": episode_source,
+            "episode_set": {**episode_source, **chosen},
             "wall_s": round(wall, 1), "resumed": sum(1 for r in done if r.agent in agents),
             # the run's cost on a machine of its own: CPU seconds spread over the workers
             "cpu_s": round(cpu, 1), "quiet_wall_s_estimate": round(cpu / max(args.workers, 1), 1),

@@ -59,6 +59,10 @@ def test_run_resume_and_compare(tmp_path: Path, capsys) -> None:
     # agents are not settings: a resumed run may report on fewer (or add more)
     only = _nav(capsys, "--agents", "oracle-path", *common[2:6], "--out", str(out), "--resume")
     assert list(only["agents"]) == ["oracle-path"] and only["resumed"] == 3
+    # ... and on fewer episodes of the same file: the first 2, nothing replayed
+    fewer = _nav(capsys, "--agents", "oracle-path", "--episodes-file", str(VAL_STD),
+                 "--episodes", "2", "--out", str(out), "--resume")
+    assert fewer["resumed"] == 2 and fewer["agents"]["oracle-path"]["episodes"] == 2
 
 
 def test_compare_refuses_files_that_are_not_nav_runs(tmp_path: Path, capsys) -> None:
