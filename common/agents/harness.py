@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
+import os
 import time
 from collections.abc import Callable, Collection, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -279,7 +280,9 @@ def run_many(agent_names: Sequence[str], config: SSAGConfig, episodes: Sequence[
         for j in jobs:
             take(EpisodeResult.from_json(_worker(j)))
     else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+        threads = max(1, (os.cpu_count() or 1) // workers)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                 initializer=_init_worker, initargs=(threads,)) as ex:
             futures = [ex.submit(_worker, j) for j in jobs]
             for f in as_completed(futures):
                 take(EpisodeResult.from_json(f.result()))
@@ -288,6 +291,14 @@ def run_many(agent_names: Sequence[str], config: SSAGConfig, episodes: Sequence[
     for a in results:
         results[a].sort(key=lambda r: order[r.episode_id])
     return results
+
+
+def _init_worker(threads: int) -> None:
+    """Each worker process gets its share of the cores for torch (the GAT, the policy):
+    torch's default, one thread per core in every process, oversubscribes them."""
+    import torch
+
+    torch.set_num_threads(threads)
 
 
 def _mean(rs: Sequence[EpisodeResult], metric: str) -> float:
