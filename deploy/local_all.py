@@ -21,8 +21,6 @@ defaults.
 from __future__ import annotations
 
 import argparse
-import importlib
-import importlib.util
 import logging
 import multiprocessing as mp
 import os
@@ -40,6 +38,7 @@ from common.config import SSAGConfig, load_config  # noqa: E402
 from common.transport.codec import MessageError  # noqa: E402
 from common.transport.keys import RunKeys  # noqa: E402
 from common.transport.messages import CheckpointNotice, parse_metrics  # noqa: E402
+from deploy.report import learning_curve, sr_spl  # noqa: E402
 from services.runtime import (  # noqa: E402
     free_loopback_port,
     install_stop_handlers,
@@ -59,20 +58,6 @@ DEMO_OVERRIDES: tuple[str, ...] = (
 DEMO_DURATION_S = 180.0
 
 
-def evaluator_target() -> tuple[str, Any] | None:
-    """``(module name, module)`` of the evaluator service with a ``main``; None if absent."""
-    for name in ("services.evaluator", "services.evaluator.__main__"):
-        try:
-            if importlib.util.find_spec(name) is None:
-                return None
-            mod = importlib.import_module(name)
-        except ImportError:
-            return None
-        if callable(getattr(mod, "main", None)):
-            return name, mod
-    return None
-
-
 class InProcessEvaluator:
     """The evaluator (``services.evaluator.evaluator.Evaluator``) on its own session, run
     until ``stop`` (``--in-process``)."""
@@ -80,13 +65,13 @@ class InProcessEvaluator:
     def __init__(self, config: SSAGConfig, episodes: int) -> None:
         self.config = config
         self.episodes = episodes
-        self.cls = importlib.import_module("services.evaluator.evaluator").Evaluator
 
     def run(self, stop: threading.Event) -> None:
         from common.transport.session import open_session
+        from services.evaluator.evaluator import Evaluator
 
         with open_session(self.config.transport) as s, \
-                self.cls(self.config, s, run_dir(self.config), episodes=self.episodes) as ev:
+                Evaluator(self.config, s, run_dir(self.config), episodes=self.episodes) as ev:
             ev.run_forever(stop)
 
 
@@ -107,22 +92,6 @@ class Progress:
     metrics: list[dict[str, Any]] = field(default_factory=list)
     notices: list[CheckpointNotice] = field(default_factory=list)
     lock: threading.Lock = field(default_factory=threading.Lock)
-
-
-def _metric(m: dict[str, Any], *names: str) -> float | None:
-    for scope in (m, m.get("overall") or {}, m.get("metrics") or {}):
-        if isinstance(scope, dict):
-            for n in names:
-                v = scope.get(n)
-                if isinstance(v, int | float) and not isinstance(v, bool):
-                    return float(v)
-    return None
-
-
-def sr_spl(m: dict[str, Any]) -> tuple[float | None, float | None]:
-    """SR and SPL of an evaluator metrics object (``success_rate``/``sr``/``success``, ``spl``
-    at the top level or under ``overall`` / ``metrics``)."""
-    return (_metric(m, "success_rate", "sr", "SR", "success"), _metric(m, "spl", "SPL"))
 
 
 def _monitor(config: SSAGConfig, progress: Progress, stop: threading.Event,
@@ -209,7 +178,6 @@ def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool
     cfgs = role_configs(config, endpoint)
     progress = Progress()
     monitor_ready = threading.Event()
-    ev = evaluator_target() if evaluator else None
     t0 = time.monotonic()
     handles: list[Any] = []
     learner_alive: Any
@@ -227,12 +195,8 @@ def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool
         mon = _start_monitor(cfgs["other"], progress, mstop, monitor_ready)
         services: list[Any] = [ActorService(cfgs["other"], f"a{i}", env_factory=env_factory,
                                             seed=config.seed + 1000 * i) for i in range(actors)]
-        if ev is not None:
-            try:
-                services.append(InProcessEvaluator(cfgs["other"], eval_episodes))
-            except (ImportError, AttributeError) as e:
-                log.warning("in-process: no services.evaluator.evaluator.Evaluator (%s); "
-                            "evaluator not started", e)
+        if evaluator:
+            services.append(InProcessEvaluator(cfgs["other"], eval_episodes))
         if not monitor_ready.wait(60):
             stop.set()
             mstop.set()
@@ -261,9 +225,10 @@ def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool
             procs.append(ctx.Process(target=run_module_main, name=f"actor-a{i}", args=(
                 "services.actor.__main__", ["--actor-id", f"a{i}", "--config", str(files["other"]),
                                    "--seed", str(config.seed + 1000 * i)])))
-        if ev is not None:
+        if evaluator:
             procs.append(ctx.Process(target=run_module_main, name="evaluator", args=(
-                ev[0], ["--config", str(files["other"]), "--episodes", str(eval_episodes)])))
+                "services.evaluator.__main__",
+                ["--config", str(files["other"]), "--episodes", str(eval_episodes)])))
         # the learner first, then the monitor (so it sees the first checkpoint notice), then
         # the rest; a learner that dies on start up ends the run instead of a wait
         procs[0].start()
@@ -334,7 +299,6 @@ def _shutdown(handles: list[Any], in_process: bool) -> None:
 
 
 def _write_outputs(result: RunResult, config: SSAGConfig) -> None:
-    from deploy.report import learning_curve
 
     rdir = result.run_dir
     episodes = [e for p in sorted((rdir / "actors").glob("*.jsonl")) for e in read_jsonl(p)]
@@ -385,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     install_stop_handlers(stop)
     print(f"run {run_id}: learner + {args.actors} actor(s)"
-          f"{'' if args.no_evaluator or evaluator_target() is None else ' + evaluator'}"
+          f"{'' if args.no_evaluator else ' + evaluator'}"
           f"{' in one process' if args.in_process else ''}; Ctrl-C stops")
     res = run_local(config, args.actors, in_process=args.in_process, resume=args.resume,
                     max_updates=args.max_updates, duration=duration,

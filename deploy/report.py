@@ -13,6 +13,22 @@ from pathlib import Path
 from typing import Any
 
 
+def _metric(m: dict[str, Any], *names: str) -> float | None:
+    for scope in (m, m.get("overall") or {}, m.get("metrics") or {}):
+        if isinstance(scope, dict):
+            for n in names:
+                v = scope.get(n)
+                if isinstance(v, int | float) and not isinstance(v, bool):
+                    return float(v)
+    return None
+
+
+def sr_spl(m: dict[str, Any]) -> tuple[float | None, float | None]:
+    """SR and SPL of an evaluator metrics object (``success_rate``/``sr``/``success``, ``spl``
+    at the top level or under ``overall`` / ``metrics``)."""
+    return (_metric(m, "success_rate", "sr", "SR", "success"), _metric(m, "spl", "SPL"))
+
+
 def _running_mean(xs: Sequence[float], k: int) -> list[float]:
     out, acc = [], 0.0
     for i, x in enumerate(xs):
@@ -30,8 +46,6 @@ def learning_curve(updates: Sequence[dict[str, Any]], episodes: Sequence[dict[st
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from deploy.local_all import sr_spl
 
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
     ax = axes[0]
