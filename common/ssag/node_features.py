@@ -66,7 +66,7 @@ from numba import njit
 
 from common.categories import NUM_OBJECT_CLASSES, NUM_ROOM_CLASSES, OBJECT_CLASSES, ROOM_CLASSES
 from common.config import GraphConfig
-from common.mapping.channels import EXPLORED, OBSTACLE, SEMANTIC_START
+from common.mapping.channels import EXPLORED, NUM_CHANNELS, OBSTACLE, SEMANTIC_START
 from common.ssag.shape_features import GEO_NAMES, NUM_GEO
 
 #: Feature blocks of the 31-d node vector (§3.2.2).
@@ -103,6 +103,37 @@ TYPICAL_FOOTPRINT_M2 = np.array(
 assert TYPICAL_FOOTPRINT_M2.shape == (NUM_OBJECT_CLASSES,)
 
 _SQUARE3 = np.ones((3, 3), dtype=np.uint8)
+
+
+
+def check_inputs(semantic_map: np.ndarray, rooms: np.ndarray,
+                 resolution: float) -> tuple[np.ndarray, np.ndarray]:
+    """Validate the map and label inputs; returns (float32 map, int32 labels), contiguous."""
+    if not isinstance(semantic_map, np.ndarray) or semantic_map.ndim != 3 or \
+            semantic_map.shape[0] != NUM_CHANNELS:
+        shape = getattr(semantic_map, "shape", type(semantic_map).__name__)
+        raise ValueError(f"semantic_map: expected a float32 array ({NUM_CHANNELS}, H, W), got "
+                         f"shape {shape}")
+    if not np.issubdtype(semantic_map.dtype, np.floating):
+        raise ValueError(f"semantic_map: expected floating values, got dtype "
+                         f"{semantic_map.dtype}")
+    if not isinstance(rooms, np.ndarray) or rooms.shape != semantic_map.shape[1:]:
+        shape = getattr(rooms, "shape", type(rooms).__name__)
+        raise ValueError(f"rooms: expected an int32 label map of shape "
+                         f"{semantic_map.shape[1:]} (the semantic map's), got {shape}")
+    if not np.issubdtype(rooms.dtype, np.integer):
+        raise ValueError(f"rooms: expected integer room ids, got dtype {rooms.dtype}")
+    if rooms.size:
+        lo, hi = int(rooms.min()), int(rooms.max())
+        if lo < 0:
+            raise ValueError(f"rooms: ids must be >= 0 (0 = no room), found {lo}")
+        if hi > np.iinfo(np.int32).max:
+            raise ValueError(f"rooms: ids must fit int32, found {hi}")
+    if not (np.isfinite(resolution) and resolution > 0):
+        raise ValueError(f"resolution must be a positive number of m per cell, got {resolution}")
+    sem = np.ascontiguousarray(semantic_map, dtype=np.float32)
+    labels = np.ascontiguousarray(rooms, dtype=np.int32)
+    return sem, labels
 
 
 @dataclass(frozen=True)
@@ -372,8 +403,6 @@ def room_extents(semantic_map: np.ndarray, rooms: np.ndarray, config: GraphConfi
                  resolution: float) -> np.ndarray:
     """The extent ``X_i`` of every room as a room-id map (int32 ``H×W``, 0 = none): for
     drawing and checking what Eq. (2)–(4) measured."""
-    from common.ssag.room_graph import check_inputs
-
     sem, labels = check_inputs(semantic_map, rooms, resolution)
     compact, original = compact_labels(labels)
     ext, _ = extent_map(sem, compact, scan_rooms(sem, compact), config, resolution)

@@ -23,7 +23,6 @@ import numpy as np
 
 from common.categories import NUM_OBJECT_CLASSES, NUM_ROOM_CLASSES
 from common.config import GraphConfig
-from common.mapping.channels import NUM_CHANNELS
 from common.ssag.edge_features import EDGE_DIM, edge_features, empty_edges, find_contacts
 from common.ssag.node_features import (
     EXP,
@@ -31,6 +30,7 @@ from common.ssag.node_features import (
     NODE_DIM,
     OBJ,
     PRIOR,
+    check_inputs,
     compact_labels,
     exploration_features,
     extent_map,
@@ -138,36 +138,6 @@ class RoomGraph:
             room_ids=torch.tensor(self.room_ids, dtype=torch.long),
             num_nodes=self.num_nodes,
         )
-
-
-def check_inputs(semantic_map: np.ndarray, rooms: np.ndarray,
-                 resolution: float) -> tuple[np.ndarray, np.ndarray]:
-    """Validate the map and label inputs; returns (float32 map, int32 labels), contiguous."""
-    if not isinstance(semantic_map, np.ndarray) or semantic_map.ndim != 3 or \
-            semantic_map.shape[0] != NUM_CHANNELS:
-        shape = getattr(semantic_map, "shape", type(semantic_map).__name__)
-        raise ValueError(f"semantic_map: expected a float32 array ({NUM_CHANNELS}, H, W), got "
-                         f"shape {shape}")
-    if not np.issubdtype(semantic_map.dtype, np.floating):
-        raise ValueError(f"semantic_map: expected floating values, got dtype "
-                         f"{semantic_map.dtype}")
-    if not isinstance(rooms, np.ndarray) or rooms.shape != semantic_map.shape[1:]:
-        shape = getattr(rooms, "shape", type(rooms).__name__)
-        raise ValueError(f"rooms: expected an int32 label map of shape "
-                         f"{semantic_map.shape[1:]} (the semantic map's), got {shape}")
-    if not np.issubdtype(rooms.dtype, np.integer):
-        raise ValueError(f"rooms: expected integer room ids, got dtype {rooms.dtype}")
-    if rooms.size:
-        lo, hi = int(rooms.min()), int(rooms.max())
-        if lo < 0:
-            raise ValueError(f"rooms: ids must be >= 0 (0 = no room), found {lo}")
-        if hi > np.iinfo(np.int32).max:
-            raise ValueError(f"rooms: ids must fit int32, found {hi}")
-    if not (np.isfinite(resolution) and resolution > 0):
-        raise ValueError(f"resolution must be a positive number of m per cell, got {resolution}")
-    sem = np.ascontiguousarray(semantic_map, dtype=np.float32)
-    labels = np.ascontiguousarray(rooms, dtype=np.int32)
-    return sem, labels
 
 
 def check_cooccurrence(cooccurrence: np.ndarray) -> np.ndarray:
