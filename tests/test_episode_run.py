@@ -54,3 +54,63 @@ def test_a_long_lived_agents_timings_stay_bounded():
         agent._time("plan", 0.0)
     assert len(agent.timings["plan"]) == TIMING_WINDOW
     assert agent.stats()["plan_calls"] == TIMING_WINDOW + 50
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_failing_job_stops_the_run_naming_agent_and_episode(workers):
+    """A crash in one job must end the run at once (it used to leave the parent waiting for
+    every queued job), keeping the results already handed over."""
+    from common.agents.harness import run_many
+    from tests.scenes import needs_data
+
+    if needs_data.args[0]:
+        pytest.skip(needs_data.kwargs["reason"])
+    from common.world.episodes import load_episodes
+    from tests.test_bench_nav import VAL_STD
+
+    cfg = load_config()
+    eps = load_episodes(VAL_STD)[:3]
+    seen = []
+    with pytest.raises(RuntimeError, match=r"agent no-such-agent on episode .* failed: "
+                                           r"ValueError: unknown agent"):
+        run_many(["random-actions", "no-such-agent"], cfg, eps,
+                 ("r2v", "procthor", "generated"), workers=workers, progress=False,
+                 trajectories=False, on_result=seen.append)
+    assert all(r.agent == "random-actions" for r in seen)
+
+
+def test_the_maps_border_is_an_obstacle_to_the_planner():
+    import numpy as np
+
+    from common.mapping.channels import NUM_CHANNELS, OBSTACLE
+
+    cfg = load_config()
+    agent = make_agent("frontier", cfg, seed=0)
+    size = cfg.perception.mapping.map_size_cells
+    grid = np.zeros((NUM_CHANNELS, size, size), dtype=np.float32)
+    grid[OBSTACLE, 100, 100] = 1.0
+    obstacle = agent._obstacles(grid)
+    b = 5  # 0.25 m at 5 cm
+    assert obstacle[:b].all() and obstacle[-b:].all() and obstacle[:, :b].all()
+    assert obstacle[:, -b:].all() and obstacle[100, 100]
+    assert obstacle[b:-b, b:-b].sum() == 1
+
+
+def test_a_house_wider_than_the_map_no_longer_crashes_the_planner():
+    """val_std gen_00128:semexp-002: the frontier agent walked 12 m from its start, off the
+    24 m map, and the planner raised (the whole bench nav run stopped there)."""
+    from tests.scenes import needs_data
+
+    if needs_data.args[0]:
+        pytest.skip(needs_data.kwargs["reason"])
+    from common.world.catalog import SceneCatalog
+    from common.world.env import ObjectNavEnv
+    from common.world.episodes import load_episodes
+    from tests.test_bench_nav import VAL_STD
+
+    cfg = load_config()
+    ep = next(e for e in load_episodes(VAL_STD) if e.episode_id == "gen_00128:semexp-002")
+    cat = SceneCatalog(cfg.world, cfg.env.agent)
+    env = ObjectNavEnv(cfg, scenes=[cat.load(cat.find(ep.scene))], episodes=[ep])
+    r = run_episode(env, make_agent("frontier", cfg, seed=ep.seed), ep, keep_trajectory=False)
+    assert r.metrics["steps"] >= 1

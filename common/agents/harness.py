@@ -278,19 +278,36 @@ def run_many(agent_names: Sequence[str], config: SSAGConfig, episodes: Sequence[
 
     if workers <= 1:
         for j in jobs:
-            take(EpisodeResult.from_json(_worker(j)))
+            try:
+                text = _worker(j)
+            except Exception as e:
+                raise _job_failed(j, e) from e
+            take(EpisodeResult.from_json(text))
     else:
         threads = max(1, (os.cpu_count() or 1) // workers)
         with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
                                  initializer=_init_worker, initargs=(threads,)) as ex:
-            futures = [ex.submit(_worker, j) for j in jobs]
+            futures = {ex.submit(_worker, j): j for j in jobs}
             for f in as_completed(futures):
-                take(EpisodeResult.from_json(f.result()))
+                try:
+                    text = f.result()
+                except Exception as e:
+                    # a crash is a bug to fix, not an episode to drop: stop at once (pending
+                    # jobs cancelled, finished ones already handed to on_result) and name it
+                    ex.shutdown(wait=False, cancel_futures=True)
+                    raise _job_failed(futures[f], e) from e
+                take(EpisodeResult.from_json(text))
     bar.close()
     order = {e.episode_id: i for i, e in enumerate(episodes)}
     for a in results:
         results[a].sort(key=lambda r: order[r.episode_id])
     return results
+
+
+def _job_failed(job_json: str, e: Exception) -> RuntimeError:
+    job = json.loads(job_json)
+    return RuntimeError(f"agent {job['agent']} on episode {job['episode']['episode_id']} "
+                        f"failed: {type(e).__name__}: {e}")
 
 
 def _init_worker(threads: int) -> None:

@@ -104,6 +104,7 @@ class ModularAgent:
         self.verify_turns = 0  # verification steps spent on the current blob
         self.verify_passes = 0  # facing frames that showed it
         self.rejections = 0
+        self.left_map = False  # the estimated position left the map (the agent STOPped)
 
     # ---- episode -----------------------------------------------------------------------
 
@@ -130,6 +131,7 @@ class ModularAgent:
         out.update({f"{k}_calls": n for k, n in self.calls.items()})
         out["goal_seen_at"] = self.goal_seen_at
         out["stop_rejections"] = self.rejections
+        out["left_map"] = self.left_map
         return out
 
     def _verify(self, obs: Mapping[str, Any], goal_mask: np.ndarray, pose) -> Action | None:
@@ -228,14 +230,27 @@ class ModularAgent:
             else:
                 target[per.map.agent_cell] = True
         self._time("goal", t0)
+        if not per.map.in_map(*per.map.agent_cell):
+            self.left_map = True
+            return Action.STOP  # lost: off the map, nothing left to plan on
         t0 = time.perf_counter()
-        plan = self.planner.step(grid[OBSTACLE] > 0.5, grid[EXPLORED] > 0.5,
+        plan = self.planner.step(self._obstacles(grid), grid[EXPLORED] > 0.5,
                                  (pose.x, pose.y, pose.yaw), target, collided)
         self._time("plan", t0)
         if not found and not plan.reachable and self.ltg is not None:
             self._retire(self.ltg)
             self.ltg = None  # choose another at the next step
         return plan.action
+
+    def _obstacles(self, grid: np.ndarray) -> np.ndarray:
+        """The planner's obstacles: the map's, and its border band
+        (``PlanningConfig.map_edge_margin``), so no plan leads off the finite map."""
+        obstacle = grid[OBSTACLE] > 0.5
+        b = int(math.ceil(self.config.planning.map_edge_margin / self.res))
+        if b:
+            obstacle[:b] = obstacle[-b:] = True
+            obstacle[:, :b] = obstacle[:, -b:] = True
+        return obstacle
 
     def _retire(self, cell: tuple[int, int]) -> None:
         size = self.perception.map.size

@@ -101,6 +101,12 @@ class PlanningConfig(Strict):
     window_margin: float = Field(2.0, ge=0.25, le=20.0, description="m around agent+goal (§3.4)")
     window_max_size: float = Field(12.0, ge=1.0, le=100.0,
                                    description="m, longest window side (SemExp 240 cells, §3.4)")
+    # The map is finite (perception.mapping.map_size_cells around the start): its outermost
+    # band counts as an obstacle, so no plan leads off the map (a large house entered from one
+    # end is wider than 12 m); an agent that still ends up outside its map STOPs (it is lost).
+    map_edge_margin: float = Field(0.25, ge=0, le=5.0,
+                                   description="m; the map's border band planned as obstacle "
+                                               "(ours: the paper's map is finite too, §4.1)")
     # Retry on the whole map when the goal is not reachable inside the window.
     full_map_fallback: bool = Field(True, description="replan on the full map if unreachable "
                                     "in the window (§3.4)")
