@@ -298,3 +298,53 @@ def test_policy_decides_once_per_interval_unless_told_otherwise():
         record=True, sample=True,
         overrides=["env.task.max_steps=40", "policy.decide_at_interval=false"])
     assert len(free.decisions) >= len(agent.decisions)
+
+
+def test_oracle_graph_nodes_are_the_explored_true_rooms_with_their_types():
+    """Two-room house, noise off, start in the living room facing the door: after a few
+    steps only the explored part of the true rooms are nodes, with their true types, and
+    every node cell is explored and lies in its true room."""
+    from common.categories import room_index
+    from common.mapping.channels import EXPLORED
+    from common.mapping.frames import map_from_world
+    from common.world.noise import Pose
+
+    cfg = load_config(overrides=QUIET)
+    env = make(QUIET)
+    ep = episode(env, 2.0, 2.5, 0.0, goal="bed")
+    agent = make_agent("oracle-graph", cfg)
+    assert agent.privileged
+    obs, info = env.reset(seed=0, options={"episode": ep})
+    from common.agents.agent import Truth
+
+    truth = Truth(env.scene, env.goal_field, info["pose"])
+    agent.reset(obs, truth)
+    graph, probs = agent.true_graph(truth)
+    grid = agent.perception.map.grid
+    explored = grid[EXPLORED] > 0.5
+    # both rooms are in view through the open door from (2, 2.5) facing +x
+    assert graph.room_ids.tolist() == [1, 2]  # Room.id + 1
+    assert probs.argmax(axis=1).tolist() == [room_index("living room"), room_index("bedroom")]
+    assert np.allclose(probs.sum(axis=1), 1.0) and set(np.unique(probs)) == {0.0, 1.0}
+    lab = graph.labels
+    assert not (lab[~explored] > 0).any()
+    # every node cell maps back into its true room (exact: yaw 0, start on a cell corner)
+    frame = map_from_world(Pose(*info["pose"]), lab.shape[0], 0.05)
+    rr, cc = np.nonzero(lab > 0)
+    xw, yw = frame.map_to_world((cc + 0.5) * 0.05, (rr + 0.5) * 0.05)
+    true = env.scene.room_map[np.floor(yw / 0.05).astype(int), np.floor(xw / 0.05).astype(int)]
+    assert np.array_equal(true + 1, lab[rr, cc])
+    # and the explored part of a true room is all of it in the node (nothing else dropped)
+    world_ids = frame.world_grid_to_map(env.scene.room_map.astype(np.int64) + 1, 0.05, fill=0)
+    assert np.array_equal(lab, np.where(explored, world_ids, 0))
+
+
+def test_oracle_graph_needs_truth_and_finds_the_bed():
+    cfg = load_config(overrides=QUIET)
+    agent = make_agent("oracle-graph", cfg)
+    with pytest.raises(ValueError, match="privileged"):
+        agent.true_graph(None)
+    env = make(QUIET)
+    r = run_episode(env, agent, episode(env, 1.5, 1.0, 3.0, goal="bed"))
+    assert r.agent == "oracle-graph"
+    assert r.stopped and r.metrics["success"] == 1.0, r.metrics

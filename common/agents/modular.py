@@ -263,13 +263,19 @@ class ModularAgent:
             return self._random_cell(size, pose)
         if self.strategy == "frontier":
             return self._nearest_frontier(grid, pose) or self._random_cell(size, pose)
-        graph = self.perception.graph
-        probs = self.room_probs(graph, self, truth) if graph.num_nodes else np.zeros((0, 7))
+        graph, probs = self._goal_graph(truth)
         sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal, pose, self.res,
                        self.config.goals, room_ids=graph.room_ids, rng=self.rng,
                        also_explored=self._retired_mask())
         self.selection = sel
         return sel.goal_cell if sel.goal_cell is not None else self._random_cell(size, pose)
+
+    def _goal_graph(self, truth: Truth | None) -> tuple[RoomGraph, np.ndarray]:
+        """The room graph the PoE reads and its P(room_c | R_i): the perception's graph and
+        ``room_probs`` (``oracle-graph`` replaces both by the true rooms)."""
+        graph = self.perception.graph
+        probs = self.room_probs(graph, self, truth) if graph.num_nodes else np.zeros((0, 7))
+        return graph, probs
 
     def _random_cell(self, size: int, pose) -> tuple[int, int]:
         a = self.rng.uniform(-math.pi, math.pi)

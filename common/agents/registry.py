@@ -3,7 +3,9 @@
 ``random``, ``frontier``: geometric baselines; ``ssag-prior``: PoE with the heuristic room-type
 prior only (the paper's "w/o GAT"); ``ssag``: PoE with the GAT fused with the prior by Eq. (8)
 (needs a trained reasoner, :mod:`common.reasoning`); ``oracle-rooms``: PoE with the true room
-type under each room (privileged: the ceiling for room reasoning); ``oracle-path``: follows the
+type under each of the agent's own segments (privileged); ``oracle-graph``: PoE on the TRUE rooms
+the agent has explored with their true types (privileged: the ceiling of a perfect room graph,
+:mod:`common.agents.oracle_graph`); ``oracle-path``: follows the
 true geodesic (privileged: the SPL ceiling); ``ssag-ppo`` / ``semexp``: a trained PPO policy
 with / without the graph stream and PoE (``policy.checkpoint``).
 """
@@ -111,6 +113,12 @@ def _modular(cls: type[ModularAgent], strategy: str, probs=None):
     return factory
 
 
+def _oracle_graph(cfg: SSAGConfig, seed: int) -> Agent:
+    from common.agents.oracle_graph import OracleGraphAgent
+
+    return OracleGraphAgent(cfg, load_cooccurrence(), seed=seed)
+
+
 def _oracle_path(cfg: SSAGConfig, seed: int) -> Agent:
     return OraclePathAgent(cfg.env.agent)
 
@@ -150,6 +158,7 @@ AGENTS: dict[str, Callable[[SSAGConfig, int], Agent]] = {
     "ssag-prior": _modular(PriorAgent, "poe", heuristic_room_probs),
     "ssag": _modular(GATAgent, "poe", gat_room_probs_factory),
     "oracle-rooms": _modular(OracleRoomsAgent, "poe", true_room_probs),
+    "oracle-graph": _oracle_graph,
     "oracle-path": _oracle_path,
     "ssag-ppo": _policy_agent(semexp=False),
     "semexp": _policy_agent(semexp=True),

@@ -14,6 +14,12 @@ would) and looked up in ``scene.room_map``:
   (``-1``);
 * ``observed``: explored cells of that true room / its area, the explored channel of the map
   sent to the world grid (nearest neighbour); ``nan`` for unlabelled nodes.
+
+:func:`true_room_labels` goes the other way: the true rooms of the scene sent INTO the map frame
+(each map cell takes the room under its centre) and restricted to a mask of map cells (what
+the agent has explored), as a room label map in the layout of
+:func:`~common.ssag.room_graph.build_room_graph` (0 = none, room ``Room.id`` + 1 elsewhere):
+the nodes of the ``oracle-graph`` agent and the ground truth of ``bench rooms --online``.
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ from common.mapping.frames import MapFrame
 from common.ssag.room_graph import RoomGraph
 from common.world.scene import Scene
 
-__all__ = ["NodeTruth", "node_truth"]
+__all__ = ["NodeTruth", "node_truth", "TrueRooms", "true_room_labels"]
 
 
 @dataclass(frozen=True)
@@ -106,3 +112,37 @@ def _world_lookup(room_map: np.ndarray, world_res: float, frame: MapFrame, xm: n
     out = np.full(r.shape, -1, np.int64)
     out[ok] = room_map[r[ok], c[ok]]
     return out
+
+
+@dataclass(frozen=True)
+class TrueRooms:
+    """The true rooms of a scene in a map frame: ``labels`` int32 (S, S), 0 = no room, else
+    ``Room.id + 1``; ``room_ids`` int64 (n,) the labels present, increasing; ``types`` int64
+    (n,) their true room types (index into ``ROOM_CLASSES``)."""
+
+    labels: np.ndarray
+    room_ids: np.ndarray
+    types: np.ndarray
+
+
+def true_room_labels(scene: Scene, frame: MapFrame, mask: np.ndarray,
+                     min_cells: int = 0) -> TrueRooms:
+    """The scene's true rooms on the map cells of ``mask`` (bool (S, S), e.g. the explored
+    channel), each map cell taking the true room under its centre (nearest neighbour through
+    ``frame``); rooms with fewer than ``min_cells`` cells in ``mask`` are left out (0)."""
+    s = frame.map_size
+    if not isinstance(mask, np.ndarray) or mask.shape != (s, s) or mask.dtype != np.bool_:
+        got = getattr(mask, "shape", type(mask).__name__)
+        raise ValueError(f"mask: expected a bool ({s}, {s}) map-frame grid, got {got} "
+                         f"{getattr(mask, 'dtype', '')}")
+    ids = scene.room_map.astype(np.int64) + 1  # -1 (no room) -> 0
+    labels = frame.world_grid_to_map(ids, scene.resolution, fill=0).astype(np.int32)
+    labels[~mask] = 0
+    present, counts = np.unique(labels[labels > 0], return_counts=True)
+    small = present[counts < min_cells]
+    if len(small):
+        labels[np.isin(labels, small)] = 0
+    keep = present[counts >= min_cells].astype(np.int64)
+    type_of = {r.id + 1: r.room_type for r in scene.rooms}
+    types = np.array([type_of[int(i)] for i in keep], np.int64)
+    return TrueRooms(labels, keep, types)
