@@ -159,3 +159,51 @@ def test_room_footprints_take_in_nearby_furniture_by_nearest_room():
     assert out[38, 38] == 0 and out[36, 36] == 0  # too far; plain unknown is never grown into
     assert room_footprints(rooms, g, 0.05, reach=0.3)[38, 38] == 2
     np.testing.assert_array_equal(out[rooms > 0], rooms[rooms > 0])  # rooms keep their cells
+
+
+def test_a_failing_segmentation_is_counted_and_the_last_good_graph_kept(monkeypatch):
+    import common.ssag.perception as perception_module
+
+    cfg, env, per = _setup(interval=5)
+    obs, _ = env.reset(options={"episode": episode(env, 3.0, 2.5, 0.0)})
+    per.reset(obs)
+    good, rooms = per.graph, per.rooms
+    assert good.num_nodes >= 1 and per.failed_updates == 0
+
+    def broken(*args, **kwargs):
+        raise IndexError("segmentation kernel out of bounds")
+
+    monkeypatch.setattr(perception_module, "segment_rooms", broken)
+    for _ in range(5):
+        obs, *_ = env.step(Action.LEFT)
+        per.step(obs)  # the 5th step refreshes and fails
+    assert per.failed_updates == 1 and "IndexError" in per.last_failure
+    assert per.graph is good and per.rooms is rooms and per.graph_updates == 1
+    monkeypatch.undo()
+    assert per.refresh() is not good and per.failed_updates == 1 and per.graph_updates == 2
+
+
+@pytest.mark.parametrize("bad", [np.zeros((4, 4)), np.zeros((NUM_CHANNELS, 8, 8), np.int8),
+                                 "map"])
+def test_graph_of_malformed_maps_is_refused_naming_the_argument(bad):
+    from common.ssag.room_graph import build_room_graph
+
+    cfg = load_config()
+    with pytest.raises(ValueError, match="semantic_map"):
+        build_room_graph(bad, np.zeros((8, 8), np.int32), load_cooccurrence().matrix,
+                         cfg.perception.graph, 0.05)
+
+
+def test_empty_map_and_map_without_free_cells_give_an_empty_graph():
+    from common.ssag.room_graph import build_room_graph
+    from common.ssag.segmentation import segment_rooms
+
+    cfg = load_config()
+    for grid in (np.zeros((NUM_CHANNELS, 64, 64), np.float32),
+                 np.ones((NUM_CHANNELS, 64, 64), np.float32)):  # all obstacle: no free cell
+        free = segmentation_free_space(grid, 0.05, cfg.perception.pocket_max_area)
+        labels = segment_rooms(free, 0.05, cfg.perception.segmentation)
+        assert not labels.any()
+        g = build_room_graph(grid, labels, load_cooccurrence().matrix, cfg.perception.graph,
+                             0.05)
+        assert g.num_nodes == 0 and g.num_edges == 0

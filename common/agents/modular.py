@@ -119,6 +119,7 @@ class ModularAgent:
         out.update({f"{k}_calls": len(v) for k, v in self.timings.items()})
         out["goal_seen_at"] = self.goal_seen_at
         out["stop_rejections"] = self.rejections
+        out["graph_failures"] = self.perception.failed_updates
         return out
 
     def _verify(self, obs: Mapping[str, Any], goal_mask: np.ndarray, pose) -> Action | None:

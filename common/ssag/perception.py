@@ -59,6 +59,8 @@ class SSAGPerception:
                                                  self.config.graph, self.resolution)
         self.new_room_visits = 0
         self.graph_updates = 0
+        self.failed_updates = 0
+        self.last_failure: str | None = None
 
     def reset(self, obs: Mapping[str, Any]) -> None:
         """A new episode from the reset observation of an ``ObjectNavEnv``."""
@@ -78,14 +80,24 @@ class SSAGPerception:
         return False
 
     def refresh(self) -> RoomGraph:
-        """Segment the current map, track room ids, rebuild the graph, mark the visit."""
+        """Segment the current map, track room ids, rebuild the graph, mark the visit.
+
+        A segmentation or graph build that fails (any exception) is counted in
+        :attr:`failed_updates` (the last message in :attr:`last_failure`) and the episode goes
+        on with the last good rooms and graph."""
         grid, cfg = self.map.grid, self.config
-        free = segmentation_free_space(grid, self.resolution, cfg.pocket_max_area)
-        labels = segment_rooms(free, self.resolution, cfg.segmentation)
-        self.rooms = self.tracker.update(labels)
-        footprints = room_footprints(self.rooms, grid, self.resolution, cfg.footprint_reach)
-        self.graph = build_room_graph(grid, footprints, self.cooccurrence, cfg.graph,
-                                      self.resolution)
+        try:
+            free = segmentation_free_space(grid, self.resolution, cfg.pocket_max_area)
+            labels = segment_rooms(free, self.resolution, cfg.segmentation)
+            rooms = self.tracker.update(labels)
+            footprints = room_footprints(rooms, grid, self.resolution, cfg.footprint_reach)
+            graph = build_room_graph(grid, footprints, self.cooccurrence, cfg.graph,
+                                     self.resolution)
+        except Exception as exc:  # noqa: BLE001  (counted; the agent keeps its last graph)
+            self.failed_updates += 1
+            self.last_failure = f"{type(exc).__name__}: {exc}"
+            return self.graph
+        self.rooms, self.graph = rooms, graph
         self.graph_updates += 1
         room = self.current_room()
         if room > 0 and self.tracker.visit(room):
