@@ -18,6 +18,9 @@
   F (cells under furniture are in no room for either side).
   ``--scenes-per-source`` scenes per source, evenly spaced over the split's sorted list
   (deterministic).
+* ``boundaries[source]``: the geometric ceiling, the share of the boundary length between true
+  rooms of the sampled scenes that is wall, door (opening <= 1.2 m) or open
+  (:mod:`bench.room_boundaries`).
 * ``ipa[plain|furniture][mode]``: the maps of ``--ipa-dir`` (``NAME.png`` and
   ``NAME_furnitures.png`` against ``NAME_gt_segmentation.png``), per map and their mean.
 
@@ -31,6 +34,9 @@ area); segments and rooms of ≤ 100 cells are ignored. Per source / variant, ``
 PNGs (``--out``, default ``out/bench_rooms``): per ipa map and per source (its first sampled
 scene) one image with the ground truth and every mode side by side.
 Timings on a shared machine are noisy; compare runs on the same machine.
+
+``--online`` scores the segmentation along the agent's own episodes instead
+(:mod:`bench.rooms_online`).
 """
 
 from __future__ import annotations
@@ -42,6 +48,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from bench.room_boundaries import boundary_lengths, boundary_shares
+from bench.rooms_online import add_online_arguments, run_online
 from bench.timing import median_of_runs, pin_one_core, summary_ms, time_calls
 from common.cli import add_scene_args, config_from_args, sources_from_args
 from common.config import SegmentationConfig
@@ -65,6 +73,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="train scenes per source for the co-occurrence estimate (if no file)")
     p.add_argument("--out", default="out/bench_rooms", help="folder for the PNGs")
     p.add_argument("--no-png", action="store_true")
+    add_online_arguments(p)
 
 
 # ---- inputs --------------------------------------------------------------------------------
@@ -214,6 +223,8 @@ def run(args: argparse.Namespace) -> dict:
     if bad or not modes:
         raise SystemExit(f"error: unknown mode(s) {bad}; choose from {list(MODES)}")
     cfg = config_from_args(args)
+    if args.online:
+        return run_online(args, cfg, modes)
     base = cfg.perception.segmentation
     configs = {m: base.model_copy(update={"mode": m}) for m in modes}
     height = cfg.env.agent.height
@@ -224,6 +235,7 @@ def run(args: argparse.Namespace) -> dict:
 
     # (a) world scenes by source
     scene_scores: dict[str, dict] = {}
+    boundaries: dict[str, dict] = {}
     first_scene = {}
     sampled = {}
     for src in cat.sources:
@@ -232,7 +244,9 @@ def run(args: argparse.Namespace) -> dict:
         scenes, rejected = cat.load_many(refs, workers=1, progress=False)
         sampled[src] = scenes
         per_mode: dict[str, list] = {m: [] for m in modes}
+        bounds = []
         for scene in scenes:
+            bounds.append(boundary_lengths(scene.room_map, scene.walls, scene.resolution))
             free, gt = _scene_free_gt(scene, height)
             if not (gt > 0).any():
                 continue
@@ -244,6 +258,7 @@ def run(args: argparse.Namespace) -> dict:
                 first_scene[src] = (scene, free, gt, labs)
         scene_scores[src] = {m: _mean_scores(v) for m, v in per_mode.items()}
         scene_scores[src]["rejected"] = len(rejected)
+        boundaries[src] = boundary_shares(bounds)
 
     # (b) ipa maps
     ipa: dict[str, dict] = {}
@@ -330,6 +345,7 @@ def run(args: argparse.Namespace) -> dict:
                                "ground-truth rooms (Bormann et al.), then mean over maps")
     result["split"] = args.split
     result["scenes"] = scene_scores
+    result["boundaries"] = boundaries
     result["ipa_dir"] = str(ipa_dir)
     result["ipa"] = ipa
     if not args.no_png:

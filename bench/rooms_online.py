@@ -1,0 +1,209 @@
+"""``bench rooms --online``: room segmentation scored along the agent's own episodes.
+
+The ``--agent`` (default ``ssag``) plays ``--episodes`` episodes of ``--split`` (default val;
+``--min-start-distance`` as ``bench nav``) with the configured segmentation driving it. At the
+steps of ``--steps`` (default 25/50/100/200, the graph is rebuilt every 25) and at the episode's
+end, the map the agent has built is segmented by every mode of ``--modes`` (the same map for
+each mode: a paired comparison; the driving mode's result is the agent's own) and scored:
+
+* ground truth = the scene's TRUE rooms sent into the map frame through the true start pose
+  (:func:`common.reasoning.labels.true_room_labels`), restricted to the cells the segmentation
+  labels (F plus enclosed unknown pockets, :func:`common.ssag.room_space.
+  segmentation_free_space`) — the explored part of each room. A map with no true room of more
+  than 100 cells on it is skipped at that step;
+* ``precision`` / ``recall``: per-room means (Bormann et al.; as offline ``bench rooms``), then
+  means over the (episode, step) maps; ``segments_per_room`` = segments / true rooms summed over
+  the maps; ``maps`` = how many maps were scored (episodes still running at that step);
+* ``type_accuracy``: the room graph of those rooms (footprints, §3.2.2) and each node's true
+  type (:func:`common.reasoning.labels.node_truth`, nodes over no room left out): share of
+  nodes whose argmax is right for the prior p^h (Eq. 6), the GAT alone (λ = 1) and the fusion
+  of Eq. 8 (λ = ``reasoning.fusion_lambda``); ``nodes`` = labelled nodes.
+
+Everything is reported per source and over all sources (``all``), under ``online[step][mode]``
+with step names ``"25"``, ..., ``"end"``. With pose noise on (the default) the map drifts from
+the true rooms placed by the true start pose: that costs both precision and recall, for every
+mode alike. The episode loop is :func:`common.agents.harness.run_episode`'s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections import defaultdict
+
+import numpy as np
+from tqdm import tqdm
+
+from common.config import SSAGConfig
+
+
+def add_online_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--online", action="store_true",
+                   help="score the segmentation along the agent's episodes (module doc)")
+    p.add_argument("--episodes", type=int, default=12, help="online: episodes to replay")
+    p.add_argument("--agent", default="ssag", help="online: the agent that drives")
+    p.add_argument("--steps", default="25,50,100,200", help="online: steps to score at")
+    p.add_argument("--min-start-distance", type=float, default=0.0,
+                   help="online: only episodes starting at least this far (m)")
+
+
+class _Scorer:
+    """Scores every mode on one map of one episode and accumulates per (step, mode, source)."""
+
+    def __init__(self, cfg: SSAGConfig, modes: tuple[str, ...]) -> None:
+        from common.reasoning import load_default_reasoner
+        from common.reasoning.checkpoint import load_checkpoint
+        from common.ssag.cooccurrence import load_cooccurrence
+
+        self.cfg = cfg
+        self.modes = modes
+        self.seg = {m: cfg.perception.segmentation.model_copy(update={"mode": m}) for m in modes}
+        self.cooc = load_cooccurrence().matrix
+        self.model = (load_checkpoint(cfg.reasoning.checkpoint).model if cfg.reasoning.checkpoint
+                      else load_default_reasoner())
+        self.model.eval()
+        self.lam = float(cfg.reasoning.fusion_lambda)
+        # acc[step][mode][source] -> lists / counters
+        self.acc: dict = defaultdict(lambda: defaultdict(lambda: defaultdict(
+            lambda: {"p": [], "r": [], "segments": 0, "rooms": 0, "nodes": 0,
+                     "prior": 0, "gat": 0, "fusion": 0})))
+
+    def score(self, step: str, source: str, grid: np.ndarray, scene, frame) -> None:
+        import torch
+
+        from common.reasoning.labels import node_truth, true_room_labels
+        from common.ssag.room_graph import build_room_graph
+        from common.ssag.room_space import room_footprints, segmentation_free_space
+        from common.ssag.segmentation import segment_rooms
+        from common.ssag.segmentation_scoring import MIN_SCORED_CELLS, score_segmentation
+
+        pc = self.cfg.perception
+        res = float(pc.mapping.resolution)
+        free = segmentation_free_space(grid, res, pc.pocket_max_area)
+        gt = true_room_labels(scene, frame, free, MIN_SCORED_CELLS + 1)
+        if not len(gt.room_ids):
+            return
+        for m in self.modes:
+            rooms = segment_rooms(free, res, self.seg[m])
+            s = score_segmentation(rooms, gt.labels)
+            a = self.acc[step][m][source]
+            a["p"].append(s.precision)
+            a["r"].append(s.recall)
+            a["segments"] += s.n_segments
+            a["rooms"] += s.n_gt_rooms
+            foot = room_footprints(rooms, grid, res, pc.footprint_reach)
+            graph = build_room_graph(grid, foot, self.cooc, pc.graph, res)
+            if not graph.num_nodes:
+                continue
+            t = node_truth(graph, grid, scene, frame)
+            ok = t.label >= 0
+            if not ok.any():
+                continue
+            with torch.no_grad():
+                out = self.model.forward_data(graph.to_pyg()).probs.double().numpy()
+            fused = self.lam * out + (1.0 - self.lam) * graph.prior.astype(np.float64)
+            a["nodes"] += int(ok.sum())
+            for name, p in (("prior", graph.prior), ("gat", out), ("fusion", fused)):
+                a[name] += int((np.argmax(p, axis=1)[ok] == t.label[ok]).sum())
+
+    def summary(self) -> dict:
+        out: dict = {}
+        for step, by_mode in self.acc.items():
+            out[step] = {}
+            for m, by_src in by_mode.items():
+                total = {"p": [], "r": [], "segments": 0, "rooms": 0, "nodes": 0, "prior": 0,
+                         "gat": 0, "fusion": 0}
+                rows = {}
+                for src, a in sorted(by_src.items()):
+                    rows[src] = _row(a)
+                    for k, v in a.items():
+                        total[k] = total[k] + v
+                rows["all"] = _row(total)
+                out[step][m] = rows
+        return out
+
+
+def _row(a: dict) -> dict:
+    n = a["nodes"]
+    return {
+        "precision": round(float(np.mean(a["p"])), 4) if a["p"] else None,
+        "recall": round(float(np.mean(a["r"])), 4) if a["r"] else None,
+        "segments_per_room": round(a["segments"] / a["rooms"], 3) if a["rooms"] else None,
+        "maps": len(a["p"]),
+        "segments": a["segments"],
+        "true_rooms": a["rooms"],
+        "type_accuracy": {k: (round(a[k] / n, 4) if n else None)
+                          for k in ("prior", "gat", "fusion")},
+        "nodes": n,
+    }
+
+
+def _play(env, agent, episode, scorer: _Scorer, steps: set[int]) -> dict:
+    """One episode (the loop of ``run_episode``), scoring the map at ``steps`` and the end."""
+    from common.agents.agent import Truth
+    from common.mapping.frames import map_from_world
+    from common.world.noise import Pose
+
+    obs, info = env.reset(seed=episode.seed, options={"episode": episode})
+    frame = map_from_world(Pose(*info["pose"]), agent.perception.map.size,
+                           agent.perception.map.resolution)
+    scene = env.scene
+
+    def truth():
+        return Truth(env.scene, env.goal_field, info["pose"]) if agent.privileged else None
+
+    agent.reset(obs, truth())
+    collided, done = False, set()
+    while True:
+        action = agent.act(obs, truth(), collided)
+        k = agent.perception.steps
+        if k in steps and k not in done:
+            done.add(k)
+            scorer.score(str(k), episode.source, agent.perception.map.grid, scene, frame)
+        obs, _, terminated, truncated, info = env.step(action)
+        collided = bool(info["collided"])
+        if terminated or truncated:
+            break
+    agent.perception.map.observe(obs)  # the last frame, as the next act would
+    scorer.score("end", episode.source, agent.perception.map.grid, scene, frame)
+    return {k: float(v) for k, v in info["metrics"].items()}
+
+
+def run_online(args: argparse.Namespace, cfg: SSAGConfig, modes: tuple[str, ...]) -> dict:
+    from common.agents.harness import benchmark_episodes
+    from common.agents.registry import make_agent
+    from common.cli import sources_from_args
+    from common.world.catalog import SceneCatalog
+    from common.world.env import ObjectNavEnv
+
+    try:
+        steps = {int(s) for s in args.steps.split(",") if s.strip()}
+    except ValueError:
+        raise SystemExit(f"error: --steps must be comma-separated integers, got {args.steps!r}"
+                         ) from None
+    if args.episodes < 1 or any(s < 1 for s in steps):
+        raise SystemExit("error: --episodes and every --steps value must be >= 1")
+    cat = SceneCatalog(cfg.world, cfg.env.agent, sources=sources_from_args(args))
+    episodes = benchmark_episodes(cat, cfg, args.split, args.episodes,
+                                  min_start_distance=args.min_start_distance)
+    scorer = _Scorer(cfg, modes)
+    metrics = []
+    for ep in tqdm(episodes, desc="online episodes", unit="ep"):
+        scene = cat.load(cat.find(ep.scene))
+        env = ObjectNavEnv(cfg, scenes=[scene], episodes=[ep])
+        agent = make_agent(args.agent, cfg, seed=ep.seed)
+        metrics.append(_play(env, agent, ep, scorer, steps))
+    spl = [m["spl"] for m in metrics]
+    return {
+        "agent": args.agent,
+        "driving_mode": cfg.perception.segmentation.mode,
+        "modes": list(modes),
+        "split": args.split,
+        "episodes": len(episodes),
+        "episodes_per_source": {s: sum(e.source == s for e in episodes) for s in cat.sources},
+        "steps": sorted(steps) + ["end"],
+        "agent_sr": round(float(np.mean([m["success"] for m in metrics])), 4),
+        "agent_spl": round(float(np.mean(spl)), 4) if spl and all(map(math.isfinite, spl))
+        else None,
+        "online": scorer.summary(),
+    }
