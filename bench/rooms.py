@@ -66,7 +66,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ipa-dir", default=None,
                    help="folder of ipa-format maps (default ../shared/data/ipa_room_maps)")
     p.add_argument("--scenes-per-source", type=int, default=30)
-    p.add_argument("--modes", default=",".join(MODES), help="comma-separated modes")
+    p.add_argument("--modes", default=",".join(MODES),
+                   help="comma-separated modes, or variants MODE@field=value[@...]")
     p.add_argument("--calls", type=int, default=20, help="timed calls per map per run")
     p.add_argument("--repeats", type=int, default=3, help="timing runs")
     p.add_argument("--cooc-scenes", type=int, default=3,
@@ -74,6 +75,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="out/bench_rooms", help="folder for the PNGs")
     p.add_argument("--no-png", action="store_true")
     add_online_arguments(p)
+
+
+def mode_config(base: SegmentationConfig, spec: str) -> SegmentationConfig:
+    """``MODE`` or ``MODE@field=value@field=value`` (a variant of a mode, e.g.
+    ``paper@door_width=1.2``) on top of ``base``; a bad mode, field or value exits naming it."""
+    mode, *pairs = spec.split("@")
+    if mode not in MODES:
+        raise SystemExit(f"error: unknown mode {mode!r} in {spec!r}; choose from {list(MODES)}")
+    data = {**base.model_dump(), "mode": mode}
+    for pair in pairs:
+        key, eq, value = pair.partition("=")
+        if not eq or key not in data:
+            raise SystemExit(f"error: {spec!r}: {pair!r} is not FIELD=VALUE of "
+                             f"perception.segmentation")
+        data[key] = value
+    try:
+        return SegmentationConfig.model_validate(data)
+    except ValueError as e:
+        raise SystemExit(f"error: {spec!r}: {e}") from None
 
 
 # ---- inputs --------------------------------------------------------------------------------
@@ -219,14 +239,12 @@ def run(args: argparse.Namespace) -> dict:
     from common.world.catalog import SceneCatalog
 
     modes = tuple(m.strip() for m in args.modes.split(",") if m.strip())
-    bad = [m for m in modes if m not in MODES]
-    if bad or not modes:
-        raise SystemExit(f"error: unknown mode(s) {bad}; choose from {list(MODES)}")
+    if not modes:
+        raise SystemExit(f"error: --modes is empty; choose from {list(MODES)}")
     cfg = config_from_args(args)
+    configs = {m: mode_config(cfg.perception.segmentation, m) for m in modes}
     if args.online:
-        return run_online(args, cfg, modes)
-    base = cfg.perception.segmentation
-    configs = {m: base.model_copy(update={"mode": m}) for m in modes}
+        return run_online(args, cfg, configs)
     height = cfg.env.agent.height
     cat = SceneCatalog(cfg.world, cfg.env.agent, sources=sources_from_args(args))
     ipa_dir = Path(args.ipa_dir) if args.ipa_dir else default_ipa_dir()

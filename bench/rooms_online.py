@@ -22,7 +22,8 @@ each mode: a paired comparison; the driving mode's result is the agent's own) an
 Everything is reported per source and over all sources (``all``), under ``online[step][mode]``
 with step names ``"25"``, ..., ``"end"``. With pose noise on (the default) the map drifts from
 the true rooms placed by the true start pose: that costs both precision and recall, for every
-mode alike. The episode loop is :func:`common.agents.harness.run_episode`'s.
+mode alike. The episode loop is :func:`common.agents.harness.run_episode`'s. PNGs: the end map
+of the first ``--online-pngs`` episodes, true rooms and every mode side by side (``--out``).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from collections import defaultdict
 import numpy as np
 from tqdm import tqdm
 
-from common.config import SSAGConfig
+from common.config import SegmentationConfig, SSAGConfig
 
 
 def add_online_arguments(p: argparse.ArgumentParser) -> None:
@@ -45,19 +46,21 @@ def add_online_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", default="25,50,100,200", help="online: steps to score at")
     p.add_argument("--min-start-distance", type=float, default=0.0,
                    help="online: only episodes starting at least this far (m)")
+    p.add_argument("--online-pngs", type=int, default=6,
+                   help="online: episodes whose end map is drawn (true rooms, every mode)")
 
 
 class _Scorer:
     """Scores every mode on one map of one episode and accumulates per (step, mode, source)."""
 
-    def __init__(self, cfg: SSAGConfig, modes: tuple[str, ...]) -> None:
+    def __init__(self, cfg: SSAGConfig, modes: dict[str, SegmentationConfig]) -> None:
         from common.reasoning import load_default_reasoner
         from common.reasoning.checkpoint import load_checkpoint
         from common.ssag.cooccurrence import load_cooccurrence
 
         self.cfg = cfg
-        self.modes = modes
-        self.seg = {m: cfg.perception.segmentation.model_copy(update={"mode": m}) for m in modes}
+        self.modes = tuple(modes)
+        self.seg = dict(modes)
         self.cooc = load_cooccurrence().matrix
         self.model = (load_checkpoint(cfg.reasoning.checkpoint).model if cfg.reasoning.checkpoint
                       else load_default_reasoner())
@@ -68,7 +71,8 @@ class _Scorer:
             lambda: {"p": [], "r": [], "segments": 0, "rooms": 0, "nodes": 0,
                      "prior": 0, "gat": 0, "fusion": 0})))
 
-    def score(self, step: str, source: str, grid: np.ndarray, scene, frame) -> None:
+    def score(self, step: str, source: str, grid: np.ndarray, scene, frame,
+              png: str | None = None) -> None:
         import torch
 
         from common.reasoning.labels import node_truth, true_room_labels
@@ -83,8 +87,10 @@ class _Scorer:
         gt = true_room_labels(scene, frame, free, MIN_SCORED_CELLS + 1)
         if not len(gt.room_ids):
             return
+        panels = [("true rooms (explored)", gt.labels)]
         for m in self.modes:
             rooms = segment_rooms(free, res, self.seg[m])
+            panels.append((m, rooms))
             s = score_segmentation(rooms, gt.labels)
             a = self.acc[step][m][source]
             a["p"].append(s.precision)
@@ -105,6 +111,8 @@ class _Scorer:
             a["nodes"] += int(ok.sum())
             for name, p in (("prior", graph.prior), ("gat", out), ("fusion", fused)):
                 a[name] += int((np.argmax(p, axis=1)[ok] == t.label[ok]).sum())
+        if png:
+            _png(png, f"{source}/{scene.name} step {step}", grid, panels)
 
     def summary(self) -> dict:
         out: dict = {}
@@ -138,7 +146,24 @@ def _row(a: dict) -> dict:
     }
 
 
-def _play(env, agent, episode, scorer: _Scorer, steps: set[int]) -> dict:
+def _png(path: str, title: str, grid: np.ndarray, panels: list) -> None:
+    """The panels cropped to the explored part of the map (bench rooms' picture style)."""
+    from pathlib import Path
+
+    from bench.rooms import _write_panel
+    from common.mapping.channels import EXPLORED, OBSTACLE
+
+    seen = np.nonzero(grid[EXPLORED] > 0.5)
+    if not len(seen[0]):
+        return
+    r0, r1 = max(seen[0].min() - 5, 0), seen[0].max() + 6
+    c0, c1 = max(seen[1].min() - 5, 0), seen[1].max() + 6
+    obstacle = grid[OBSTACLE, r0:r1, c0:c1] > 0.5
+    _write_panel(Path(path), title, obstacle, [(n, lab[r0:r1, c0:c1]) for n, lab in panels])
+
+
+def _play(env, agent, episode, scorer: _Scorer, steps: set[int], png: str | None = None
+          ) -> dict:
     """One episode (the loop of ``run_episode``), scoring the map at ``steps`` and the end."""
     from common.agents.agent import Truth
     from common.mapping.frames import map_from_world
@@ -165,11 +190,12 @@ def _play(env, agent, episode, scorer: _Scorer, steps: set[int]) -> dict:
         if terminated or truncated:
             break
     agent.perception.map.observe(obs)  # the last frame, as the next act would
-    scorer.score("end", episode.source, agent.perception.map.grid, scene, frame)
+    scorer.score("end", episode.source, agent.perception.map.grid, scene, frame, png)
     return {k: float(v) for k, v in info["metrics"].items()}
 
 
-def run_online(args: argparse.Namespace, cfg: SSAGConfig, modes: tuple[str, ...]) -> dict:
+def run_online(args: argparse.Namespace, cfg: SSAGConfig,
+               modes: dict[str, SegmentationConfig]) -> dict:
     from common.agents.harness import benchmark_episodes
     from common.agents.registry import make_agent
     from common.cli import sources_from_args
@@ -188,11 +214,13 @@ def run_online(args: argparse.Namespace, cfg: SSAGConfig, modes: tuple[str, ...]
                                   min_start_distance=args.min_start_distance)
     scorer = _Scorer(cfg, modes)
     metrics = []
-    for ep in tqdm(episodes, desc="online episodes", unit="ep"):
+    for k, ep in enumerate(tqdm(episodes, desc="online episodes", unit="ep")):
         scene = cat.load(cat.find(ep.scene))
         env = ObjectNavEnv(cfg, scenes=[scene], episodes=[ep])
         agent = make_agent(args.agent, cfg, seed=ep.seed)
-        metrics.append(_play(env, agent, ep, scorer, steps))
+        png = (f"{args.out}/online_{k:03d}_{ep.source}.png"
+               if not args.no_png and k < args.online_pngs else None)
+        metrics.append(_play(env, agent, ep, scorer, steps, png))
     spl = [m["spl"] for m in metrics]
     return {
         "agent": args.agent,

@@ -55,7 +55,8 @@ def test_online_scorer_on_a_perfect_map_matches_hand_computed_scores():
     frame = map_from_world(Pose(3.0, 2.5, 0.0), S, RES)
     grid = _full_map(scene, frame)
     cfg = load_config(overrides=["perception.pocket_max_area=0"])
-    sc = _Scorer(cfg, ("adaptive", "paper"))
+    seg = cfg.perception.segmentation
+    sc = _Scorer(cfg, {m: seg.model_copy(update={"mode": m}) for m in ("adaptive", "paper")})
     sc.score("end", "test", grid, scene, frame)
     out = sc.summary()["end"]
     a, p = out["adaptive"]["test"], out["paper"]["test"]
@@ -82,3 +83,16 @@ def test_boundary_lengths_of_a_door_and_of_an_open_plan():
     assert shares["door_share"] == pytest.approx(1.0 / (b["wall"] + 1 + o["wall"] + 4), abs=1e-4)
     one_room = np.where(scene.room_map == 1, 0, scene.room_map)
     assert boundary_lengths(one_room, scene.walls, RES)["wall"] == 0.0
+
+
+def test_mode_variants_parse_and_bad_ones_exit_naming_the_field():
+    from bench.rooms import mode_config
+
+    base = load_config().perception.segmentation
+    c = mode_config(base, "paper@door_width=1.2@min_room_area=2")
+    assert c.mode == "paper" and c.door_width == 1.2 and c.min_room_area == 2.0
+    assert mode_config(base, "adaptive") == base.model_copy(update={"mode": "adaptive"})
+    for bad, word in (("nope", "nope"), ("paper@door_wdth=1", "door_wdth"),
+                      ("paper@door_width=-1", "door_width"), ("paper@door_width", "FIELD")):
+        with pytest.raises(SystemExit, match=word):
+            mode_config(base, bad)
