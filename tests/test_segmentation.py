@@ -415,3 +415,72 @@ def test_adaptive_door_lines_split_open_front_cubicles_but_not_a_corridor():
     # without door lines the cubicles are not separated from each other and the corridor
     off = segment_rooms(f, RES, cfg("adaptive", door_line_max_width=0.0))
     assert off.max() < 5
+
+
+# --------------------------------------------------------------------------------------------
+# the frame segmentation works in: crop to F (exact), turn square to the walls
+# --------------------------------------------------------------------------------------------
+
+
+@settings(max_examples=12, deadline=None)
+@given(layout=rectangle_layouts(), mode=st.sampled_from(["paper", "iterative", "adaptive"]),
+       offset=st.tuples(st.integers(0, 120), st.integers(0, 120)))
+def test_cropping_to_free_space_gives_the_labels_of_the_whole_grid(layout, mode, offset):
+    f, _ = layout
+    big = np.zeros((f.shape[0] + 160, f.shape[1] + 160), dtype=bool)
+    big[offset[0]:offset[0] + f.shape[0], offset[1]:offset[1] + f.shape[1]] = f
+    big[3:20, 3:30] = True  # a second patch far away: the box spans both
+    whole = segment_rooms(big, RES, cfg(mode, crop_to_free=False))
+    np.testing.assert_array_equal(segment_rooms(big, RES, cfg(mode)), whole)
+
+
+def test_cropping_is_exact_on_an_ipa_map_in_a_large_grid(ipa_maps):
+    m = ipa_maps[("Freiburg52_scan", True)]
+    h, w = m.free.shape
+    big = np.zeros((h + 300, w + 200), dtype=bool)
+    big[250:250 + h, 20:20 + w] = m.free
+    for mode in ("paper", "adaptive"):
+        whole = segment_rooms(big, m.resolution, cfg(mode, crop_to_free=False))
+        np.testing.assert_array_equal(segment_rooms(big, m.resolution, cfg(mode)), whole)
+
+
+@pytest.mark.parametrize("deg", [0.0, 12.0, 30.0, -37.0])
+def test_wall_angle_of_a_rotated_house(deg):
+    from common.ssag.segmentation_frame import wall_angle
+
+    f, _, _ = two_rooms(4.0, 3.0, 3.0, 0.9)
+    big = np.zeros((400, 400), np.uint8)
+    big[150:150 + f.shape[0], 100:100 + f.shape[1]] = f
+    rot = cv2.warpAffine(big, cv2.getRotationMatrix2D((200, 200), deg, 1.0), (400, 400),
+                         flags=cv2.INTER_NEAREST)
+    assert np.degrees(wall_angle(rot)) == pytest.approx(-deg, abs=1.0)
+
+
+def _cubicle_row() -> np.ndarray:
+    """The corridor with four open-front cubicles of the door-line test above."""
+    m, wall = 5, 3
+    h, w = m + cells(1.5) + wall + cells(2.0) + m, 2 * m + 4 * cells(2.5) + 5 * wall
+    f = np.zeros((h, w), dtype=bool)
+    row = m + cells(1.5) + wall
+    f[m:m + cells(1.5), m:w - m] = True
+    x = m + wall
+    for _ in range(4):
+        f[row:row + cells(2.0), x:x + cells(2.5)] = True
+        f[row - wall:row, x + cells(0.3):x + cells(2.5) - cells(0.3)] = True
+        x += cells(2.5) + wall
+    return f
+
+
+def test_aligned_door_lines_cut_open_front_cubicles_at_any_angle():
+    """On the plan adaptive's axis-aligned door lines give 5 rooms (4 cubicles, 1 corridor);
+    turned by 30° (as an online map is) only with align_to_walls. The rotation never opens a
+    wall: no label falls outside F."""
+    f = _cubicle_row().astype(np.uint8)
+    big = np.zeros((480, 480), np.uint8)
+    big[200:200 + f.shape[0], 100:100 + f.shape[1]] = f
+    rot = cv2.warpAffine(big, cv2.getRotationMatrix2D((240, 240), 30.0, 1.0), (480, 480),
+                         flags=cv2.INTER_NEAREST).astype(bool)
+    assert segment_rooms(big.astype(bool), RES, cfg("adaptive")).max() == 5
+    assert segment_rooms(rot, RES, cfg("adaptive")).max() < 5
+    lab = segment_rooms(rot, RES, cfg("adaptive", align_to_walls=True))
+    assert lab.max() == 5 and (lab[~rot] == 0).all() and (lab[rot] > 0).mean() > 0.99

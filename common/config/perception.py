@@ -88,6 +88,16 @@ class SegmentationConfig(Strict):
     # is closed like the door lines of Bormann et al.'s ground truth (open-front cubicles).
     door_line_max_width: float = Field(2.0, ge=0, description="m, §3.2.1 doorways; 0 disables")
     door_line_max_thickness: float = Field(0.3, gt=0, description="m, thickest wall bridged")
+    # Ours, every mode (common/ssag/segmentation_frame.py): segment only F's bounding box plus
+    # a margin wider than every neighbourhood used (exact: same labels, time ∝ the box).
+    crop_to_free: bool = Field(True, description="segment F's bounding box only (exact)")
+    # Ours, every mode: turn F square to its dominant wall direction (mod 90°) before
+    # segmenting, and the labels back. An online map is in the start pose's frame, at any
+    # angle to the walls, and adaptive's door lines (step 2b) are axis-aligned. Off = §3.2.1.
+    align_to_walls: bool = Field(False, description="rotate F to its walls first")
+    # ... only when the walls are at least this far from the grid axes (smaller turns cost
+    # resampling and gain nothing).
+    align_min_angle_deg: float = Field(3.0, ge=0, le=45, description="deg, smallest turn")
 
 
 PriorEvidence = Literal["eq1", "saturating"]

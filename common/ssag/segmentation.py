@@ -40,6 +40,10 @@ Modes (``SegmentationConfig.mode``):
   the window while their parent's exceeds ``max_room_area``. The kept regions then grow back
   into F by the geodesic wavefront of step 3 (Bormann's wavefront region growing).
 * ``"adaptive"`` (ours): see :mod:`common.ssag.segmentation_adaptive`.
+
+Around every mode (ours, :mod:`common.ssag.segmentation_frame`): the grid is cropped to F's
+bounding box plus a margin (``crop_to_free``, exact), and with ``align_to_walls`` F is turned
+square to its dominant wall direction before the mode runs and the labels turned back.
 """
 
 from __future__ import annotations
@@ -51,6 +55,7 @@ import numpy as np
 
 from common.config import SegmentationConfig
 from common.ssag import segmentation_kernels as kern
+from common.ssag.segmentation_frame import free_box, from_wall_frame, to_wall_frame, wall_angle
 from common.world.raster import disk
 
 __all__ = [
@@ -180,15 +185,40 @@ def segment_rooms(free: np.ndarray, resolution: float,
     h, w = free.shape
     if h == 0 or w == 0 or not free.any():
         return np.zeros((h, w), dtype=np.int32)
-    free_u8 = np.ascontiguousarray(free, dtype=np.uint8)
-    fp = closed_free_space(free_u8, config.closing_size, holes_only=config.mode == "adaptive")
-    if config.mode == "paper":
-        labels = _paper(fp, resolution, config)
-    elif config.mode == "iterative":
-        labels = _iterative(fp, resolution, config)
-    else:
-        from common.ssag.segmentation_adaptive import adaptive_seeds
+    if not config.crop_to_free:
+        return _segment(free, resolution, config)
+    r0, r1, c0, c1 = free_box(free, _margin(resolution, config))
+    out = np.zeros((h, w), dtype=np.int32)
+    out[r0:r1, c0:c1] = _segment(np.ascontiguousarray(free[r0:r1, c0:c1]), resolution, config)
+    return out
 
-        labels = adaptive_seeds(fp, resolution, config)
+
+def _margin(resolution: float, config: SegmentationConfig) -> int:
+    """Cells around F's bounding box that make the cropped segmentation exact: wider than
+    every neighbourhood a mode uses (closing element, door-line closing, wall-gap bridge)."""
+    widest = max(config.door_line_max_width, config.wall_gap, 0.0)
+    return int(math.ceil(widest / resolution)) + 2 * config.closing_size + 4
+
+
+def _segment(free: np.ndarray, resolution: float, config: SegmentationConfig) -> np.ndarray:
+    free_u8 = np.ascontiguousarray(free, dtype=np.uint8)
+    angle = wall_angle(free_u8) if config.align_to_walls else 0.0
+    if abs(math.degrees(angle)) >= config.align_min_angle_deg:
+        space, m = to_wall_frame(free_u8, angle)
+        labels = from_wall_frame(_seeds(space, resolution, config), m, free_u8.shape)
+    else:
+        labels = _seeds(free_u8, resolution, config)
     min_cells = int(math.ceil(config.min_room_area / (resolution * resolution) - 1e-9))
     return postprocess(labels, free_u8, min_cells)
+
+
+def _seeds(free_u8: np.ndarray, resolution: float, config: SegmentationConfig) -> np.ndarray:
+    """The mode's room labels on F' (before the common post-processing)."""
+    fp = closed_free_space(free_u8, config.closing_size, holes_only=config.mode == "adaptive")
+    if config.mode == "paper":
+        return _paper(fp, resolution, config)
+    if config.mode == "iterative":
+        return _iterative(fp, resolution, config)
+    from common.ssag.segmentation_adaptive import adaptive_seeds
+
+    return adaptive_seeds(fp, resolution, config)
