@@ -9,8 +9,9 @@ each mode: a paired comparison; the driving mode's result is the agent's own) an
 * ground truth = the scene's TRUE rooms sent into the map frame through the true start pose
   (:func:`common.reasoning.labels.true_room_labels`), restricted to the cells the segmentation
   labels (F plus enclosed unknown pockets, :func:`common.ssag.room_space.
-  segmentation_free_space`) — the explored part of each room. A map with no true room of more
-  than 100 cells on it is skipped at that step;
+  segmentation_free_space`) — the explored part of each room; every mode is scored on these
+  cells only (a mode with ``furniture_is_free`` also labels furniture). A map with no true
+  room of more than 100 cells on it is skipped at that step;
 * ``precision`` / ``recall``: per-room means (Bormann et al.; as offline ``bench rooms``), then
   means over the (episode, step) maps; ``segments_per_room`` = segments / true rooms summed over
   the maps; ``maps`` = how many maps were scored (episodes still running at that step);
@@ -89,9 +90,14 @@ class _Scorer:
             return
         panels = [("true rooms (explored)", gt.labels)]
         for m in self.modes:
-            rooms = segment_rooms(free, res, self.seg[m])
+            seg = self.seg[m]
+            f = (segmentation_free_space(grid, res, pc.pocket_max_area, True)
+                 if seg.furniture_is_free else free)
+            rooms = segment_rooms(f, res, seg)
             panels.append((m, rooms))
-            s = score_segmentation(rooms, gt.labels)
+            # every mode is scored on the same cells (F): a mode that also labels furniture
+            # is neither paid nor charged for it
+            s = score_segmentation(np.where(free, rooms, 0), gt.labels)
             a = self.acc[step][m][source]
             a["p"].append(s.precision)
             a["r"].append(s.recall)

@@ -207,3 +207,19 @@ def test_empty_map_and_map_without_free_cells_give_an_empty_graph():
         g = build_room_graph(grid, labels, load_cooccurrence().matrix, cfg.perception.graph,
                              0.05)
         assert g.num_nodes == 0 and g.num_edges == 0
+
+
+def test_furniture_is_free_adds_only_obstacle_cells_of_detected_objects():
+    grid = np.zeros((NUM_CHANNELS, 20, 20), np.float32)
+    grid[EXPLORED, 2:18, 2:18] = 1
+    grid[OBSTACLE, 2:18, 2] = 1  # a wall
+    grid[OBSTACLE, 8:12, 8:12] = 1  # a bed ...
+    grid[SEMANTIC_START + object_index("bed"), 8:12, 8:12] = 0.95  # ... the detector saw
+    grid[SEMANTIC_START + object_index("chair"), 15, 15] = 0.9  # an object on free floor
+    plain = segmentation_free_space(grid, 0.05, 0.0)
+    with_furniture = segmentation_free_space(grid, 0.05, 0.0, furniture_is_free=True)
+    added = with_furniture & ~plain
+    expected = np.zeros((20, 20), bool)
+    expected[8:12, 8:12] = True
+    np.testing.assert_array_equal(added, expected)
+    assert not with_furniture[2:18, 2].any()  # the wall stays a wall

@@ -98,6 +98,10 @@ class SegmentationConfig(Strict):
     # ... only when the walls are at least this far from the grid axes (smaller turns cost
     # resampling and gain nothing).
     align_min_angle_deg: float = Field(3.0, ge=0, le=45, description="deg, smallest turn")
+    # Ours (common/ssag/room_space.py): obstacle cells holding a detected object count as free
+    # space for segmentation (furniture is never a wall; against a wall it narrows a room like
+    # a doorway). Off = §3.2.1's F = traversable ∩ explored.
+    furniture_is_free: bool = Field(False, description="detected objects are not walls")
 
 
 PriorEvidence = Literal["eq1", "saturating"]

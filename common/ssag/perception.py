@@ -87,7 +87,8 @@ class SSAGPerception:
         on with the last good rooms and graph."""
         grid, cfg = self.map.grid, self.config
         try:
-            free = segmentation_free_space(grid, self.resolution, cfg.pocket_max_area)
+            free = segmentation_free_space(grid, self.resolution, cfg.pocket_max_area,
+                                           cfg.segmentation.furniture_is_free)
             labels = segment_rooms(free, self.resolution, cfg.segmentation)
             rooms = self.tracker.update(labels)
             footprints = room_footprints(rooms, grid, self.resolution, cfg.footprint_reach)

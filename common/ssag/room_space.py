@@ -9,6 +9,11 @@ Two of our additions to §3.2.1–3.2.2, both needed on maps built from an egoce
   cells inside the first room; erosion then splits the room around it (seen in tests: one
   living room became four rooms). A pocket enclosed by seen space is floor the camera has not
   looked at, not another room (an unseen room is never enclosed: its far walls are unseen).
+* ``furniture_is_free`` (``SegmentationConfig.furniture_is_free``): obstacle cells that the
+  semantic map marks as a detected object (bed, couch, table, ...) count as F too. Furniture is
+  never a wall, but in an online map a sofa or a bed against a wall narrows the free space like
+  a doorway and erosion cuts the room there; the detector says what it is (situational
+  semantics helping geometry). Off by default (§3.2.1: F = traversable ∩ explored).
 * :func:`room_footprints`: the segmented rooms grown into the obstacle and semantic cells within
   ``reach`` m (nearest room cell, Euclidean). Furniture is an obstacle, so a bed is never in F
   and its semantic cells would lie in no room; Eq. (1) sums P_sem over a room's cells, so the
@@ -25,7 +30,7 @@ import numpy as np
 from common.categories import NUM_OBJECT_CLASSES
 from common.mapping.channels import EXPLORED, OBSTACLE, SEMANTIC_START
 
-__all__ = ["segmentation_free_space", "room_footprints", "free_space"]
+__all__ = ["segmentation_free_space", "room_footprints", "free_space", "furniture_cells"]
 
 
 def _check_grid(grid: np.ndarray) -> None:
@@ -40,10 +45,22 @@ def free_space(grid: np.ndarray) -> np.ndarray:
     return (grid[EXPLORED] > 0.5) & ~(grid[OBSTACLE] > 0.5)
 
 
+def furniture_cells(grid: np.ndarray) -> np.ndarray:
+    """Obstacle cells that hold a detected object (any semantic channel > 0)."""
+    _check_grid(grid)
+    sem = grid[SEMANTIC_START:SEMANTIC_START + NUM_OBJECT_CLASSES].max(axis=0) > 0
+    return sem & (grid[OBSTACLE] > 0.5)
+
+
 def segmentation_free_space(grid: np.ndarray, resolution: float,
-                            pocket_max_area: float) -> np.ndarray:
-    """F plus the enclosed unknown pockets of at most ``pocket_max_area`` m² (module doc)."""
+                            pocket_max_area: float, furniture_is_free: bool = False
+                            ) -> np.ndarray:
+    """F plus the enclosed unknown pockets of at most ``pocket_max_area`` m² (module doc);
+    with ``furniture_is_free`` also the obstacle cells of detected objects
+    (:func:`furniture_cells`)."""
     free = free_space(grid)
+    if furniture_is_free:
+        free |= furniture_cells(grid)
     if pocket_max_area <= 0 or not free.any():
         return free
     unknown = ~(grid[EXPLORED] > 0.5) & ~(grid[OBSTACLE] > 0.5)
