@@ -20,6 +20,9 @@ each mode: a paired comparison; the driving mode's result is the agent's own) an
   nodes whose argmax is right for the prior p^h (Eq. 6), the GAT alone (λ = 1) and the fusion
   of Eq. 8 (λ = ``reasoning.fusion_lambda``); ``nodes`` = labelled nodes.
 
+``identity``: how stable the agent's own persistent room ids are under each true room across
+its graph updates (:class:`IdentityStability`).
+
 Everything is reported per source and over all sources (``all``), under ``online[step][mode]``
 with step names ``"25"``, ..., ``"end"``. With pose noise on (the default) the map drifts from
 the true rooms placed by the true start pose: that costs both precision and recall, for every
@@ -71,6 +74,15 @@ class _Scorer:
         self.acc: dict = defaultdict(lambda: defaultdict(lambda: defaultdict(
             lambda: {"p": [], "r": [], "segments": 0, "rooms": 0, "nodes": 0,
                      "prior": 0, "gat": 0, "fusion": 0})))
+
+    def truth(self, grid: np.ndarray, scene, frame) -> np.ndarray:
+        """The true room labels on the cells the segmentation sees (module docstring)."""
+        from common.reasoning.labels import true_room_labels
+        from common.ssag.room_space import segmentation_free_space
+
+        pc = self.cfg.perception
+        free = segmentation_free_space(grid, float(pc.mapping.resolution), pc.pocket_max_area)
+        return true_room_labels(scene, frame, free).labels
 
     def score(self, step: str, source: str, grid: np.ndarray, scene, frame,
               png: str | None = None) -> None:
@@ -168,8 +180,54 @@ def _png(path: str, title: str, grid: np.ndarray, panels: list) -> None:
     _write_panel(Path(path), title, obstacle, [(n, lab[r0:r1, c0:c1]) for n, lab in panels])
 
 
-def _play(env, agent, episode, scorer: _Scorer, steps: set[int], png: str | None = None
-          ) -> dict:
+class IdentityStability:
+    """How often the agent's persistent room ids (:class:`~common.ssag.room_tracking.
+    RoomTracker`) change under a true room between consecutive graph updates.
+
+    At every update, each true room of more than 100 explored cells is under the tracked id
+    that covers most of it; a *switch* is an update at which that id differs from the one at
+    the room's previous update (both non-zero). ``switch_rate`` = switches / (room, update)
+    pairs that have a previous update, per source."""
+
+    def __init__(self) -> None:
+        self.last: dict[int, int] = {}
+        self.pairs: dict[str, int] = defaultdict(int)
+        self.switches: dict[str, int] = defaultdict(int)
+
+    def new_episode(self) -> None:
+        self.last = {}
+
+    def update(self, source: str, rooms: np.ndarray, gt_labels: np.ndarray) -> None:
+        both = (rooms > 0) & (gt_labels > 0)
+        if not both.any():
+            return
+        g, r = gt_labels[both].astype(np.int64), rooms[both].astype(np.int64)
+        pair, count = np.unique(g * (int(r.max()) + 1) + r, return_counts=True)
+        best: dict[int, tuple[int, int]] = {}
+        for p, c in zip(pair.tolist(), count.tolist(), strict=True):
+            gi, ri = divmod(p, int(r.max()) + 1)
+            if c > best.get(gi, (0, -1))[1]:
+                best[gi] = (ri, c)
+        for gi, (ri, c) in best.items():
+            if c <= 100:
+                continue
+            if gi in self.last:
+                self.pairs[source] += 1
+                self.switches[source] += int(self.last[gi] != ri)
+            self.last[gi] = ri
+
+    def summary(self) -> dict:
+        out = {}
+        for src in sorted(self.pairs) + ["all"]:
+            n = sum(self.pairs.values()) if src == "all" else self.pairs[src]
+            k = sum(self.switches.values()) if src == "all" else self.switches[src]
+            out[src] = {"switch_rate": round(k / n, 4) if n else None, "pairs": n,
+                        "switches": k}
+        return out
+
+
+def _play(env, agent, episode, scorer: _Scorer, steps: set[int], png: str | None = None,
+          ids: IdentityStability | None = None) -> dict:
     """One episode (the loop of ``run_episode``), scoring the map at ``steps`` and the end."""
     from common.agents.agent import Truth
     from common.mapping.frames import map_from_world
@@ -184,10 +242,16 @@ def _play(env, agent, episode, scorer: _Scorer, steps: set[int], png: str | None
         return Truth(env.scene, env.goal_field, info["pose"]) if agent.privileged else None
 
     agent.reset(obs, truth())
-    collided, done = False, set()
+    collided, done, updates = False, set(), -1
+    if ids is not None:
+        ids.new_episode()
     while True:
         action = agent.act(obs, truth(), collided)
-        k = agent.perception.steps
+        per = agent.perception
+        k = per.steps
+        if ids is not None and per.graph_updates != updates:
+            updates = per.graph_updates
+            ids.update(episode.source, per.rooms, scorer.truth(per.map.grid, scene, frame))
         if k in steps and k not in done:
             done.add(k)
             scorer.score(str(k), episode.source, agent.perception.map.grid, scene, frame)
@@ -219,6 +283,7 @@ def run_online(args: argparse.Namespace, cfg: SSAGConfig,
     episodes = benchmark_episodes(cat, cfg, args.split, args.episodes,
                                   min_start_distance=args.min_start_distance)
     scorer = _Scorer(cfg, modes)
+    ids = IdentityStability()
     metrics = []
     for k, ep in enumerate(tqdm(episodes, desc="online episodes", unit="ep")):
         scene = cat.load(cat.find(ep.scene))
@@ -226,7 +291,7 @@ def run_online(args: argparse.Namespace, cfg: SSAGConfig,
         agent = make_agent(args.agent, cfg, seed=ep.seed)
         png = (f"{args.out}/online_{k:03d}_{ep.source}.png"
                if not args.no_png and k < args.online_pngs else None)
-        metrics.append(_play(env, agent, ep, scorer, steps, png))
+        metrics.append(_play(env, agent, ep, scorer, steps, png, ids))
     spl = [m["spl"] for m in metrics]
     return {
         "agent": args.agent,
@@ -240,4 +305,5 @@ def run_online(args: argparse.Namespace, cfg: SSAGConfig,
         "agent_spl": round(float(np.mean(spl)), 4) if spl and all(map(math.isfinite, spl))
         else None,
         "online": scorer.summary(),
+        "identity": ids.summary(),
     }

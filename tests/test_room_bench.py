@@ -96,3 +96,21 @@ def test_mode_variants_parse_and_bad_ones_exit_naming_the_field():
                       ("paper@door_width=-1", "door_width"), ("paper@door_width", "FIELD")):
         with pytest.raises(SystemExit, match=word):
             mode_config(base, bad)
+
+
+def test_identity_stability_counts_switches_of_the_id_under_a_true_room():
+    from bench.rooms_online import IdentityStability
+
+    gt = np.zeros((40, 40), np.int32)
+    gt[:, :20], gt[:, 20:] = 1, 2
+    ids = IdentityStability()
+    a = np.where(gt == 1, 5, 6)
+    ids.update("r2v", a, gt)  # first sight: no pair yet
+    ids.update("r2v", a, gt)  # same ids: 2 pairs, no switch
+    b = np.where(gt == 1, 5, 7)
+    ids.update("r2v", b, gt)  # room 2 changed id: 1 switch in 2 pairs
+    ids.new_episode()
+    ids.update("r2v", b, gt)  # a new episode starts afresh
+    out = ids.summary()
+    assert out["r2v"] == {"switch_rate": 0.25, "pairs": 4, "switches": 1}
+    assert out["all"]["switch_rate"] == 0.25
