@@ -20,7 +20,8 @@ Strategies (``bench nav --agents``): ``random`` (a uniformly random map cell wit
 frontier cell, Euclidean, at least ``frontier_min_distance`` m away), and PoE (Eq. 11–13,
 :func:`common.goals.poe.poe_goal`) with the room-type distribution from the heuristic prior
 (``ssag-prior``), the GAT fused with it by Eq. 8 (``ssag``), or the true room types under each
-room (``oracle-rooms``, privileged).
+room (``oracle-rooms``, privileged); ``oracle-graph`` (:mod:`common.agents.oracle_graph`)
+replaces the graph itself by the explored true rooms (:meth:`ModularAgent._goal_graph`).
 """
 
 from __future__ import annotations
