@@ -20,7 +20,8 @@ Strategies (``bench nav --agents``): ``random`` (a uniformly random map cell wit
 frontier cell, Euclidean, at least ``frontier_min_distance`` m away), and PoE (Eq. 11–13,
 :func:`common.goals.poe.poe_goal`) with the room-type distribution from the heuristic prior
 (``ssag-prior``), the GAT fused with it by Eq. 8 (``ssag``), or the true room types under each
-room (``oracle-rooms``, privileged).
+room (``oracle-rooms``, privileged); ``oracle-graph`` (:mod:`common.agents.oracle_graph`)
+replaces the graph itself by the explored true rooms (:meth:`ModularAgent._goal_graph`).
 """
 
 from __future__ import annotations
@@ -132,6 +133,7 @@ class ModularAgent:
         out["goal_seen_at"] = self.goal_seen_at
         out["stop_rejections"] = self.rejections
         out["left_map"] = self.left_map
+        out["graph_failures"] = self.perception.failed_updates
         return out
 
     def _verify(self, obs: Mapping[str, Any], goal_mask: np.ndarray, pose) -> Action | None:
@@ -289,13 +291,19 @@ class ModularAgent:
             return self._random_cell(size, pose)
         if self.strategy == "frontier":
             return self._nearest_frontier(grid, pose) or self._random_cell(size, pose)
-        graph = self.perception.graph
-        probs = self.room_probs(graph, self, truth) if graph.num_nodes else np.zeros((0, 7))
+        graph, probs = self._goal_graph(truth)
         sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal, pose, self.res,
                        self.config.goals, room_ids=graph.room_ids, rng=self.rng,
                        also_explored=self._retired_mask())
         self.selection = sel
         return sel.goal_cell if sel.goal_cell is not None else self._random_cell(size, pose)
+
+    def _goal_graph(self, truth: Truth | None) -> tuple[RoomGraph, np.ndarray]:
+        """The room graph the PoE reads and its P(room_c | R_i): the perception's graph and
+        ``room_probs`` (``oracle-graph`` replaces both by the true rooms)."""
+        graph = self.perception.graph
+        probs = self.room_probs(graph, self, truth) if graph.num_nodes else np.zeros((0, 7))
+        return graph, probs
 
     def _random_cell(self, size: int, pose) -> tuple[int, int]:
         a = self.rng.uniform(-math.pi, math.pi)
