@@ -22,6 +22,7 @@ from common.transport import (
     REJECT_REASONS,
     BadDtype,
     BadShape,
+    BadValue,
     CheckpointNotice,
     HashMismatch,
     KeyExprError,
@@ -375,10 +376,12 @@ MUTATIONS = [
     (Reason.MALFORMED, _delete(["body", "seq"])),
     (Reason.MALFORMED, _set(["body", "extra"], 1)),
     (Reason.MALFORMED, _set(["body", "policy_version"], "5")),
-    (Reason.MALFORMED, _set(["body", "policy_version"], -1)),
+    (Reason.BAD_VALUE, _set(["body", "policy_version"], -1)),
+    (Reason.BAD_VALUE, _set(["body", "env_steps"], 2**63)),  # accepted before issue 11
+    (Reason.BAD_VALUE, _set(["body", "seq"], 2**64 - 1)),
     (Reason.MALFORMED, _set(["body", "policy_version"], True)),
     (Reason.MALFORMED, _set(["body", "actor_id"], "a/b")),
-    (Reason.MALFORMED, _set(["body", "next_value"], float("inf"))),
+    (Reason.BAD_VALUE, _set(["body", "next_value"], float("inf"))),
     (Reason.MALFORMED, _set(["body"], [1, 2])),
     (Reason.MALFORMED, _delete(["body", "rewards", "shape"])),
     (Reason.MALFORMED, _set(["body", "rewards", "data"], "text")),
@@ -389,6 +392,16 @@ MUTATIONS = [
     (Reason.BAD_SHAPE, _set(["body", "rewards", "shape"], [1] * 9)),
     (Reason.BAD_SHAPE, _set(["body", "rewards", "shape"], [3, 1])),  # bytes fit, ndim wrong
     (Reason.BAD_SHAPE, _set(["body", "node_offsets", "data"], b"\0" * 32)),
+    # issue 11: a zero-size array with a huge dimension raised numpy's ValueError
+    (Reason.BAD_SHAPE, _set(["body", "rewards", "shape"], [0, 2**63])),
+    (Reason.BAD_SHAPE, _set(["body", "hidden", "shape"], [0, 2**31])),
+    (Reason.BAD_SHAPE, _set(["body", "node_labels", "shape"], [0] + [2**31 - 1] * 7)),
+    # issue 11: accepted values that crashed the learner's update
+    (Reason.BAD_VALUE, _set(["body", "goal_category"], encode_array(np.array([0, 10**6, 1])))),
+    (Reason.BAD_VALUE, _set(["body", "rewards"], encode_array(np.full(3, 3e38, np.float32)))),
+    (Reason.BAD_VALUE, _set(["body", "hidden"], encode_array(np.full(6, 2.0, np.float32)))),
+    (Reason.BAD_VALUE, _set(["body", "log_probs"], encode_array(np.ones(3, np.float32)))),
+    (Reason.BAD_VALUE, _set(["body", "pose"], encode_array(np.full((3, 4), 1e7, np.float32)))),
 ]
 
 
@@ -412,7 +425,7 @@ def test_inconsistent_arrays_are_rejected():
         TrajectoryChunk.decode(pack(obj), LIMIT)
     obj = raw(c.encode(LIMIT))
     obj["body"]["rewards"]["data"] = np.array([0, np.nan, 1], dtype="<f4").tobytes()
-    with pytest.raises(MalformedMessage, match="NaN"):
+    with pytest.raises(BadValue, match="NaN"):
         TrajectoryChunk.decode(pack(obj), LIMIT)
     obj = raw(c.encode(LIMIT))
     obj["body"]["dones"]["data"] = b"\x00\x02\x01"
@@ -434,9 +447,9 @@ def test_local_construction_checks_dtypes_and_shapes():
         TrajectoryChunk(**{**fields, "log_priors": c.log_priors[:-1].copy()})
     with pytest.raises(BadDtype, match="starts"):
         TrajectoryChunk(**{**fields, "starts": c.starts.astype(np.int64)})
-    with pytest.raises(MalformedMessage, match="node_labels"):
+    with pytest.raises(BadValue, match="node_labels"):
         TrajectoryChunk(**{**fields, "node_labels": np.full_like(c.node_labels, 7)})
-    with pytest.raises(MalformedMessage, match="goal blocks"):
+    with pytest.raises(BadValue, match="goal blocks"):
         TrajectoryChunk(**{**fields, "actions": np.full_like(c.actions, 64)})
     with pytest.raises(BadShape, match="T >= 1"):
         TrajectoryChunk(**{**fields, "maps": c.maps[:0]})

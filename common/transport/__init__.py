@@ -9,6 +9,7 @@ from common.transport.codec import (
     QUANTISATION_ERROR,
     BadDtype,
     BadShape,
+    BadValue,
     HashMismatch,
     MalformedMessage,
     MessageError,
@@ -33,15 +34,17 @@ from common.transport.messages import (
     pack_graphs,
     parse_metrics,
     state_hash,
+    state_spec,
 )
 from common.transport.staleness import REJECT_REASONS, PolicyLagFilter, RejectCounter
 
 __all__ = [
-    "ALLOWED_DTYPES", "QUANTISATION_ERROR", "BadDtype", "BadShape", "HashMismatch",
+    "ALLOWED_DTYPES", "QUANTISATION_ERROR", "BadDtype", "BadShape", "BadValue",
+    "HashMismatch",
     "MalformedMessage", "MessageError", "OversizedMessage", "Reason", "WrongSchema",
     "WrongVersion", "dequantise_map", "quantise_map", "KeyExprError", "MetricsQuery", "RunKeys",
     "category_chunk", "validate_id", "EDGE_DIM", "JSON_ENCODING", "MSGPACK_ENCODING", "NODE_DIM",
     "CheckpointNotice", "TrajectoryChunk", "Weights", "bytes_per_transition", "metrics_json",
-    "pack_graphs", "parse_metrics", "state_hash", "REJECT_REASONS", "PolicyLagFilter",
+    "pack_graphs", "parse_metrics", "state_hash", "state_spec", "REJECT_REASONS", "PolicyLagFilter",
     "RejectCounter",
 ]

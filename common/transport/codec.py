@@ -31,6 +31,12 @@ ALLOWED_DTYPES: frozenset[str] = frozenset({
     "float16", "float32", "float64",
 })
 MAX_NDIM = 8
+#: Largest length of one array dimension on the wire (ours): far above any real array, small
+#: enough that numpy can hold it (``shape [0, 2**63]`` has 0 bytes but no numpy array).
+MAX_DIM = 2**31 - 1
+#: Largest counter (versions, sequence numbers, env steps) accepted on the wire: 2**53, the
+#: largest integer a JSON reader (a float64) holds exactly (ours).
+MAX_COUNTER = 2**53
 ENVELOPE_KEYS = frozenset({"schema", "version", "body"})
 ARRAY_KEYS = frozenset({"dtype", "shape", "data"})
 #: Largest error of :func:`dequantise_map` (:func:`quantise_map` (x)) against x ∈ [0, 1]:
@@ -48,6 +54,7 @@ class Reason(StrEnum):
     BAD_DTYPE = "bad_dtype"
     BAD_SHAPE = "bad_shape"
     HASH_MISMATCH = "hash_mismatch"
+    BAD_VALUE = "bad_value"
 
 
 class MessageError(ValueError):
@@ -86,6 +93,13 @@ class BadShape(MessageError):
 
 class HashMismatch(MessageError):
     reason = Reason.HASH_MISMATCH
+
+
+class BadValue(MessageError):
+    """A well-formed field whose value is out of its range (non-finite, too large, an unknown
+    category, weights that do not fit the network)."""
+
+    reason = Reason.BAD_VALUE
 
 
 # --------------------------------------------------------------------------------------------
@@ -169,9 +183,10 @@ def decode_array(obj: object, name: str = "array", dtype: str | None = None,
     if dtype is not None and dt != dtype:
         raise BadDtype(f"{name}: expected dtype {dtype}, got {dt}")
     if not isinstance(shape, list) or len(shape) > MAX_NDIM or not all(
-            isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape):
-        raise BadShape(f"{name}: shape must be a list of at most {MAX_NDIM} ints >= 0, "
-                       f"got {shape!r}")
+            isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= MAX_DIM
+            for s in shape):
+        raise BadShape(f"{name}: shape must be a list of at most {MAX_NDIM} ints in "
+                       f"0..{MAX_DIM}, got {shape!r}")
     if ndim is not None and len(shape) != ndim:
         raise BadShape(f"{name}: expected {ndim} dimensions, got shape {tuple(shape)}")
     if not isinstance(data, bytes):
@@ -183,7 +198,10 @@ def decode_array(obj: object, name: str = "array", dtype: str | None = None,
                        f"got {len(data)}")
     if dt == "bool" and data and np.frombuffer(data, np.uint8).max() > 1:
         raise MalformedMessage(f"{name}: bool array holds bytes other than 0 and 1")
-    out = np.frombuffer(data, dtype=wire).reshape(shape)
+    try:
+        out = np.frombuffer(data, dtype=wire).reshape(shape)
+    except (ValueError, OverflowError, MemoryError) as e:  # numpy's own size limits
+        raise BadShape(f"{name}: shape {tuple(shape)} is not a numpy array ({e})") from None
     return out if wire.isnative else out.astype(wire.newbyteorder("="))
 
 
@@ -201,22 +219,28 @@ class Body:
             raise MalformedMessage(f"{schema}: missing fields {missing}, unknown fields {extra}")
         self.body, self.schema = body, schema
 
-    def get_int(self, name: str, minimum: int | None = 0) -> int:
+    def get_int(self, name: str, minimum: int = 0, maximum: int = MAX_COUNTER) -> int:
+        """An int field in ``minimum..maximum`` (:class:`BadValue` outside)."""
         v = self.body[name]
         if isinstance(v, bool) or not isinstance(v, int):
             raise MalformedMessage(f"{self.schema}.{name}: expected int, got {type(v).__name__}")
-        if minimum is not None and v < minimum:
-            raise MalformedMessage(f"{self.schema}.{name}: {v} < {minimum}")
+        if not minimum <= v <= maximum:
+            raise BadValue(f"{self.schema}.{name}: {v} outside {minimum}..{maximum}")
         return v
 
-    def get_float(self, name: str) -> float:
+    def get_float(self, name: str, bound: float = math.inf) -> float:
+        """A finite number field with ``|value| <= bound`` (:class:`BadValue` otherwise)."""
         v = self.body[name]
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise MalformedMessage(f"{self.schema}.{name}: expected number, "
                                    f"got {type(v).__name__}")
-        if not math.isfinite(v):
-            raise MalformedMessage(f"{self.schema}.{name}: {v} is not finite")
-        return float(v)
+        try:
+            f = float(v)
+        except OverflowError:  # an int beyond float range
+            raise BadValue(f"{self.schema}.{name}: {v} is out of float range") from None
+        if not math.isfinite(f) or abs(f) > bound:
+            raise BadValue(f"{self.schema}.{name}: {v} is not finite or exceeds {bound:g}")
+        return f
 
     def get_str(self, name: str) -> str:
         v = self.body[name]

@@ -26,10 +26,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from common.categories import NUM_GOAL_CLASSES
 from common.transport.codec import (
     ALLOWED_DTYPES,
+    MAX_COUNTER,
     BadDtype,
     BadShape,
+    BadValue,
     Body,
     HashMismatch,
     MalformedMessage,
@@ -54,6 +57,19 @@ JSON_ENCODING = "application/json"
 MSGPACK_ENCODING = "application/msgpack"
 #: Large enough for any message: for size accounting (:func:`bytes_per_transition`).
 NO_LIMIT = 2**62
+#: Value ranges a trajectory chunk must respect (ours: each far beyond what a real actor
+#: sends, small enough that PPO's arithmetic in float32 cannot overflow on them):
+#: |reward| per decision (Eq. 10 sums a few λ-scaled terms per env step),
+MAX_ABS_REWARD = 1e4
+#: |critic value|, |V(s_T)| and |features| of graph nodes / edges and the pose vector,
+MAX_ABS_VALUE = 1e6
+#: log-probabilities and PoE log-priors lie in [-MAX_NEG_LOG, 0] (masked blocks sit at
+#: ``common.policy.actions.MASKED_LOGIT`` = -1e9, hence the margin),
+MAX_NEG_LOG = 2e9
+#: the GRU state is a tanh output: |h| <= 1 (plus float32 rounding),
+MAX_ABS_HIDDEN = 1.0 + 1e-5
+#: |weight| of any policy parameter or buffer (a finite float32 tensor far beyond training's).
+MAX_ABS_WEIGHT = 1e8
 
 Graph = tuple[np.ndarray, np.ndarray, np.ndarray]  # node features, edge index, edge features
 
@@ -74,8 +90,10 @@ def _check_array(name: str, a: object, dtype: str, shape: tuple[int | None, ...]
            f"got {a.shape}")
 
 
-def _check_finite(name: str, a: np.ndarray) -> None:
-    _check(bool(np.isfinite(a).all()), MalformedMessage, f"{name}: holds NaN or infinity")
+def _check_finite(name: str, a: np.ndarray, low: float = -np.inf, high: float = np.inf) -> None:
+    """Every value of ``a`` finite and in ``[low, high]`` (:class:`BadValue` otherwise)."""
+    ok = bool(np.isfinite(a).all()) and (not a.size or (a.min() >= low and a.max() <= high))
+    _check(ok, BadValue, f"{name}: holds NaN, infinity or values outside [{low:g}, {high:g}]")
 
 
 def _check_offsets(name: str, off: np.ndarray, steps: int, total: int) -> None:
@@ -160,10 +178,13 @@ class TrajectoryChunk:
             raise MalformedMessage(str(e)) from None
         for name in ("policy_version", "env_steps", "seq"):
             v = getattr(self, name)
-            _check(isinstance(v, int) and not isinstance(v, bool) and v >= 0, MalformedMessage,
-                   f"{name}: expected an int >= 0, got {v!r}")
-        _check(isinstance(self.next_value, int | float) and math.isfinite(self.next_value),
-               MalformedMessage, f"next_value: expected a finite number, got {self.next_value!r}")
+            _check(isinstance(v, int) and not isinstance(v, bool), MalformedMessage,
+                   f"{name}: expected an int, got {v!r}")
+            _check(0 <= v <= MAX_COUNTER, BadValue, f"{name}: {v} outside 0..{MAX_COUNTER}")
+        _check(isinstance(self.next_value, int | float) and math.isfinite(self.next_value)
+               and abs(self.next_value) <= MAX_ABS_VALUE, BadValue,
+               f"next_value: expected a finite number within ±{MAX_ABS_VALUE:g}, "
+               f"got {self.next_value!r}")
         _check_array("maps", self.maps, "uint8", (None, None, None, None))
         t = self.maps.shape[0]
         _check(t >= 1, BadShape, "maps: a chunk holds at least one step (T >= 1)")
@@ -180,19 +201,23 @@ class TrajectoryChunk:
         _check_array("edge_index", self.edge_index, "int64", (2, self.edge_features.shape[0]))
         _check_offsets("node_offsets", self.node_offsets, t, self.node_features.shape[0])
         _check_offsets("edge_offsets", self.edge_offsets, t, self.edge_features.shape[0])
-        for name in ("node_features", "edge_features", "pose", "log_probs", "values",
-                     "rewards", "log_priors", "hidden"):
-            _check_finite(name, getattr(self, name))
+        for name in ("node_features", "edge_features", "pose", "values"):
+            _check_finite(name, getattr(self, name), -MAX_ABS_VALUE, MAX_ABS_VALUE)
+        _check_finite("rewards", self.rewards, -MAX_ABS_REWARD, MAX_ABS_REWARD)
+        _check_finite("log_probs", self.log_probs, -MAX_NEG_LOG, 0.0)
+        _check_finite("log_priors", self.log_priors, -MAX_NEG_LOG, 0.0)
+        _check_finite("hidden", self.hidden, -MAX_ABS_HIDDEN, MAX_ABS_HIDDEN)
         step = np.repeat(np.arange(t), np.diff(self.edge_offsets))
         nodes = np.diff(self.node_offsets)[step]
         _check(bool(np.all((self.edge_index >= 0) & (self.edge_index < nodes))), BadShape,
                "edge_index: an edge refers to a node outside its step's graph")
-        _check(bool(np.all(self.actions >= 0)) and bool(np.all(self.goal_category >= 0)),
-               MalformedMessage, "actions and goal_category must be >= 0")
-        _check(bool(np.all(self.actions < self.log_priors.shape[1])), MalformedMessage,
-               f"actions must be < the {self.log_priors.shape[1]} goal blocks of log_priors")
+        _check(bool(np.all((self.goal_category >= 0) & (self.goal_category < NUM_GOAL_CLASSES))),
+               BadValue, f"goal_category must be a goal class 0..{NUM_GOAL_CLASSES - 1}")
+        _check(bool(np.all((self.actions >= 0) & (self.actions < self.log_priors.shape[1]))),
+               BadValue, f"actions must be in 0..{self.log_priors.shape[1] - 1} (the goal "
+               "blocks of log_priors)")
         _check(bool(np.all((self.node_labels >= -1) & (self.node_labels < NUM_ROOM_LABELS))),
-               MalformedMessage, f"node_labels must be -1 (unknown) or a room type 0.."
+               BadValue, f"node_labels must be -1 (unknown) or a room type 0.."
                f"{NUM_ROOM_LABELS - 1}")
 
     @property
@@ -249,6 +274,18 @@ def state_hash(state: Mapping[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
+def state_spec(state: Mapping[str, Any]) -> dict[str, tuple[str, tuple[int, ...]]]:
+    """name → (dtype name, shape) of a state dict of numpy arrays or torch tensors (what
+    :meth:`Weights.check_fits` compares received weights with)."""
+    out = {}
+    for name, a in state.items():
+        dtype = getattr(a, "dtype", None)
+        dt = str(dtype).removeprefix("torch.") if dtype is not None else ""
+        out[name] = (np.dtype(dt).name if dt != "bool" else "bool", tuple(int(d) for d in
+                                                                          a.shape))
+    return out
+
+
 def _check_hash_text(name: str, text: object) -> str:
     _check(isinstance(text, str) and len(text) == 64 and all(c in "0123456789abcdef"
                                                              for c in text),
@@ -287,9 +324,27 @@ class Weights:
 
     def __post_init__(self) -> None:
         _check(isinstance(self.version, int) and not isinstance(self.version, bool)
-               and self.version >= 0, MalformedMessage, f"version: expected int >= 0, "
-               f"got {self.version!r}")
+               and 0 <= self.version <= MAX_COUNTER, BadValue, f"version: expected an int in "
+               f"0..{MAX_COUNTER}, got {self.version!r}")
         _check_hash_text("content_hash", self.content_hash)
+        for name, a in self.state.items():
+            if a.dtype.kind == "f":
+                _check_finite(f"state[{name!r}]", a, -MAX_ABS_WEIGHT, MAX_ABS_WEIGHT)
+
+    def check_fits(self, spec: Mapping[str, tuple[str, tuple[int, ...]]]) -> None:
+        """:class:`BadValue` unless ``state`` has exactly the names of ``spec`` (name →
+        (dtype name, shape), :func:`state_spec` of the receiving network), each with its
+        dtype and shape."""
+        names = set(self.state)
+        missing, extra = sorted(set(spec) - names), sorted(names - set(spec))
+        _check(not missing and not extra, BadValue, f"weights v{self.version}: missing "
+               f"{missing[:3]}{'…' if len(missing) > 3 else ''}, unknown "
+               f"{extra[:3]}{'…' if len(extra) > 3 else ''} tensors")
+        for name, (dtype, shape) in spec.items():
+            a = self.state[name]
+            _check(a.dtype.name == dtype and tuple(a.shape) == tuple(shape), BadValue,
+                   f"weights v{self.version}: {name} is {a.dtype.name}{list(a.shape)}, the "
+                   f"network has {dtype}{list(shape)}")
 
     def encode(self, max_bytes: int) -> bytes:
         body = {"version": self.version, "content_hash": self.content_hash,
@@ -336,16 +391,17 @@ class CheckpointNotice:
 
     def __post_init__(self) -> None:
         _check(isinstance(self.version, int) and not isinstance(self.version, bool)
-               and self.version >= 0, MalformedMessage, f"version: expected int >= 0, "
-               f"got {self.version!r}")
+               and 0 <= self.version <= MAX_COUNTER, BadValue, f"version: expected an int "
+               f"in 0..{MAX_COUNTER}, got {self.version!r}")
         _check(isinstance(self.path, str) and bool(self.path), MalformedMessage,
                f"path: expected a non-empty string, got {self.path!r}")
         _check_hash_text("content_hash", self.content_hash)
         _check(isinstance(self.counters, dict), MalformedMessage, "counters must be a map")
         for k, v in self.counters.items():
-            _check(isinstance(k, str) and isinstance(v, int | float) and not isinstance(v, bool)
-                   and math.isfinite(v), MalformedMessage,
-                   f"counters[{k!r}]: expected a finite number, got {v!r}")
+            _check(isinstance(k, str) and isinstance(v, int | float) and not isinstance(v, bool),
+                   MalformedMessage, f"counters[{k!r}]: expected a number, got {v!r}")
+            _check(abs(v) <= MAX_COUNTER and math.isfinite(v), BadValue,
+                   f"counters[{k!r}]: {v!r} is not finite or exceeds {MAX_COUNTER}")
 
     def encode(self, max_bytes: int) -> bytes:
         body = {"version": self.version, "path": self.path, "content_hash": self.content_hash,

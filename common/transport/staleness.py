@@ -17,8 +17,11 @@ from common.transport.messages import TrajectoryChunk
 
 STALE = "stale"
 FUTURE = "future"
+#: Chunks of a batch whose PPO update failed (raised, or made a non-finite loss or weight);
+#: the update was rolled back.
+UPDATE_FAILED = "update_failed"
 #: Every reason a message can be dropped for, in report order.
-REJECT_REASONS: tuple[str, ...] = (STALE, FUTURE, *(r.value for r in Reason))
+REJECT_REASONS: tuple[str, ...] = (STALE, FUTURE, *(r.value for r in Reason), UPDATE_FAILED)
 
 
 class RejectCounter:

@@ -36,7 +36,7 @@ from common.mapping.frames import map_from_world
 from common.policy.network import PolicyNetwork
 from common.reasoning.labels import node_truth
 from common.ssag.cooccurrence import Cooccurrence, load_cooccurrence
-from common.transport.messages import TrajectoryChunk, Weights, pack_graphs
+from common.transport.messages import TrajectoryChunk, Weights, pack_graphs, state_spec
 from common.world.env import ObjectNavEnv
 from common.world.noise import Pose
 from common.world.scene import Scene
@@ -200,6 +200,11 @@ class ActorLoop:
         self.totals = EpisodeTotals()
         self.version: int | None = None  # version of the newest weights offered
         self._created = -float("inf")
+        #: name → (dtype, shape) of the network's state: received weights must match it
+        self.spec = state_spec(self.slots[0].agent.network.state_dict())
+        #: env steps that raised (the episode was abandoned, its unsent decisions dropped)
+        self.failed_steps = 0
+        self.dropped_decisions = 0
 
     @property
     def has_weights(self) -> bool:
@@ -214,6 +219,7 @@ class ActorLoop:
         of older weights are ignored."""
         if weights.created <= self._created:
             return False
+        weights.check_fits(self.spec)  # BadValue: not this network's tensors
         state = {k: torch.from_numpy(np.array(v)) for k, v in weights.state.items()}
         for s in self.slots:
             s.agent.offer_weights(weights.version, state)
@@ -240,31 +246,52 @@ class ActorLoop:
             raise RuntimeError("ActorLoop.step before any weights were offered")
         out: list[TrajectoryChunk] = []
         for i, s in enumerate(self.slots):
-            if s.obs is None:
-                obs, info = s.env.reset(seed=s.seed if s.episodes == 0 else None)
-                assert s.env.scene is not None and s.env.episode is not None
-                s.agent.begin_episode(obs, info, s.env.scene, s.env.episode.start)
-                s.obs, s.info, s.collided = obs, info, False
-            action = s.agent.act(s.obs, None, s.collided, info=s.info)
-            obs, _, terminated, truncated, info = s.env.step(action)
-            self.env_steps += 1
-            s.steps_since_chunk += 1
-            s.obs, s.info, s.collided = obs, info, bool(info["collided"])
-            if terminated or truncated:
-                m = info["metrics"]
-                s.agent.finish(info, success=m["success"] > 0.5)
-                s.episodes += 1
-                record = EpisodeRecord(
-                    i, str(info["scene"]), str(info["goal_name"]), int(info["steps"]),
-                    float(m["success"]), float(m["spl"]),
-                    int(s.agent.version if s.agent.version is not None else -1), time.time())
-                self.episodes.append(record)
-                self.totals.add(record)
-                s.obs = None
-            s.pending += s.agent.decisions
-            s.agent.decisions.clear()
-            out += self._emit(s)
+            try:
+                out += self._step_slot(i, s)
+            except Exception as e:  # noqa: BLE001 - one failed env step must not end the actor
+                self._abandon(s, e)
         return out
+
+    def _abandon(self, s: EnvSlot, error: Exception) -> None:
+        """Give up the slot's episode after a failed step: its decisions not yet sent are
+        dropped (counted), the next decision opens a new episode and a new chunk."""
+        self.failed_steps += 1
+        dropped = len(s.pending) + len(s.agent.decisions)
+        self.dropped_decisions += dropped
+        log.warning("actor %s: env step failed (%s: %s); episode abandoned, %d decisions "
+                    "dropped", self.actor_id, type(error).__name__, error, dropped)
+        s.pending.clear()
+        s.agent.decisions.clear()
+        s.agent.decisions_made = 0
+        s.agent.chunk_versions.clear()
+        s.obs, s.steps_since_chunk = None, 0
+
+    def _step_slot(self, i: int, s: EnvSlot) -> list[TrajectoryChunk]:
+        """One env step of slot ``i``; the chunks it completed."""
+        if s.obs is None:
+            obs, info = s.env.reset(seed=s.seed if s.episodes == 0 else None)
+            assert s.env.scene is not None and s.env.episode is not None
+            s.agent.begin_episode(obs, info, s.env.scene, s.env.episode.start)
+            s.obs, s.info, s.collided = obs, info, False
+        action = s.agent.act(s.obs, None, s.collided, info=s.info)
+        obs, _, terminated, truncated, info = s.env.step(action)
+        self.env_steps += 1
+        s.steps_since_chunk += 1
+        s.obs, s.info, s.collided = obs, info, bool(info["collided"])
+        if terminated or truncated:
+            m = info["metrics"]
+            s.agent.finish(info, success=m["success"] > 0.5)
+            s.episodes += 1
+            record = EpisodeRecord(
+                i, str(info["scene"]), str(info["goal_name"]), int(info["steps"]),
+                float(m["success"]), float(m["spl"]),
+                int(s.agent.version if s.agent.version is not None else -1), time.time())
+            self.episodes.append(record)
+            self.totals.add(record)
+            s.obs = None
+        s.pending += s.agent.decisions
+        s.agent.decisions.clear()
+        return self._emit(s)
 
     def _emit(self, s: EnvSlot) -> list[TrajectoryChunk]:
         t = self.config.services.chunk_length

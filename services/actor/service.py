@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from common.config import SSAGConfig
@@ -27,6 +27,7 @@ from common.transport.codec import MessageError
 from common.transport.keys import RunKeys
 from common.transport.messages import Weights
 from common.transport.session import TransportSession, open_session
+from common.transport.staleness import RejectCounter
 from services.actor.actor import ActorLoop, EnvFactory, train_envs
 from services.runtime import append_jsonl, run_dir
 
@@ -47,6 +48,9 @@ class ActorStats:
     version: int = -1
     episodes: int = 0  # finished training episodes
     successes: int = 0
+    weights_rejects: dict[str, int] = field(default_factory=dict)  # by reason
+    failed_steps: int = 0  # env steps that raised (episode abandoned)
+    dropped_decisions: int = 0  # unsent decisions of abandoned episodes
 
 
 class ActorService:
@@ -63,20 +67,28 @@ class ActorService:
         envs = factory(config, config.services.envs_per_actor, seed)
         self.loop = ActorLoop(config, actor_id, envs, seed=seed)
         self.stats = ActorStats()
+        self.rejects = RejectCounter()  # weights dropped, by reason
         self.log_path: Path | None = (run_dir(config) / "actors" / f"{actor_id}.jsonl"
                                       if log_episodes else None)
         self._logged = 0  # episodes of the loop already appended to log_path
 
-    def _take_weights(self, payload: bytes) -> None:
+    def take_weights(self, payload: bytes) -> bool:
+        """Decode and offer one weights payload; a bad one (undecodable, non-finite, not this
+        network's tensors) is counted by reason in :attr:`rejects`, never raised. Whether
+        the weights were taken."""
         try:
             w = Weights.decode(payload, self.config.transport.max_message_bytes)
+            taken = self.loop.offer_weights(w)
         except MessageError as e:
             self.stats.bad_weights += 1
+            self.rejects.add_error(e)
+            self.stats.weights_rejects = self.rejects.as_dict()
             log.warning("actor %s: weights rejected (%s)", self.actor_id, e)
-            return
-        if self.loop.offer_weights(w):
+            return False
+        if taken:
             self.stats.weights_applied += 1
             self.stats.version = w.version
+        return taken
 
     def _fetch_newest(self, session: TransportSession, stop: threading.Event) -> None:
         """Late joiner: query the learner until weights arrive (or ``stop``)."""
@@ -84,7 +96,7 @@ class ActorService:
         while not stop.is_set() and not self.loop.has_weights:
             replies, errors = session.get(self.keys.weights, timeout=min(timeout, 2.0))
             for r in replies:
-                self._take_weights(r.payload)
+                self.take_weights(r.payload)
             if errors:
                 log.warning("actor %s: weights query errors: %s", self.actor_id, errors)
             if not self.loop.has_weights:
@@ -116,7 +128,7 @@ class ActorService:
         t_start = time.perf_counter()
         while not stop.is_set():
             for item in weights_in.drain():
-                self._take_weights(item.payload)
+                self.take_weights(item.payload)
             chunks = self.loop.step()
             for c in chunks:
                 t0 = time.perf_counter()
@@ -126,6 +138,8 @@ class ActorService:
                 self.stats.chunks += 1
                 self.stats.bytes_sent += len(payload)
             self.stats.env_steps = self.loop.env_steps
+            self.stats.failed_steps = self.loop.failed_steps
+            self.stats.dropped_decisions = self.loop.dropped_decisions
             self.record_episodes()
             self.stats.loop_s = time.perf_counter() - t_start
         return self.stats

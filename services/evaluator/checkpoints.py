@@ -70,6 +70,13 @@ def load_verified_policy(config: SSAGConfig, path: Path, content_hash: str
         counters = load_policy(_NamedBytes(data, str(path)), network)  # type: ignore[arg-type]
     except ValueError as e:
         raise CheckpointRejected("rejected_unloadable", str(e)) from None
+    import torch
+
+    bad = [k for k, v in network.state_dict().items()
+           if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:
+        raise CheckpointRejected("rejected_unloadable", f"{path}: non-finite weights in "
+                                 f"{bad[:3]}")
     network.eval()
     return network, counters
 

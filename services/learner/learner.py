@@ -19,7 +19,9 @@ checkpoint, resume.
 
 from __future__ import annotations
 
+import copy
 import logging
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +37,7 @@ from common.policy.ppo import PPOTrainer
 from common.policy.rollout import RolloutBuffer
 from common.transport.codec import Reason
 from common.transport.messages import CheckpointNotice, TrajectoryChunk, Weights
-from common.transport.staleness import STALE, PolicyLagFilter, RejectCounter
+from common.transport.staleness import STALE, UPDATE_FAILED, PolicyLagFilter, RejectCounter
 from services.learner.checkpoints import newest_checkpoint, read_checkpoint, write_checkpoint
 
 log = logging.getLogger(__name__)
@@ -160,6 +162,11 @@ class LearnerCore:
         return (c.steps == e["steps"] and tuple(c.maps.shape[1:]) == e["maps"]
                 and c.log_priors.shape[1] == e["actions"] and c.hidden.shape == (e["hidden"],))
 
+    def _plausible(self, c: TrajectoryChunk) -> bool:
+        """At most one episode's steps per decision, plus the open decision's (env_steps
+        counts the steps since the previous chunk)."""
+        return c.env_steps <= (c.steps + 1) * self.config.env.task.max_steps
+
     def offer(self, payload: object) -> TrajectoryChunk | None:
         """Admit one received payload (module docstring, step 1); the chunk or None."""
         chunk = self.filter.admit(payload, self.version,
@@ -174,6 +181,12 @@ class LearnerCore:
                         tuple(chunk.maps.shape[1:]), chunk.log_priors.shape[1],
                         chunk.hidden.shape[0])
             return None
+        if not self._plausible(chunk):
+            self.filter.accepted -= 1
+            self.rejects.add(Reason.BAD_VALUE)
+            log.warning("chunk %s/%d claims %d env steps for %d decisions", chunk.actor_id,
+                        chunk.seq, chunk.env_steps, chunk.steps)
+            return None
         self.pending.append(chunk)
         self.env_steps_received += chunk.env_steps
         return chunk
@@ -184,17 +197,47 @@ class LearnerCore:
 
     # ---- PPO ---------------------------------------------------------------------------
 
-    def update(self) -> UpdateResult:
-        """Step 2 of the module docstring on the oldest ``batch_chunks`` waiting chunks."""
+    def _snapshot(self) -> tuple[dict, dict, int, torch.Tensor]:
+        return (copy.deepcopy(self.model.state_dict()),
+                copy.deepcopy(self.trainer.optimizer.state_dict()), self.trainer.updates,
+                self.trainer.generator.get_state())
+
+    def _roll_back(self, snap: tuple[dict, dict, int, torch.Tensor]) -> None:
+        self.model.load_state_dict(snap[0])
+        self.trainer.optimizer.load_state_dict(snap[1])
+        self.trainer.updates = snap[2]
+        self.trainer.generator.set_state(snap[3])
+
+    def _finite_model(self) -> bool:
+        return all(bool(torch.isfinite(v).all()) for v in self.model.state_dict().values()
+                   if v.is_floating_point())
+
+    def update(self) -> UpdateResult | None:
+        """Step 2 of the module docstring on the oldest ``batch_chunks`` waiting chunks.
+
+        Guarded: if building the rollout or the PPO step raises, or leaves a non-finite loss
+        or weight, the model, Adam and the trainer are rolled back to before the update, the
+        batch is counted as ``update_failed`` (one per chunk) and None is returned; the
+        version does not change."""
         b = self.config.services.batch_chunks
         if len(self.pending) < b:
             raise RuntimeError(f"update needs {b} chunks, {len(self.pending)} wait")
         batch, self.pending = self.pending[:b], self.pending[b:]
         t0 = time.perf_counter()
         ppo = self.config.ppo
-        buf = rollout_from_chunks(batch, self.model.num_actions, self.model.hidden_size,
-                                  ppo.gamma, ppo.gae_lambda)
-        stats = self.trainer.update(buf)
+        snap = self._snapshot()
+        try:
+            buf = rollout_from_chunks(batch, self.model.num_actions, self.model.hidden_size,
+                                      ppo.gamma, ppo.gae_lambda)
+            stats = self.trainer.update(buf)
+            if not (math.isfinite(stats.get("loss", 0.0)) and self._finite_model()):
+                raise FloatingPointError("the update made a non-finite loss or weight")
+        except Exception as e:  # noqa: BLE001 - a bad batch must never end the learner
+            self._roll_back(snap)
+            self.rejects.add(UPDATE_FAILED, len(batch))
+            log.warning("update on chunks %s rejected and rolled back (%s: %s)",
+                        [f"{c.actor_id}/{c.seq}" for c in batch], type(e).__name__, e)
+            return None
         dt = time.perf_counter() - t0
         n = sum(c.steps for c in batch)
         lags = [self.version - c.policy_version for c in batch]

@@ -102,6 +102,8 @@ class LearnerService:
                     core.offer(it.payload)
                 while core.ready and not stop.is_set():
                     res = core.update()
+                    if res is None:  # rejected batch, rolled back and counted
+                        continue
                     done += 1
                     self._samples.add(res.samples)
                     weights_pub.put(self._weights_payload())
