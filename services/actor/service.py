@@ -27,7 +27,7 @@ from common.transport.codec import MessageError
 from common.transport.keys import RunKeys
 from common.transport.messages import Weights
 from common.transport.session import TransportSession, open_session
-from common.transport.staleness import RejectCounter
+from common.transport.staleness import STALE, RejectCounter
 from services.actor.actor import ActorLoop, EnvFactory, train_envs
 from services.runtime import append_jsonl, run_dir
 
@@ -74,8 +74,8 @@ class ActorService:
 
     def take_weights(self, payload: bytes) -> bool:
         """Decode and offer one weights payload; a bad one (undecodable, non-finite, not this
-        network's tensors) is counted by reason in :attr:`rejects`, never raised. Whether
-        the weights were taken."""
+        network's tensors) is counted by reason in :attr:`rejects`, never raised, and so are
+        weights not newer than those taken (``stale``). Whether the weights were taken."""
         try:
             w = Weights.decode(payload, self.config.transport.max_message_bytes)
             taken = self.loop.offer_weights(w)
@@ -85,7 +85,10 @@ class ActorService:
             self.stats.weights_rejects = self.rejects.as_dict()
             log.warning("actor %s: weights rejected (%s)", self.actor_id, e)
             return False
-        if taken:
+        if not taken:  # not newer than the weights taken already (a repeat, a late reply)
+            self.rejects.add(STALE)
+            self.stats.weights_rejects = self.rejects.as_dict()
+        else:
             self.stats.weights_applied += 1
             self.stats.version = w.version
         return taken
