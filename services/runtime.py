@@ -25,7 +25,8 @@ log = logging.getLogger(__name__)
 
 __all__ = ["LEARNER_ID", "RateMeter", "add_config_args", "append_jsonl", "config_from_args",
            "free_loopback_port", "install_stop_handlers", "read_jsonl", "run_dir",
-           "run_module_main", "set_torch_threads", "write_json_atomic"]
+           "run_module_main", "set_torch_threads", "write_json_atomic",
+           "write_text_durable", "fsync_dir"]
 
 LEARNER_ID = "main"
 
@@ -51,17 +52,43 @@ def run_dir(config: SSAGConfig) -> Path:
     return p
 
 
-def write_json_atomic(path: Path, obj: Mapping[str, Any]) -> None:
-    """Write ``obj`` as JSON through a temp file + rename (readers never see half a file)."""
+def fsync_dir(folder: Path) -> None:
+    """Make a rename in ``folder`` durable (POSIX); a no-op where folders cannot be opened."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def write_text_durable(path: Path, text: str) -> None:
+    """Write ``text`` through a temp file, fsync, rename and fsync of the folder: after a
+    crash the file holds the old text or the new, never a part."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=1, sort_keys=True, allow_nan=False, default=str)
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+    fsync_dir(path.parent)
+
+
+def write_json_atomic(path: Path, obj: Mapping[str, Any]) -> None:
+    """Write ``obj`` as JSON durably (:func:`write_text_durable`: readers and crashes never
+    see half a file)."""
+    write_text_durable(path, json.dumps(obj, indent=1, sort_keys=True, allow_nan=False,
+                                        default=str))
 
 
 def append_jsonl(path: Path, obj: Mapping[str, Any]) -> None:

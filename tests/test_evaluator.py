@@ -232,6 +232,9 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
         assert all(e.split == "val" for e in ev.episodes) and len(ev.episodes) == 2
         pub = client.publisher(keys.checkpoint)
         assert pub.wait_matched(10)
+        # garbage probes until one arrives (a put right after matching may be lost); they
+        # arrive before the notice and are counted as malformed by the same poll
+        assert pub.put_until(b"\x93probe", lambda: len(ev._inbox._items) > 0, 20)
         pub.put(_notice(1, ckpt))
         out = ev.poll(timeout=20)
         assert out is not None and out.status == "evaluated" and out.version == 1

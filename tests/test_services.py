@@ -19,7 +19,7 @@ from common.categories import room_index
 from common.config import ConfigError, load_config
 from common.policy.actions import action_distribution
 from common.policy.observation import collate
-from common.transport.codec import quantise_map
+from common.transport.codec import encode_array, quantise_map
 from common.transport.keys import RunKeys
 from common.transport.messages import TrajectoryChunk, Weights, pack_graphs
 from common.world.env import ObjectNavEnv
@@ -64,8 +64,9 @@ def replay(core_or_model, chunk: TrajectoryChunk):
 
 
 def synthetic_chunk(config, version: int, steps: int | None = None, seq: int = 0,
-                    seed: int = 0) -> TrajectoryChunk:
-    """A chunk of the shapes the tiny learner expects (random content)."""
+                    seed: int = 0, incarnation: int = 1) -> TrajectoryChunk:
+    """A chunk of the shapes the tiny learner expects (random content), acted with version
+    ``(incarnation, version)`` (1: a learner's first start in its run folder)."""
     rng = np.random.default_rng(seed)
     t = steps or config.services.chunk_length
     k, g = config.policy.map_input_size, config.goals.goal_grid_size
@@ -81,7 +82,7 @@ def synthetic_chunk(config, version: int, steps: int | None = None, seq: int = 0
         values=np.zeros(t, np.float32), rewards=rng.random(t, dtype=np.float32),
         dones=np.zeros(t, bool), starts=np.zeros(t, bool),
         log_priors=np.zeros((t, g * g), np.float32), node_labels=rng.integers(-1, 7, 2 * t),
-        hidden=np.zeros(config.policy.hidden_size, np.float32))
+        hidden=np.zeros(config.policy.hidden_size, np.float32), policy_incarnation=incarnation)
 
 
 def _wait(cond, timeout: float) -> bool:
@@ -148,11 +149,15 @@ def test_actor_chunks_continue_each_other_and_carry_their_version(tmp_path):
             else:
                 assert c.next_value == 0.0
     assert any(len(c.node_labels) for c in chunks)  # the graph grew rooms
-    # a learner restarted from an older checkpoint re-publishes a lower version, made later:
-    # actors follow it; a late reply of old weights is ignored
+    # a learner restarted from an older checkpoint re-publishes a lower version of a higher
+    # incarnation: actors follow it; a late reply of old weights is ignored, and so is a
+    # sender's clock (issue 11: created = 1e300 pinned an actor)
     assert not loop.offer_weights(w0)
-    restarted = Weights.from_state(0, w0.state, created=w1.created + 1.0)
+    assert not loop.offer_weights(Weights.from_state(0, w0.state, created=1e300,
+                                                     incarnation=w1.incarnation))
+    restarted = Weights.from_state(0, w0.state, incarnation=w1.incarnation + 1)
     assert loop.offer_weights(restarted) and loop.version == 0
+    assert loop.key == (w1.incarnation + 1, 0)
     assert not loop.offer_weights(w1)
     # the learner's buffer holds the same decisions, one chunk per column
     buf = rollout_from_chunks(chunks[-2:], 36, 16, 0.99, 0.95)
@@ -301,6 +306,13 @@ def test_learner_counts_bad_chunks_and_keeps_learning(tmp_path):
         with open_session(sender_cfg) as s:
             pub = s.publisher(keys.traj("x"))
             assert pub.wait_matched(10)
+            core = learner.core
+            # probes (a bad value, the one reason not tested below) until one arrives: a put
+            # right after matching may be lost (Publisher.put_until)
+            probe = msgpack.unpackb(synthetic_chunk(cfg, 0).encode(1 << 26), raw=False)
+            probe["body"]["goal_category"] = encode_array(np.full(2, 99))  # no such goal
+            probe = msgpack.packb(probe, use_bin_type=True)
+            assert pub.put_until(probe, lambda: core.rejects["bad_value"] > 0, 20)
             good = synthetic_chunk(cfg, 0).encode(1 << 26)
             env = msgpack.unpackb(good, raw=False)
             env["version"] = 1
@@ -311,8 +323,8 @@ def test_learner_counts_bad_chunks_and_keeps_learning(tmp_path):
                    synthetic_chunk(cfg, 0, steps=3).encode(1 << 26)]
             for p in bad:
                 pub.put(p)
-            core = learner.core
-            assert _wait(lambda: core.rejects.total == 6, 20), core.rejects.as_dict()
+            probes = lambda: core.rejects["bad_value"]  # noqa: E731 - late ones still count
+            assert _wait(lambda: core.rejects.total - probes() == 6, 20), core.rejects.as_dict()
             assert core.version == 0 and th.is_alive()
             pub.put(good)
             pub.put(synthetic_chunk(cfg, 0, seq=1, seed=1).encode(1 << 26))
@@ -322,7 +334,7 @@ def test_learner_counts_bad_chunks_and_keeps_learning(tmp_path):
         counts = core.rejects.as_dict()
         assert counts == {**dict.fromkeys(counts, 0), "malformed": 1, "oversized": 1,
                           "wrong_schema": 1, "wrong_version": 1, "future": 1, "bad_shape": 1,
-                          "stale": 1}
+                          "stale": 1, "bad_value": probes()}
         assert core.filter.accepted == 2 and th.is_alive()
     finally:
         stop.set()

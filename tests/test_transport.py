@@ -621,7 +621,20 @@ def _wait(cond, timeout: float) -> bool:
     return True
 
 
-@pytest.mark.timeout(45)
+PROBE = b"\x93probe"
+
+
+def _next_real(inbox, timeout: float = 20.0):
+    """The next sample of ``inbox`` that is not a :data:`PROBE` (None after ``timeout``)."""
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        got = inbox.get(timeout=left)
+        if got is not None and got.payload != PROBE:
+            return got
+    return None
+
+
+@pytest.mark.timeout(90)
 def test_two_sessions_exchange_chunks_metrics_and_liveliness():
     from common.transport.session import open_session
     keys = RunKeys("t-zenoh")
@@ -648,9 +661,11 @@ def test_two_sessions_exchange_chunks_metrics_and_liveliness():
 
             traj_pub = actor.publisher(keys.traj("a0"))
             assert traj_pub.wait_matched(10)
+            # probes until one arrives: a put right after matching may be lost (put_until)
+            assert traj_pub.put_until(PROBE, lambda: trajs.get(timeout=0) is not None, 20)
             payload = chunk.encode(cfg.max_message_bytes)
             traj_pub.put(payload)
-            sample = trajs.get(timeout=10)
+            sample = _next_real(trajs)
             assert sample is not None and sample.key == keys.traj("a0")
             assert keys.actor_of_traj(sample.key) == "a0"
             assert sample.encoding == "application/msgpack"
@@ -659,7 +674,7 @@ def test_two_sessions_exchange_chunks_metrics_and_liveliness():
             lag = PolicyLagFilter(cfg.max_policy_lag)
             traj_pub.put(b"\x93garbage")
             traj_pub.put(payload)
-            got = [trajs.get(timeout=10) for _ in range(2)]
+            got = [_next_real(trajs) for _ in range(2)]
             assert all(g is not None for g in got)
             assert lag.admit(got[0].payload, 5, cfg.max_message_bytes) is None
             assert lag.admit(got[1].payload, 5, len(payload) - 1) is None
@@ -672,12 +687,13 @@ def test_two_sessions_exchange_chunks_metrics_and_liveliness():
             own_any = learner.inbox(keys.weights, remote_only=False)
             w_pub = learner.publisher(keys.weights)
             assert w_pub.wait_matched(10)
+            assert w_pub.put_until(PROBE, lambda: got_weights.get(timeout=0) is not None, 20)
             w_pub.put(weights.encode(cfg.max_message_bytes))  # ~1.2 MiB, must not be lost
-            w_sample = got_weights.get(timeout=10)
+            w_sample = _next_real(got_weights)
             assert w_sample is not None
             back = Weights.decode(w_sample.payload, cfg.max_message_bytes)
             assert back.content_hash == weights.content_hash
-            assert own_any.get(timeout=10) is not None
+            assert _next_real(own_any) is not None
             assert own.get(timeout=0.3) is None
 
             # the queryable was declared after the matched subscriber: it may still be on its

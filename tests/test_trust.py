@@ -3,6 +3,10 @@ and env steps are rejected and counted while the service goes on."""
 
 from __future__ import annotations
 
+import json
+import threading
+import time
+
 import msgpack
 import numpy as np
 import pytest
@@ -12,6 +16,7 @@ from common.transport.codec import Reason, encode_array
 from common.transport.messages import Weights, state_hash
 from services.actor.actor import ActorLoop
 from services.learner.learner import LearnerCore
+from services.runtime import read_jsonl
 from tests.test_services import house_envs, synthetic_chunk, tiny
 
 LIMIT = 1 << 26
@@ -107,8 +112,8 @@ def test_actor_rejects_bad_weights_by_reason_and_keeps_the_good_ones(tmp_path):
     payloads = [msgpack.packb(bomb, use_bin_type=True), b"\x00garbage"]
     for st in (nan, wrong_shape, extra, missing):
         # encoded by hand, as a hostile sender would (from_state checks what it builds)
-        body = {"version": 3, "created": 1.0, "state": {k: encode_array(v) for k, v in
-                                                         st.items()}}
+        body = {"version": 3, "incarnation": 1, "created": 1.0,
+                "state": {k: encode_array(v) for k, v in st.items()}}
         body["content_hash"] = state_hash(st)
         payloads.append(msgpack.packb({"schema": "ssag.weights", "version": Weights.VERSION,
                                        "body": body}, use_bin_type=True))
@@ -148,3 +153,82 @@ def test_every_reason_is_a_reject_reason(reason):
     from common.transport.staleness import REJECT_REASONS
 
     assert reason in REJECT_REASONS
+
+
+def _wait(cond, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+@pytest.mark.timeout(180)
+def test_learner_restart_from_an_older_checkpoint_never_deadlocks_the_actor(tmp_path):
+    """The issue's deadlock: the learner dies at v3 with its newest checkpoint at v2 (the v3
+    one lost in the crash), and is resumed from v2 while the actor goes on with v3. The
+    resumed learner is incarnation 2: the actor re-syncs to its (2, 2) on its own (periodic
+    query / re-publication), its chunks are accepted again and training goes on; nothing of
+    the lost v3 is learned from."""
+    from deploy.local_all import role_configs
+    from services.actor.service import ActorService
+    from services.learner.checkpoints import checkpoint_path, list_checkpoints
+    from services.learner.service import LearnerService
+    from services.runtime import free_loopback_port
+
+    cfg = tiny(tmp_path, "transport.run_id=restart", "services.checkpoint_every=2",
+               "services.keep_checkpoints=10", "services.weights_resync_s=0.5",
+               "services.weights_republish_s=1.0")
+    cfgs = role_configs(cfg, f"tcp/127.0.0.1:{free_loopback_port()}")
+    actor = ActorService(cfgs["other"], "a0", env_factory=house_envs, seed=1,
+                         log_episodes=False)
+    astop, lstop = threading.Event(), threading.Event()
+    first = LearnerService(cfgs["learner"], max_updates=3)
+    lt = threading.Thread(target=first.run, args=(lstop,), daemon=True)
+    lt.start()
+    assert first.ready.wait(30)
+    at = threading.Thread(target=actor.run, args=(astop,), daemon=True)
+    at.start()
+    try:
+        lt.join(120)
+        assert not lt.is_alive() and first.core.version == 3
+        run = first.dir
+        checkpoint_path(run, 3).unlink()  # "SIGKILL at v3": its checkpoint never landed
+        assert [v for v, _ in list_checkpoints(run)] == [2]
+        assert _wait(lambda: actor.loop.key == (1, 3), 30), actor.loop.key
+        second = LearnerService(cfgs["learner"], resume=True, max_updates=2)
+        core = second.core
+        assert (core.incarnation, core.version, core.forks) == (2, 2, {1: 2})
+        lstop.clear()
+        lt = threading.Thread(target=second.run, args=(lstop,), daemon=True)
+        lt.start()
+        assert _wait(lambda: actor.loop.key is not None and actor.loop.key[0] == 2, 60), \
+            actor.loop.key
+        lt.join(120)
+        assert not lt.is_alive()
+        assert core.version == 4 and core.updates == 4  # trained on, no deadlock
+        # chunks acted with the lost (1, 3) were dropped as stale, never learned from
+        lines = read_jsonl(run / "learner.jsonl")
+        assert [ln["version"] for ln in lines] == [1, 2, 3, 3, 4]
+        assert all(ln["max_lag"] <= cfg.transport.max_policy_lag for ln in lines)
+        assert [v for v, _ in list_checkpoints(run)] == [2, 4]
+    finally:
+        astop.set()
+        lstop.set()
+        at.join(60)
+        lt.join(60)
+    assert not at.is_alive()
+
+
+def test_a_version_number_of_a_new_incarnation_is_evaluated_anew_and_the_old_kept(tmp_path):
+    from services.evaluator.store import EvalStore
+
+    store = EvalStore(tmp_path / "eval")
+    store.put({"version": 7, "incarnation": 1, "SR": 0.25})
+    assert store.has(7) and store.has(7, 1) and not store.has(7, 2)
+    store.put({"version": 7, "incarnation": 2, "SR": 0.5})
+    again = EvalStore(tmp_path / "eval")
+    assert again.get(7)["incarnation"] == 2 and again.has(7, 2) and not again.has(7, 1)
+    kept = json.loads((tmp_path / "eval" / "v7.i1.json").read_text())
+    assert kept == {"version": 7, "incarnation": 1, "SR": 0.25}

@@ -79,6 +79,12 @@ class ServicesConfig(Strict):
                              "oldest are dropped (ours)")
     weights_timeout_s: float = Field(10.0, gt=0, le=600.0, description="s an actor waits for "
                                      "the learner's weights at start (late joiner)")
+    weights_resync_s: float = Field(5.0, gt=0, le=3600.0, description="s between an actor's "
+                                    "queries of the learner's newest weights (re-sync after a "
+                                    "learner restart or a lost message; ours)")
+    weights_republish_s: float = Field(10.0, gt=0, le=3600.0, description="s between the "
+                                       "learner's re-publications of its current weights "
+                                       "(ours)")
     episode_history: int = Field(1000, ge=1, le=1_000_000, description="newest finished "
                                  "training episodes an actor keeps in memory (all are in "
                                  "<run>/actors/<id>.jsonl; totals are counted exactly; ours)")

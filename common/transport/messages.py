@@ -137,7 +137,7 @@ class TrajectoryChunk:
     = GRU state before the first decision."""
 
     SCHEMA: ClassVar[str] = "ssag.traj"
-    VERSION: ClassVar[int] = 2
+    VERSION: ClassVar[int] = 3
     ARRAYS: ClassVar[dict[str, str]] = {
         "maps": "uint8", "node_features": "float32", "node_offsets": "int64",
         "edge_index": "int64", "edge_features": "float32", "edge_offsets": "int64",
@@ -146,7 +146,8 @@ class TrajectoryChunk:
         "log_priors": "float32", "node_labels": "int64", "hidden": "float32",
     }
     FIELDS: ClassVar[frozenset[str]] = frozenset(
-        {"actor_id", "policy_version", "env_steps", "seq", "next_value", *ARRAYS})
+        {"actor_id", "policy_version", "env_steps", "seq", "next_value", "policy_incarnation",
+         "actor_incarnation", *ARRAYS})
 
     actor_id: str
     policy_version: int
@@ -170,13 +171,16 @@ class TrajectoryChunk:
     node_labels: np.ndarray
     hidden: np.ndarray
     next_value: float = 0.0
+    policy_incarnation: int = 0
+    actor_incarnation: int = 0
 
     def __post_init__(self) -> None:
         try:
             validate_id(self.actor_id, "actor_id")
         except KeyExprError as e:
             raise MalformedMessage(str(e)) from None
-        for name in ("policy_version", "env_steps", "seq"):
+        for name in ("policy_version", "env_steps", "seq", "policy_incarnation",
+                     "actor_incarnation"):
             v = getattr(self, name)
             _check(isinstance(v, int) and not isinstance(v, bool), MalformedMessage,
                    f"{name}: expected an int, got {v!r}")
@@ -234,7 +238,9 @@ class TrajectoryChunk:
     def encode(self, max_bytes: int) -> bytes:
         body: dict[str, Any] = {k: encode_array(getattr(self, k), k) for k in self.ARRAYS}
         body.update(actor_id=self.actor_id, policy_version=self.policy_version,
-                    env_steps=self.env_steps, seq=self.seq, next_value=float(self.next_value))
+                    env_steps=self.env_steps, seq=self.seq, next_value=float(self.next_value),
+                    policy_incarnation=self.policy_incarnation,
+                    actor_incarnation=self.actor_incarnation)
         return encode_message(self.SCHEMA, self.VERSION, body, max_bytes)
 
     @classmethod
@@ -244,7 +250,9 @@ class TrajectoryChunk:
         arrays = {k: b.get_array(k, dtype) for k, dtype in cls.ARRAYS.items()}
         return cls(actor_id=b.get_str("actor_id"), policy_version=b.get_int("policy_version"),
                    env_steps=b.get_int("env_steps"), seq=b.get_int("seq"),
-                   next_value=b.get_float("next_value"), **arrays)
+                   next_value=b.get_float("next_value"),
+                   policy_incarnation=b.get_int("policy_incarnation"),
+                   actor_incarnation=b.get_int("actor_incarnation"), **arrays)
 
 
 def bytes_per_transition(chunk: TrajectoryChunk, payload: bytes | None = None) -> float:
@@ -286,6 +294,11 @@ def state_spec(state: Mapping[str, Any]) -> dict[str, tuple[str, tuple[int, ...]
     return out
 
 
+def _check_incarnation(value: object) -> None:
+    _check(isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= MAX_COUNTER,
+           BadValue, f"incarnation: expected an int in 0..{MAX_COUNTER}, got {value!r}")
+
+
 def _check_hash_text(name: str, text: object) -> str:
     _check(isinstance(text, str) and len(text) == 64 and all(c in "0123456789abcdef"
                                                              for c in text),
@@ -300,17 +313,25 @@ class Weights:
     Build with :meth:`from_state`; decoding checks the hash (:class:`HashMismatch`)."""
 
     SCHEMA: ClassVar[str] = "ssag.weights"
-    VERSION: ClassVar[int] = 1
-    FIELDS: ClassVar[frozenset[str]] = frozenset({"version", "content_hash", "state", "created"})
+    VERSION: ClassVar[int] = 2
+    FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {"version", "incarnation", "content_hash", "state", "created"})
 
     version: int
     content_hash: str
     state: dict[str, np.ndarray]
     created: float
+    incarnation: int = 0
+
+    @property
+    def key(self) -> tuple[int, int]:
+        """``(incarnation, version)``: the order in which weights supersede each other (a
+        restarted learner's incarnation is higher; never the sender's clock)."""
+        return (self.incarnation, self.version)
 
     @classmethod
     def from_state(cls, version: int, state: Mapping[str, np.ndarray],
-                   created: float | None = None) -> Weights:
+                   created: float | None = None, incarnation: int = 0) -> Weights:
         """Weights of ``state`` (name → array; torch users pass ``t.cpu().numpy()``)."""
         st = dict(state)
         for name, a in st.items():
@@ -320,12 +341,14 @@ class Weights:
                    f"state[{name!r}]: expected a numpy array, got {type(a).__name__}")
             _check(a.dtype.name in ALLOWED_DTYPES, BadDtype,
                    f"state[{name!r}]: dtype {a.dtype} is not one of {sorted(ALLOWED_DTYPES)}")
-        return cls(version, state_hash(st), st, time.time() if created is None else created)
+        return cls(version, state_hash(st), st, time.time() if created is None else created,
+                   incarnation)
 
     def __post_init__(self) -> None:
         _check(isinstance(self.version, int) and not isinstance(self.version, bool)
                and 0 <= self.version <= MAX_COUNTER, BadValue, f"version: expected an int in "
                f"0..{MAX_COUNTER}, got {self.version!r}")
+        _check_incarnation(self.incarnation)
         _check_hash_text("content_hash", self.content_hash)
         for name, a in self.state.items():
             if a.dtype.kind == "f":
@@ -347,8 +370,8 @@ class Weights:
                    f"network has {dtype}{list(shape)}")
 
     def encode(self, max_bytes: int) -> bytes:
-        body = {"version": self.version, "content_hash": self.content_hash,
-                "created": float(self.created),
+        body = {"version": self.version, "incarnation": self.incarnation,
+                "content_hash": self.content_hash, "created": float(self.created),
                 "state": {k: encode_array(v, f"state[{k!r}]") for k, v in self.state.items()}}
         return encode_message(self.SCHEMA, self.VERSION, body, max_bytes)
 
@@ -360,7 +383,8 @@ class Weights:
         _check(all(isinstance(k, str) and k for k in raw_state), MalformedMessage,
                "weights: state names must be non-empty strings")
         state = {k: decode_array(v, f"state[{k!r}]") for k, v in raw_state.items()}
-        out = cls(b.get_int("version"), b.get_str("content_hash"), state, b.get_float("created"))
+        out = cls(b.get_int("version"), b.get_str("content_hash"), state, b.get_float("created"),
+                  b.get_int("incarnation"))
         got = state_hash(state)
         if got != out.content_hash:
             raise HashMismatch(f"weights v{out.version}: content hash {out.content_hash[:12]}… "
@@ -379,20 +403,22 @@ class CheckpointNotice:
     ``content_hash`` of the file, training ``counters`` (env steps, updates, drops, ...)."""
 
     SCHEMA: ClassVar[str] = "ssag.checkpoint"
-    VERSION: ClassVar[int] = 1
+    VERSION: ClassVar[int] = 2
     FIELDS: ClassVar[frozenset[str]] = frozenset(
-        {"version", "path", "content_hash", "counters", "created"})
+        {"version", "incarnation", "path", "content_hash", "counters", "created"})
 
     version: int
     path: str
     content_hash: str
     counters: dict[str, int | float] = field(default_factory=dict)
     created: float = field(default_factory=time.time)
+    incarnation: int = 0
 
     def __post_init__(self) -> None:
         _check(isinstance(self.version, int) and not isinstance(self.version, bool)
                and 0 <= self.version <= MAX_COUNTER, BadValue, f"version: expected an int "
                f"in 0..{MAX_COUNTER}, got {self.version!r}")
+        _check_incarnation(self.incarnation)
         _check(isinstance(self.path, str) and bool(self.path), MalformedMessage,
                f"path: expected a non-empty string, got {self.path!r}")
         _check_hash_text("content_hash", self.content_hash)
@@ -404,8 +430,9 @@ class CheckpointNotice:
                    f"counters[{k!r}]: {v!r} is not finite or exceeds {MAX_COUNTER}")
 
     def encode(self, max_bytes: int) -> bytes:
-        body = {"version": self.version, "path": self.path, "content_hash": self.content_hash,
-                "counters": dict(self.counters), "created": float(self.created)}
+        body = {"version": self.version, "incarnation": self.incarnation, "path": self.path,
+                "content_hash": self.content_hash, "counters": dict(self.counters),
+                "created": float(self.created)}
         return encode_message(self.SCHEMA, self.VERSION, body, max_bytes)
 
     @classmethod
@@ -413,7 +440,7 @@ class CheckpointNotice:
         b = Body(decode_message(payload, cls.SCHEMA, cls.VERSION, max_bytes), cls.SCHEMA,
                  cls.FIELDS)
         return cls(b.get_int("version"), b.get_str("path"), b.get_str("content_hash"),
-                   b.get_map("counters"), b.get_float("created"))
+                   b.get_map("counters"), b.get_float("created"), b.get_int("incarnation"))
 
 
 # --------------------------------------------------------------------------------------------

@@ -132,8 +132,28 @@ class Publisher(Handle):
         """Whether a subscriber matching this key is known (anywhere, this session included)."""
         return self._entity is not None and bool(self._entity.matching_status)
 
+    def put_until(self, payload: bytes, done: Callable[[], bool], timeout: float,
+                  period: float = 0.1) -> bool:
+        """Put ``payload`` every ``period`` s until ``done()`` (e.g. "the subscriber got
+        one"), at most ``timeout`` s; whether it was done (at least one put is made).
+        :meth:`wait_matched` is not enough before a first put: in peer mode the matching
+        status turns true before the remote subscription is known, and a put made then is
+        lost (measured on loopback).
+        Samples of one publisher arrive in order, so everything put later arrives after the
+        probes that arrive at all."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.put(payload)
+            end = min(time.monotonic() + period, deadline)
+            while time.monotonic() < end:
+                if done():  # asked once per poll: done() may consume what it saw
+                    return True
+                time.sleep(0.005)
+        return False
+
     def wait_matched(self, timeout: float) -> bool:
-        """Wait up to ``timeout`` s for a matching subscriber; whether one is there."""
+        """Wait up to ``timeout`` s for a matching subscriber; whether one is there (in peer
+        mode possibly before its subscription is known: see :meth:`put_until`)."""
         deadline = time.monotonic() + timeout
         while not self.matched:
             if time.monotonic() >= deadline:

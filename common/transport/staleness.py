@@ -5,15 +5,22 @@ learner, the learner may have updated further. Like Sample Factory's ``max_polic
 (NOTES.md), the learner keeps a chunk only if ``learner_version - chunk.policy_version <=
 max_lag`` and counts the rest, so PPO's clipped ratio (§4.2) only sees near-on-policy data.
 A chunk from a version the learner never published (``policy_version > learner_version``:
-another run's actor, or a corrupt tag) is dropped as ``future``.
+another run's actor, or a corrupt tag) is dropped as ``future``. Versions are ``(learner
+incarnation, number)`` (:class:`PolicyLagFilter`), so a restarted learner never mistakes the
+lost versions of its crashed predecessor for its own.
 """
 
 from __future__ import annotations
 
+import logging
+import math
 import threading
+import time
 
 from common.transport.codec import MessageError, Reason
 from common.transport.messages import TrajectoryChunk
+
+log = logging.getLogger(__name__)
 
 STALE = "stale"
 FUTURE = "future"
@@ -67,8 +74,37 @@ class RejectCounter:
             self._counts.update(counts)
 
 
+class DropLog:
+    """Rate-limited warnings of dropped chunks: at most one line per ``interval_s`` per
+    reason, saying how many were dropped since the last line and one example."""
+
+    def __init__(self, interval_s: float = 10.0) -> None:
+        self.interval_s = interval_s
+        self._lock = threading.Lock()
+        self._since: dict[str, int] = {}
+        self._last: dict[str, float] = {}
+
+    def note(self, reason: str, example: str) -> None:
+        now = time.monotonic()
+        with self._lock:
+            self._since[reason] = self._since.get(reason, 0) + 1
+            if now - self._last.get(reason, -math.inf) < self.interval_s:
+                return
+            n, self._since[reason], self._last[reason] = self._since[reason], 0, now
+        log.warning("dropped %d %s chunk(s) since the last report, e.g. %s", n, reason, example)
+
+
 class PolicyLagFilter:
-    """Accepts a chunk iff ``0 <= learner_version - chunk.policy_version <= max_lag``."""
+    """Accepts a chunk iff it was acted with weights of this learner's lineage at most
+    ``max_lag`` versions ago (module docstring).
+
+    Versions are ``(incarnation, number)``: each learner start has a higher incarnation
+    (:meth:`set_lineage`), and a resumed learner inherits the versions of the checkpoint it
+    resumed from (``forks``: ancestor incarnation → the last version of it inherited). A chunk
+    of the current incarnation, or of an ancestor at or below its fork, is judged by its lag;
+    one of a newer incarnation, or of a version the learner never published, is ``future``;
+    one of an abandoned branch (an older incarnation beyond the fork: weights lost in a
+    crash) is ``stale``. Drops are logged, rate-limited (:class:`DropLog`)."""
 
     def __init__(self, max_lag: int, counter: RejectCounter | None = None) -> None:
         if isinstance(max_lag, bool) or not isinstance(max_lag, int) or max_lag < 0:
@@ -77,16 +113,37 @@ class PolicyLagFilter:
         self.counter = counter if counter is not None else RejectCounter()
         self._lock = threading.Lock()
         self.accepted = 0
+        self.incarnation = 0
+        self.forks: dict[int, int] = {}
+        self.drops = DropLog()
+
+    def set_lineage(self, incarnation: int, forks: dict[int, int]) -> None:
+        self.incarnation, self.forks = int(incarnation), dict(forks)
+
+    def lag(self, incarnation: int, version: int, learner_version: int) -> int | None:
+        """Versions between a chunk's policy and the learner's; None if not of its lineage
+        (negative: a version the learner never published)."""
+        if incarnation == self.incarnation:
+            return learner_version - version
+        if incarnation > self.incarnation:
+            return -1
+        fork = self.forks.get(incarnation)
+        return None if fork is None or version > fork else learner_version - version
 
     def accept(self, chunk: TrajectoryChunk | int, learner_version: int) -> bool:
-        """True to keep ``chunk`` (or a chunk of that policy version); counts a drop."""
-        version = chunk.policy_version if isinstance(chunk, TrajectoryChunk) else chunk
-        lag = learner_version - version
-        if lag < 0:
-            self.counter.add(FUTURE)
-            return False
-        if lag > self.max_lag:
-            self.counter.add(STALE)
+        """True to keep ``chunk`` (or a chunk of that version of the current incarnation);
+        counts a drop."""
+        if isinstance(chunk, TrajectoryChunk):
+            inc, version = chunk.policy_incarnation, chunk.policy_version
+            what = f"{chunk.actor_id}/{chunk.seq} at ({inc}, {version})"
+        else:
+            inc, version, what = self.incarnation, chunk, f"version {chunk}"
+        lag = self.lag(inc, version, learner_version)
+        reason = STALE if lag is None or lag > self.max_lag else FUTURE if lag < 0 else None
+        if reason is not None:
+            self.counter.add(reason)
+            self.drops.note(reason, f"{what}, learner at ({self.incarnation}, "
+                            f"{learner_version})")
             return False
         with self._lock:
             self.accepted += 1

@@ -65,17 +65,19 @@ class TrainingAgent(PolicyAgent):
         self.chunk_length = config.services.chunk_length
         self.label_rooms = config.services.label_rooms
         self.version: int | None = None
+        self.incarnation = 0  # of the learner that made the weights acting now
         self.decisions_made = 0
-        #: policy version of each chunk begun (decision k·T), oldest first
-        self.chunk_versions: collections.deque[int] = collections.deque()
-        self._next: tuple[int, dict[str, torch.Tensor]] | None = None
+        #: policy (incarnation, version) of each chunk begun (decision k·T), oldest first
+        self.chunk_versions: collections.deque[tuple[int, int]] = collections.deque()
+        self._next: tuple[int, int, dict[str, torch.Tensor]] | None = None
         self._scene: Scene | None = None
         self._frame = None
 
-    def offer_weights(self, version: int, state: Mapping[str, torch.Tensor]) -> None:
+    def offer_weights(self, version: int, state: Mapping[str, torch.Tensor],
+                      incarnation: int = 0) -> None:
         """Weights to load at the next chunk boundary (the first decision if none yet); a
         later offer replaces one not yet loaded."""
-        self._next = (int(version), dict(state))
+        self._next = (int(incarnation), int(version), dict(state))
 
     def begin_episode(self, obs: Mapping[str, Any], info: Mapping[str, Any], scene: Scene,
                       start: tuple[float, float, float]) -> None:
@@ -93,12 +95,12 @@ class TrainingAgent(PolicyAgent):
     def _decide(self, truth: Any) -> tuple[int, int] | None:
         if self.decisions_made % self.chunk_length == 0:
             if self._next is not None:
-                version, state = self._next
+                incarnation, version, state = self._next
                 self.set_state_dict(state)
-                self.version, self._next = version, None
+                self.incarnation, self.version, self._next = incarnation, version, None
             if self.version is None:
                 raise RuntimeError("TrainingAgent: no policy weights before the first decision")
-            self.chunk_versions.append(self.version)
+            self.chunk_versions.append((self.incarnation, self.version))
         cell = super()._decide(truth)
         self.decisions_made += 1
         if self.label_rooms and self._open is not None and self._scene is not None:
@@ -111,7 +113,8 @@ class TrainingAgent(PolicyAgent):
 
 
 def chunk_from_decisions(actor_id: str, seq: int, version: int, decisions: Sequence[Decision],
-                         next_value: float, env_steps: int) -> TrajectoryChunk:
+                         next_value: float, env_steps: int, policy_incarnation: int = 0,
+                         actor_incarnation: int = 0) -> TrajectoryChunk:
     """The :class:`TrajectoryChunk` of T consecutive closed decisions of one environment."""
     if not decisions:
         raise ValueError("a chunk needs at least one decision")
@@ -135,7 +138,8 @@ def chunk_from_decisions(actor_id: str, seq: int, version: int, decisions: Seque
         log_priors=np.stack([d.log_prior for d in decisions]).astype(np.float32),
         node_labels=np.concatenate(labels) if labels else np.zeros(0, np.int64),
         hidden=np.asarray(decisions[0].hidden, np.float32),
-        next_value=0.0 if decisions[-1].done else float(next_value))
+        next_value=0.0 if decisions[-1].done else float(next_value),
+        policy_incarnation=int(policy_incarnation), actor_incarnation=int(actor_incarnation))
 
 
 @dataclass
@@ -199,7 +203,10 @@ class ActorLoop:
             maxlen=config.services.episode_history)
         self.totals = EpisodeTotals()
         self.version: int | None = None  # version of the newest weights offered
-        self._created = -float("inf")
+        self.key: tuple[int, int] | None = None  # (incarnation, version) of those weights
+        #: this actor's start (ms since the epoch): tells its chunks from a predecessor's
+        #: of the same id, whose sequence numbers also start at 0
+        self.incarnation = int(time.time() * 1000)
         #: name → (dtype, shape) of the network's state: received weights must match it
         self.spec = state_spec(self.slots[0].agent.network.state_dict())
         #: env steps that raised (the episode was abandoned, its unsent decisions dropped)
@@ -212,18 +219,19 @@ class ActorLoop:
 
     def offer_weights(self, weights: Weights) -> bool:
         """Hand ``weights`` (hash already verified by :meth:`Weights.decode`) to every agent if
-        the learner made them after the newest taken so far (``created``); True if taken.
+        they come after the newest taken so far in ``(incarnation, version)`` order
+        (:attr:`Weights.key`); True if taken, :class:`BadValue` if they do not fit the network.
 
-        Ordering by creation time, not by version, lets a learner restarted from an older
-        checkpoint take the actors back to its own (lower) version; repeats and late replies
-        of older weights are ignored."""
-        if weights.created <= self._created:
+        A restarted learner has a higher incarnation, so its weights take the actors back to
+        its own (possibly lower) version number; repeats and late replies of older weights
+        are ignored. The sender's clock (``created``) plays no part."""
+        if self.key is not None and weights.key <= self.key:
             return False
         weights.check_fits(self.spec)  # BadValue: not this network's tensors
         state = {k: torch.from_numpy(np.array(v)) for k, v in weights.state.items()}
         for s in self.slots:
-            s.agent.offer_weights(weights.version, state)
-        self.version, self._created = weights.version, float(weights.created)
+            s.agent.offer_weights(weights.version, state, weights.incarnation)
+        self.version, self.key = weights.version, weights.key
         return True
 
     def episodes_since(self, finished: int) -> list[EpisodeRecord]:
@@ -306,9 +314,9 @@ class ActorLoop:
                 next_value = s.agent.open_decision.value
             else:  # pragma: no cover - a closed, not-done decision always has a successor
                 break
-            version = s.agent.chunk_versions.popleft()
+            incarnation, version = s.agent.chunk_versions.popleft()
             out.append(chunk_from_decisions(self.actor_id, self.seq, version, part, next_value,
-                                            s.steps_since_chunk))
+                                            s.steps_since_chunk, incarnation, self.incarnation))
             self.seq += 1
             self.decisions += t
             s.steps_since_chunk = 0

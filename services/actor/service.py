@@ -3,6 +3,8 @@
 * declares the liveliness token ``ssag/<run>/alive/actor/<id>``;
 * subscribes to ``ssag/<run>/weights`` (newest only) and, as a late joiner, asks the
   learner's queryable on the same key for the newest weights, retrying until it gets them;
+  it asks again every ``services.weights_resync_s`` (a restarted learner's weights have a
+  higher incarnation and are taken even with a lower version number: no deadlock);
   it never acts with weights the learner did not publish (their version tags the chunks);
   weights are hash-checked on decode and applied between rollouts (chunk boundaries);
 * publishes each chunk on ``ssag/<run>/traj/<id>`` (BLOCK + RELIABLE), timing encode + put
@@ -93,15 +95,18 @@ class ActorService:
             self.stats.version = w.version
         return taken
 
+    def _query_weights(self, session: TransportSession, timeout: float) -> None:
+        replies, errors = session.get(self.keys.weights, timeout=timeout)
+        for r in replies:
+            self.take_weights(r.payload)
+        if errors:
+            log.warning("actor %s: weights query errors: %s", self.actor_id, errors)
+
     def _fetch_newest(self, session: TransportSession, stop: threading.Event) -> None:
         """Late joiner: query the learner until weights arrive (or ``stop``)."""
         timeout = self.config.services.weights_timeout_s
         while not stop.is_set() and not self.loop.has_weights:
-            replies, errors = session.get(self.keys.weights, timeout=min(timeout, 2.0))
-            for r in replies:
-                self.take_weights(r.payload)
-            if errors:
-                log.warning("actor %s: weights query errors: %s", self.actor_id, errors)
+            self._query_weights(session, min(timeout, 2.0))
             if not self.loop.has_weights:
                 stop.wait(0.2)
 
@@ -129,9 +134,14 @@ class ActorService:
         pub = session.publisher(self.keys.traj(self.actor_id))
         self._fetch_newest(session, stop)
         t_start = time.perf_counter()
+        resync = self.config.services.weights_resync_s
+        last_sync = time.monotonic()
         while not stop.is_set():
             for item in weights_in.drain():
                 self.take_weights(item.payload)
+            if time.monotonic() - last_sync >= resync:  # a restarted learner, a lost put
+                self._query_weights(session, min(resync, 1.0))
+                last_sync = time.monotonic()
             chunks = self.loop.step()
             for c in chunks:
                 t0 = time.perf_counter()

@@ -12,7 +12,8 @@ given (the caller opens and closes the session):
 * the liveliness token ``ssag/<run>/alive/evaluator/<id>``.
 
 For each notice (:meth:`Evaluator.handle_notice`): decode it (malformed → rejected, counted);
-skip a version already in the store (restart-safe: the store is reloaded from disk); read the
+skip a version already in the store (restart-safe: the store is reloaded from disk; a version
+number of another learner incarnation is evaluated anew, the older record kept aside); read the
 checkpoint, check its SHA-256 against the notice and load those same bytes with
 ``torch.load(weights_only=True)`` (:mod:`services.evaluator.checkpoints`; missing file,
 mismatch, unloadable → rejected, counted); play the fixed held-out episode set (val split
@@ -192,20 +193,21 @@ class Evaluator:
         first = self._inbox.get(timeout)
         if first is None:
             return None
-        notices: dict[int, CheckpointNotice] = {}
+        notices: dict[tuple[int, int], CheckpointNotice] = {}
         outcome: Outcome | None = None
         for item in (first, *self._inbox.drain()):
             self._count("notices_received")
             n = self._decode(item.payload)
             if isinstance(n, Outcome):
                 outcome = n
-            elif self.store.has(n.version) or n.version in notices:
+            elif self.store.has(n.version, n.incarnation) or (n.incarnation,
+                                                                 n.version) in notices:
                 self._count("already_evaluated")
                 outcome = Outcome("already_evaluated", n.version)
             else:
-                notices[n.version] = n
-        for k, version in enumerate(sorted(notices, reverse=True)):
-            outcome = self.evaluate_notice(notices[version])
+                notices[n.incarnation, n.version] = n
+        for k, key in enumerate(sorted(notices, reverse=True)):
+            outcome = self.evaluate_notice(notices[key])
             if outcome.status == "evaluated":
                 with self._lock:
                     self.counters["superseded"] += len(notices) - k - 1
@@ -241,7 +243,7 @@ class Evaluator:
         """Verify, load (:func:`~services.evaluator.checkpoints.load_verified_policy`),
         benchmark, store and publish one decoded notice."""
         v = notice.version
-        if self.store.has(v):
+        if self.store.has(v, notice.incarnation):
             self._count("already_evaluated")
             return Outcome("already_evaluated", v)
         path = self._resolve(notice.path)

@@ -43,7 +43,8 @@ def version_record(*, run: str, notice: CheckpointNotice, split: str, seed: int,
     overall = s["overall"]
     record = {
         "schema": RECORD_SCHEMA, "schema_version": RECORD_SCHEMA_VERSION,
-        "run": run, "version": notice.version, "agent": AGENT_NAME,
+        "run": run, "version": notice.version, "incarnation": notice.incarnation,
+        "agent": AGENT_NAME,
         "split": split, "seed": seed, "episodes": len(results),
         **headline(overall),
         "overall": overall, "per_goal": s["per_goal"], "per_source": s["per_source"],

@@ -113,8 +113,11 @@ class EvalStore:
         """Evaluated versions, ascending."""
         return sorted(self._records)
 
-    def has(self, version: int) -> bool:
-        return version in self._records
+    def has(self, version: int, incarnation: int | None = None) -> bool:
+        """Whether ``version`` is stored (of learner ``incarnation``, when given)."""
+        rec = self._records.get(version)
+        return rec is not None and (incarnation is None
+                                    or rec.get("incarnation", 0) == incarnation)
 
     def get(self, version: int) -> dict[str, Any] | None:
         return self._records.get(version)
@@ -134,6 +137,13 @@ class EvalStore:
             raise ValueError(f"an evaluation record needs an int version >= 0, got {version!r}")
         rec = dict(record)
         path = self.path_of(version)
+        old = self._records.get(version)
+        if old is not None and old.get("incarnation", 0) != rec.get("incarnation", 0):
+            # the same number from another learner incarnation (a restart that lost versions):
+            # the old record is kept beside, under a name load() does not read
+            aside = self.root / f"v{version}.i{old.get('incarnation', 0)}.json"
+            os.replace(path, aside)
+            log.info("v%d of incarnation %s kept as %s", version, old.get("incarnation"), aside)
         atomic_write_json(path, rec)
         self._records[version] = rec
         self.write_index(counters)

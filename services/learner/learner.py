@@ -39,12 +39,35 @@ from common.transport.codec import Reason
 from common.transport.messages import CheckpointNotice, TrajectoryChunk, Weights
 from common.transport.staleness import STALE, UPDATE_FAILED, PolicyLagFilter, RejectCounter
 from services.learner.checkpoints import newest_checkpoint, read_checkpoint, write_checkpoint
+from services.runtime import write_text_durable
 
 log = logging.getLogger(__name__)
 
 #: ``env_steps``: env steps of the chunks learned from; ``env_steps_received``: of every
 #: admitted chunk (stale ones dropped later included).
 COUNTERS = ("version", "updates", "env_steps", "samples", "chunks", "env_steps_received")
+
+
+#: checkpoint counter ``fork_<k>`` = the last version of incarnation k this lineage inherited
+FORK = "fork_"
+INCARNATION_FILE = "incarnation"
+
+
+def next_incarnation(run_dir: Path, inherited: int) -> int:
+    """One more than every incarnation started in ``run_dir`` (its ``incarnation`` file) and
+    than ``inherited`` (the resumed checkpoint's); written durably before it is used, so a
+    crash can never make two learners share one."""
+    path = Path(run_dir) / INCARNATION_FILE
+    try:
+        last = int(path.read_text().strip())
+    except FileNotFoundError:
+        last = 0
+    except (OSError, ValueError) as e:
+        log.warning("%s unreadable (%s): incarnations restart above the checkpoint's", path, e)
+        last = 0
+    incarnation = max(last, inherited) + 1
+    write_text_durable(path, f"{incarnation}\n")
+    return incarnation
 
 
 def check_batch_geometry(config: SSAGConfig) -> None:
@@ -130,20 +153,29 @@ class LearnerCore:
             "steps": config.services.chunk_length,
         }
         self.resumed_from: Path | None = None
+        #: ancestor incarnation → the last version of it this learner inherited
+        self.forks: dict[int, int] = {}
+        inherited = 0
         if resume:
             path = newest_checkpoint(self.run_dir)
             if path is not None:
-                self._restore(path)
+                inherited = self._restore(path)
+        #: this learner's incarnation: higher than every earlier start in this run folder
+        self.incarnation = next_incarnation(self.run_dir, inherited)
+        self.filter.set_lineage(self.incarnation, self.forks)
 
     # ---- state -------------------------------------------------------------------------
 
     def counters(self) -> dict[str, int | float]:
         out: dict[str, int | float] = {k: getattr(self, k) for k in COUNTERS}
+        out["incarnation"] = self.incarnation
+        out.update({f"{FORK}{k}": v for k, v in self.forks.items()})
         out.update({f"reject_{k}": v for k, v in self.rejects.as_dict().items()})
         out["accepted"] = self.filter.accepted
         return out
 
-    def _restore(self, path: Path) -> None:
+    def _restore(self, path: Path) -> int:
+        """Load ``path``; the incarnation that wrote it (its versions become ours)."""
         counters = read_checkpoint(path, self.model, self.trainer.optimizer)
         for k in COUNTERS:
             setattr(self, k, int(counters.get(k, 0)))
@@ -153,7 +185,12 @@ class LearnerCore:
         self.trainer.updates = self.updates
         self.trainer.generator.manual_seed(self.config.seed + 1_000_003 * self.updates)
         self.resumed_from = path
+        written_by = int(counters.get("incarnation", 0))
+        self.forks = {int(k[len(FORK):]): int(v) for k, v in counters.items()
+                      if k.startswith(FORK) and k[len(FORK):].isdigit()}
+        self.forks[written_by] = self.version
         log.info("resumed from %s: version %d, %d updates", path, self.version, self.updates)
+        return written_by
 
     # ---- chunks --------------------------------------------------------------------------
 
@@ -240,7 +277,8 @@ class LearnerCore:
             return None
         dt = time.perf_counter() - t0
         n = sum(c.steps for c in batch)
-        lags = [self.version - c.policy_version for c in batch]
+        lags = [self.filter.lag(c.policy_incarnation, c.policy_version, self.version) or 0
+                for c in batch]
         self.version += 1
         self.updates += 1
         self.samples += n
@@ -256,7 +294,8 @@ class LearnerCore:
     def _drop_stale(self) -> None:
         keep = []
         for c in self.pending:
-            if self.version - c.policy_version > self.filter.max_lag:
+            lag = self.filter.lag(c.policy_incarnation, c.policy_version, self.version)
+            if lag is None or lag > self.filter.max_lag:
                 self.rejects.add(STALE)
             else:
                 keep.append(c)
@@ -267,7 +306,8 @@ class LearnerCore:
         if self._weights is None or self._weights.version != self.version:
             state = {k: v.detach().cpu().numpy().copy()
                      for k, v in self.model.state_dict().items()}
-            self._weights = Weights.from_state(self.version, state)
+            self._weights = Weights.from_state(self.version, state,
+                                               incarnation=self.incarnation)
         return self._weights
 
     def checkpoint(self) -> CheckpointNotice:
@@ -276,7 +316,8 @@ class LearnerCore:
         path, digest = write_checkpoint(self.run_dir, self.version, self.model,
                                         self.trainer.optimizer, counters,
                                         self.config.services.keep_checkpoints)
-        return CheckpointNotice(self.version, str(path.resolve()), digest, counters)
+        return CheckpointNotice(self.version, str(path.resolve()), digest, counters,
+                                incarnation=self.incarnation)
 
     @property
     def checkpoint_due(self) -> bool:

@@ -4,7 +4,9 @@
 * an inbox on ``ssag/<run>/traj/*`` (bounded by ``services.inbox_limit``); every payload goes
   through :meth:`LearnerCore.offer` (bad ones are counted, never raised);
 * after each PPO update: weights (version + 1, SHA-256 content hash) published on
-  ``ssag/<run>/weights`` and served to late joiners by a queryable on the same key;
+  ``ssag/<run>/weights`` and served to late joiners by a queryable on the same key; the
+  current weights are re-published every ``services.weights_republish_s``. Versions are
+  ``(incarnation, number)``: every start of the learner has a higher incarnation;
 * every ``services.checkpoint_every`` updates (and at shutdown, when anything was learned
   since the last one) a checkpoint and a :class:`CheckpointNotice` on ``ssag/<run>/checkpoint``;
 * ``<run>/learner.jsonl`` gets one line per update (losses, KL, rewards, counters, rates);
@@ -93,8 +95,12 @@ class LearnerService:
         self.ready.set()
         done = 0
         last_status = 0.0
+        last_publish = time.monotonic()
         try:
             while not stop.is_set():
+                if time.monotonic() - last_publish >= cfg.services.weights_republish_s:
+                    weights_pub.put(self._weights_payload())  # actors re-sync on their own
+                    last_publish = time.monotonic()
                 item = inbox.get(timeout=0.1)
                 items = ([item] if item is not None else []) + inbox.drain()
                 for it in items:
@@ -107,6 +113,7 @@ class LearnerService:
                     done += 1
                     self._samples.add(res.samples)
                     weights_pub.put(self._weights_payload())
+                    last_publish = time.monotonic()
                     self._log(res)
                     if core.checkpoint_due:
                         self._checkpoint(notice_pub)
