@@ -10,7 +10,8 @@ Shows progress (env steps/s received by the learner, updates, policy version, re
 latest SR/SPL when the evaluator publishes ``ssag/<run>/metrics/latest``); Ctrl-C stops
 everything cleanly (the learner writes a last checkpoint). The run folder
 ``<services.runs_dir>/<run_id>/`` gets the checkpoints, ``learner.jsonl``, the actors'
-episode logs, ``summary.json`` and ``learning_curve.png``.
+episode logs, ``summary.json`` and ``learning_curve.png``. Every message is signed with the
+run's secret (``<run>/secret``, mode 600, made on the first start; :func:`with_run_secret`).
 
 With no options it runs a short demo (:data:`DEMO_OVERRIDES`, 3 minutes): small PPO batches
 so that updates, weights and checkpoints are visible within the first minute on 2 cores.
@@ -90,6 +91,19 @@ class InProcessEvaluator:
             ev.run_forever(stop)
 
 
+def with_run_secret(config: SSAGConfig, rdir: Path) -> SSAGConfig:
+    """``config`` signing every message with the run's secret: ``<run>/secret`` (made once,
+    mode 600) unless a secret file is configured already (``$SSAG_RUN_SECRET`` wins over
+    both, common/transport/auth.py)."""
+    from common.transport.auth import write_secret
+
+    t = config.transport
+    if t.secret_file is not None:
+        return config
+    path = write_secret(rdir / "secret")
+    return config.model_copy(update={"transport": t.model_copy(update={"secret_file": path})})
+
+
 def role_configs(config: SSAGConfig, endpoint: str) -> dict[str, SSAGConfig]:
     """The learner listens on ``endpoint``; actors and the evaluator connect to it."""
     t = config.transport
@@ -143,6 +157,9 @@ def _monitor(config: SSAGConfig, progress: Progress, stop: threading.Event,
         ready.set()
         while not stop.is_set():
             for it in notices.drain():
+                if it.auth is not None:
+                    log.warning("checkpoint notice dropped: %s", it.auth)
+                    continue
                 try:
                     n = CheckpointNotice.decode(it.payload, max_bytes)
                 except MessageError as e:
@@ -151,6 +168,8 @@ def _monitor(config: SSAGConfig, progress: Progress, stop: threading.Event,
                 with progress.lock:
                     progress.notices.append(n)
             for it in metrics.drain():
+                if it.auth is not None:
+                    continue
                 try:
                     m = parse_metrics(it.payload, max_bytes)
                 except MessageError:
@@ -205,6 +224,7 @@ def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool
 
     stop = stop or threading.Event()
     rdir = run_dir(config)
+    config = with_run_secret(config, rdir)
     endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     cfgs = role_configs(config, endpoint)
     progress = Progress()

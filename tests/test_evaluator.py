@@ -202,6 +202,12 @@ def test_bad_notices_and_checkpoints_are_rejected_and_counted(setup, tmp_path):
         assert (st["rejected_malformed"], st["rejected_missing_file"],
                 st["rejected_hash_mismatch"], st["rejected_unloadable"]) == (1, 1, 1, 2)
         assert ev.store.versions() == []
+        # with a run secret, the session flags unsigned / badly signed notices: never read
+        for auth in ("unsigned", "bad_signature"):
+            out = ev.handle_notice(_notice(5, good), auth=auth)
+            assert (out.status, out.reason) == ("rejected", f"rejected_{auth}")
+        assert ev.stats()["rejected_unsigned"] == ev.stats()["rejected_bad_signature"] == 1
+        assert ev.store.versions() == []
         index = json.loads((tmp_path / "run" / "eval" / "index.json").read_text())
         assert index["counters"]["rejected_unloadable"] == 2 and index["versions"] == []
         replies, errors = _answered(client, keys.metrics_latest)

@@ -69,6 +69,7 @@ from common.config.reasoning import (  # noqa: F401
 )
 from common.config.transport import (  # noqa: F401
     ServicesConfig,
+    TLSConfig,
     TransportConfig,
 )
 from common.config.world import (  # noqa: F401

@@ -14,6 +14,23 @@ from common.config.base import Strict
 # --------------------------------------------------------------------------------------------
 
 
+class TLSConfig(Strict):
+    """Zenoh TLS links (``tls/<host>:<port>`` endpoints; Zenoh's ``transport/link/tls``
+    section). PEM files; paths, never key material, in the configuration."""
+
+    root_ca_certificate: Path | None = Field(None, description="CA that signed the peers' "
+                                             "certificates (a client verifies the router)")
+    listen_certificate: Path | None = Field(None, description="this host's certificate "
+                                            "(a listener: the learner's router)")
+    listen_private_key: Path | None = Field(None, description="its private key (mode 600)")
+    connect_certificate: Path | None = Field(None, description="client certificate (mTLS)")
+    connect_private_key: Path | None = Field(None, description="its private key (mTLS)")
+    enable_mtls: bool = Field(False, description="the listener requires client certificates "
+                              "signed by root_ca_certificate")
+    verify_name_on_connect: bool = Field(True, description="a client checks that the "
+                                         "router's certificate names the host it dialled")
+
+
 class TransportConfig(Strict):
     """Zenoh session and message limits (``common/transport``). The paper (§4.2) trains with
     PPO but says nothing of distribution; the defaults follow NOTES.md (Zenoh traps found on
@@ -46,6 +63,22 @@ class TransportConfig(Strict):
                                 "Factory max_policy_lag; ours)")
     query_timeout_s: float = Field(5.0, gt=0, le=600.0, description="s a get() waits for "
                                    "replies (ours)")
+    secret_file: Path | None = Field(None, description="file holding the run secret (mode "
+                                     "600): every message is signed with HMAC-SHA256 and "
+                                     "unsigned ones are dropped (common/transport/auth.py)")
+    secret_env: str = Field("SSAG_RUN_SECRET", description="environment variable holding the "
+                            "run secret; wins over secret_file ('' = ignore the environment)")
+    tls: TLSConfig = Field(default_factory=TLSConfig, description="Zenoh TLS certificates "
+                           "(used by tls/... endpoints)")
+    user: str | None = Field(None, description="Zenoh user/password authentication: this "
+                             "client's user name")
+    password_file: Path | None = Field(None, description="file holding this client's Zenoh "
+                                       "password (never the password itself here)")
+    users_file: Path | None = Field(None, description="router side: Zenoh's dictionary file "
+                                    "of 'user:password' lines accepted")
+    access_control_file: Path | None = Field(None, description="JSON5 file with Zenoh's "
+                                             "'access_control' section (rules, subjects, "
+                                             "policies), e.g. deploy/acl.json5")
 
     @model_validator(mode="after")
     def _endpoints(self) -> TransportConfig:

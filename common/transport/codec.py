@@ -55,6 +55,8 @@ class Reason(StrEnum):
     BAD_SHAPE = "bad_shape"
     HASH_MISMATCH = "hash_mismatch"
     BAD_VALUE = "bad_value"
+    UNSIGNED = "unsigned"  # a run secret is configured and the message carries no MAC
+    BAD_SIGNATURE = "bad_signature"  # its MAC does not verify (common.transport.auth)
 
 
 class MessageError(ValueError):

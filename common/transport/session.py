@@ -27,11 +27,13 @@ import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import zenoh
 
 from common.config import TransportConfig
+from common.transport.auth import SecretError, Signer, load_secret
 from common.transport.keys import KeyExprError
 from common.transport.messages import MSGPACK_ENCODING
 
@@ -44,11 +46,14 @@ class TransportError(RuntimeError):
 
 @dataclass(frozen=True)
 class Received:
-    """One sample or reply: concrete key, payload bytes, encoding text."""
+    """One sample or reply: concrete key, payload bytes, encoding text, and ``auth``: None if
+    it is signed with the run secret (or no secret is configured), else why not
+    (``unsigned`` / ``bad_signature``: drop it and count that reason)."""
 
     key: str
     payload: bytes
     encoding: str
+    auth: str | None = None
 
 
 #: A queryable handler: (query key, query parameters) -> [(reply key, payload, encoding)].
@@ -75,11 +80,39 @@ def zenoh_config(config: TransportConfig) -> zenoh.Config:
     # the decoders and are counted as "oversized"; far larger ones Zenoh drops itself.
     conf.insert_json5("transport/link/rx/max_message_size",
                       json.dumps(min(2 * config.max_message_bytes + (1 << 20), 1 << 31)))
+    _security(conf, config)
     return conf
 
 
-def _received(sample: zenoh.Sample) -> Received:
-    return Received(str(sample.key_expr), sample.payload.to_bytes(), str(sample.encoding))
+def _read_text(path: Any, what: str) -> str:
+    try:
+        return Path(path).read_text(encoding="utf-8").strip()
+    except OSError as e:
+        raise TransportError(f"transport.{what} {path}: cannot read it ({e})") from None
+
+
+def _security(conf: zenoh.Config, config: TransportConfig) -> None:
+    """TLS certificates, user/password and access control (TransportConfig's fields)."""
+    for name, value in config.tls.model_dump().items():
+        if value is not None:
+            conf.insert_json5(f"transport/link/tls/{name}", json.dumps(
+                value if isinstance(value, bool) else str(value)))
+    if config.user is not None:
+        if config.password_file is None:
+            raise TransportError("transport.user needs transport.password_file")
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(config.user))
+        conf.insert_json5("transport/auth/usrpwd/password",
+                          json.dumps(_read_text(config.password_file, "password_file")))
+    if config.users_file is not None:
+        conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(
+            str(config.users_file)))
+    if config.access_control_file is not None:
+        text = _read_text(config.access_control_file, "access_control_file")
+        try:
+            conf.insert_json5("access_control", text)
+        except zenoh.ZError as e:
+            raise TransportError(f"transport.access_control_file {config.access_control_file}"
+                                 f": not a Zenoh access_control section ({e})") from None
 
 
 def _reply_err(query: zenoh.Query, error: Exception) -> None:
@@ -116,16 +149,22 @@ class Handle:
 
 
 class Publisher(Handle):
-    """A BLOCK + RELIABLE publisher on one key."""
+    """A BLOCK + RELIABLE publisher on one key (each put signed when a secret is set)."""
 
-    def __init__(self, entity: zenoh.Publisher, key: str, encoding: str) -> None:
+    def __init__(self, entity: zenoh.Publisher, key: str, encoding: str,
+                 signer: Signer | None = None) -> None:
         super().__init__(entity, key)
         self.encoding = encoding
+        self._signer = signer
 
     def put(self, payload: bytes) -> None:
         if self._entity is None:
             raise RuntimeError(f"publisher on {self.key} is closed")
-        self._entity.put(payload)
+        if self._signer is None:
+            self._entity.put(payload)
+        else:
+            self._entity.put(payload, attachment=self._signer.sign(self.key, self.encoding,
+                                                                   payload))
 
     @property
     def matched(self) -> bool:
@@ -200,10 +239,23 @@ class Inbox(Handle):
 
 
 class TransportSession:
-    """An open Zenoh session (use :func:`open_session` in a ``with`` block)."""
+    """An open Zenoh session (use :func:`open_session` in a ``with`` block). ``secret``
+    (default: :func:`~common.transport.auth.load_secret` of the config) signs what it sends
+    and checks what it receives (:class:`Received` ``auth``)."""
 
-    def __init__(self, config: TransportConfig) -> None:
+    def __init__(self, config: TransportConfig, secret: bytes | None | str = "config") -> None:
         self.config = config
+        if isinstance(secret, str):
+            try:
+                secret = load_secret(config.secret_file, config.secret_env)
+            except SecretError as e:
+                raise TransportError(str(e)) from None
+        self.signer = Signer(secret) if secret is not None else None
+        if self.signer is None:
+            auth_log = logging.getLogger("common.transport.auth")
+            (auth_log.warning if config.mode != "peer" else auth_log.debug)(
+                "no run secret (transport.secret_file / $%s): messages are not "
+                "authenticated", config.secret_env)
         try:
             self._session: zenoh.Session | None = zenoh.open(zenoh_config(config))
         except zenoh.ZError as e:
@@ -266,18 +318,30 @@ class TransportSession:
             key, encoding=zenoh.Encoding(encoding),
             congestion_control=zenoh.CongestionControl.BLOCK,
             reliability=zenoh.Reliability.RELIABLE)
-        return self._keep(Publisher(pub, key, encoding))
+        return self._keep(Publisher(pub, key, encoding, self.signer))
+
+    def _attachment(self, key: str, encoding: str, payload: bytes) -> bytes | None:
+        return None if self.signer is None else self.signer.sign(key, encoding, payload)
+
+    def _received(self, sample: zenoh.Sample) -> Received:
+        key, payload, enc = str(sample.key_expr), sample.payload.to_bytes(), str(sample.encoding)
+        auth = None
+        if self.signer is not None:
+            att = sample.attachment
+            auth = self.signer.check(key, enc, payload, None if att is None else att.to_bytes())
+        return Received(key, payload, enc, auth)
 
     def put(self, key: str, payload: bytes, encoding: str = MSGPACK_ENCODING) -> None:
         """One-off BLOCK put (for rare messages; use :meth:`publisher` for streams)."""
         self.session.put(key, payload, encoding=zenoh.Encoding(encoding),
-                         congestion_control=zenoh.CongestionControl.BLOCK)
+                         congestion_control=zenoh.CongestionControl.BLOCK,
+                         attachment=self._attachment(key, encoding, payload))
 
     def _declare_subscriber(self, key: str, callback: Callable[[Received], None],
                             remote_only: bool) -> zenoh.Subscriber:
         def on_sample(sample: zenoh.Sample) -> None:
             try:
-                callback(_received(sample))
+                callback(self._received(sample))
             except Exception:
                 log.exception("subscriber callback on %s failed", key)
 
@@ -311,7 +375,8 @@ class TransportSession:
                 try:
                     replies = list(handler(asked, str(query.parameters)))
                     for rkey, payload, encoding in replies:
-                        query.reply(rkey, payload, encoding=zenoh.Encoding(encoding))
+                        query.reply(rkey, payload, encoding=zenoh.Encoding(encoding),
+                                    attachment=self._attachment(rkey, encoding, payload))
                 except EXPECTED_QUERY_ERRORS as e:
                     log.debug("queryable on %s: no answer to %s: %s", key, asked, e)
                     _reply_err(query, e)
@@ -332,7 +397,7 @@ class TransportSession:
         errors: list[str] = []
         for reply in self.session.get(selector, timeout=t):
             if reply.ok is not None:
-                replies.append(_received(reply.ok))
+                replies.append(self._received(reply.ok))
             elif reply.err is not None:
                 errors.append(reply.err.payload.to_bytes().decode("utf-8", "replace"))
         return replies, errors
@@ -365,6 +430,8 @@ class TransportSession:
         return self._keep(Handle(sub, key))
 
 
-def open_session(config: TransportConfig) -> TransportSession:
-    """Open a Zenoh session; use it as ``with open_session(cfg) as s: ...`` (always closed)."""
-    return TransportSession(config)
+def open_session(config: TransportConfig,
+                 secret: bytes | None | str = "config") -> TransportSession:
+    """Open a Zenoh session; use it as ``with open_session(cfg) as s: ...`` (always closed).
+    ``secret``: the run secret (bytes), None for none, default read from the config."""
+    return TransportSession(config, secret)

@@ -74,10 +74,16 @@ class ActorService:
                                       if log_episodes else None)
         self._logged = 0  # episodes of the loop already appended to log_path
 
-    def take_weights(self, payload: bytes) -> bool:
+    def take_weights(self, payload: bytes, auth: str | None = None) -> bool:
         """Decode and offer one weights payload; a bad one (undecodable, non-finite, not this
         network's tensors) is counted by reason in :attr:`rejects`, never raised, and so are
-        weights not newer than those taken (``stale``). Whether the weights were taken."""
+        weights not newer than those taken (``stale``) and, with a run secret, unsigned or
+        badly signed ones (``auth``, the session's verdict). Whether the weights were taken."""
+        if auth is not None:
+            self.rejects.add(auth)
+            self.stats.bad_weights += 1
+            self.stats.weights_rejects = self.rejects.as_dict()
+            return False
         try:
             w = Weights.decode(payload, self.config.transport.max_message_bytes)
             taken = self.loop.offer_weights(w)
@@ -98,7 +104,7 @@ class ActorService:
     def _query_weights(self, session: TransportSession, timeout: float) -> None:
         replies, errors = session.get(self.keys.weights, timeout=timeout)
         for r in replies:
-            self.take_weights(r.payload)
+            self.take_weights(r.payload, r.auth)
         if errors:
             log.warning("actor %s: weights query errors: %s", self.actor_id, errors)
 
@@ -138,7 +144,7 @@ class ActorService:
         last_sync = time.monotonic()
         while not stop.is_set():
             for item in weights_in.drain():
-                self.take_weights(item.payload)
+                self.take_weights(item.payload, item.auth)
             if time.monotonic() - last_sync >= resync:  # a restarted learner, a lost put
                 self._query_weights(session, min(resync, 1.0))
                 last_sync = time.monotonic()

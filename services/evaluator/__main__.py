@@ -160,6 +160,11 @@ def query(cfg: SSAGConfig, what: str, timeout: float, out: TextIO = sys.stdout) 
             if replies or errors:
                 break
             time.sleep(min(0.05, max(0.0, deadline - time.monotonic())))
+    forged = [r for r in replies if r.auth is not None]
+    replies = [r for r in replies if r.auth is None]
+    if forged:
+        print(f"warning: {len(forged)} repl(ies) to {sel} dropped: "
+              + ", ".join(sorted({r.auth for r in forged})), file=sys.stderr)
     if errors and not replies:
         print(f"error: {sel}: " + "; ".join(errors), file=sys.stderr)
         return 1

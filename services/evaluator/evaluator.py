@@ -197,7 +197,7 @@ class Evaluator:
         outcome: Outcome | None = None
         for item in (first, *self._inbox.drain()):
             self._count("notices_received")
-            n = self._decode(item.payload)
+            n = self._decode(item.payload, item.auth)
             if isinstance(n, Outcome):
                 outcome = n
             elif self.store.has(n.version, n.incarnation) or (n.incarnation,
@@ -215,13 +215,16 @@ class Evaluator:
                 break
         return outcome
 
-    def handle_notice(self, payload: bytes) -> Outcome:
-        """Decode one notice payload (msgpack) and evaluate it now (module docstring)."""
+    def handle_notice(self, payload: bytes, auth: str | None = None) -> Outcome:
+        """Decode one notice payload (msgpack) and evaluate it now (module docstring);
+        ``auth`` is the session's verdict on its signature (None: signed or no secret)."""
         self._count("notices_received")
-        n = self._decode(payload)
+        n = self._decode(payload, auth)
         return n if isinstance(n, Outcome) else self.evaluate_notice(n)
 
-    def _decode(self, payload: bytes) -> CheckpointNotice | Outcome:
+    def _decode(self, payload: bytes, auth: str | None = None) -> CheckpointNotice | Outcome:
+        if auth is not None:
+            return self._reject(None, f"rejected_{auth}", "not signed with the run secret")
         try:
             return CheckpointNotice.decode(payload, self.config.transport.max_message_bytes)
         except MessageError as e:

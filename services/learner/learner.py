@@ -204,8 +204,13 @@ class LearnerCore:
         counts the steps since the previous chunk)."""
         return c.env_steps <= (c.steps + 1) * self.config.env.task.max_steps
 
-    def offer(self, payload: object) -> TrajectoryChunk | None:
-        """Admit one received payload (module docstring, step 1); the chunk or None."""
+    def offer(self, payload: object, auth: str | None = None) -> TrajectoryChunk | None:
+        """Admit one received payload (module docstring, step 1); the chunk or None.
+        ``auth``: the session's verdict on its signature (``unsigned`` / ``bad_signature``
+        are counted and dropped unread)."""
+        if auth is not None:
+            self.rejects.add(auth)
+            return None
         chunk = self.filter.admit(payload, self.version,
                                   self.config.transport.max_message_bytes)
         if chunk is None:

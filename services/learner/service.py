@@ -105,7 +105,7 @@ class LearnerService:
                 items = ([item] if item is not None else []) + inbox.drain()
                 for it in items:
                     self._received.add(1)
-                    core.offer(it.payload)
+                    core.offer(it.payload, it.auth)
                 while core.ready and not stop.is_set():
                     res = core.update()
                     if res is None:  # rejected batch, rolled back and counted
