@@ -185,3 +185,49 @@ def test_over_tls_a_rogue_without_the_secret_changes_nothing(tmp_path, capsys):
         at.join(60)
         lt.join(60)
     assert not at.is_alive() and not lt.is_alive()
+
+
+@pytest.mark.timeout(60)
+def test_the_router_acl_keeps_an_actor_to_its_own_keys(tmp_path):
+    """deploy/acl.json5 with user/password on the router: the user 'actor' puts chunks, but
+    its puts on the learner's weights key never arrive; a wrong password gets no link."""
+    from common.transport.session import TransportError, open_session
+    from services.runtime import free_loopback_port
+
+    root = Path(__file__).resolve().parents[1]
+    (tmp_path / "users").write_text("actor:pw-actor-123\nevaluator:pw-eval-456\n")
+    (tmp_path / "pw").write_text("pw-actor-123\n")
+    (tmp_path / "bad").write_text("guessed\n")
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    router = TransportConfig(run_id="t", mode="router", listen=(endpoint,),
+                             users_file=tmp_path / "users",
+                             access_control_file=root / "deploy" / "acl.json5")
+    client = TransportConfig(run_id="t", mode="client", listen=(), connect=(endpoint,),
+                             user="actor", password_file=tmp_path / "pw")
+    with open_session(router, secret=None) as r:
+        trajs, weights = r.inbox("ssag/t/traj/*"), r.inbox("ssag/t/weights")
+        with open_session(client, secret=None) as c:
+            assert c.publisher("ssag/t/traj/a0").put_until(
+                b"chunk", lambda: trajs.get(timeout=0) is not None, 20)
+            assert not c.publisher("ssag/t/weights").put_until(
+                b"forged", lambda: weights.get(timeout=0) is not None, 2)
+        wrong = client.model_copy(update={"password_file": tmp_path / "bad"})
+        try:
+            with open_session(wrong, secret=None) as w:
+                assert w.peers() == []
+        except TransportError:
+            pass
+
+
+def test_deploy_configs_use_tls_the_run_secret_and_the_acl():
+    from common.config import load_config
+
+    root = Path(__file__).resolve().parents[1] / "deploy"
+    learner = load_config(root / "learner.toml").transport
+    assert all(ep.startswith("tls/") and "0.0.0.0" not in ep for ep in learner.listen)
+    assert not learner.adminspace and learner.access_control_file is not None
+    assert learner.tls.listen_certificate and learner.tls.listen_private_key
+    for name in ("actor", "evaluator"):
+        t = load_config(root / f"{name}.toml").transport
+        assert t.connect == learner.listen and t.secret_file == learner.secret_file
+        assert t.user == name and t.password_file and t.tls.root_ca_certificate
