@@ -354,10 +354,20 @@ def _shutdown(handles: list[Any], in_process: bool) -> None:
 
 
 def _write_outputs(result: RunResult, config: SSAGConfig) -> None:
+    import json
+
+    from common.transport.accounting import balance
     from deploy.report import learning_curve
 
     rdir = result.run_dir
     episodes = [e for p in sorted((rdir / "actors").glob("*.jsonl")) for e in read_jsonl(p)]
+    sent = {}
+    for p in sorted((rdir / "actors").glob("*.status.json")):
+        try:
+            st = json.loads(p.read_text())
+            sent[st["stream"]] = int(st["chunks"])
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            log.warning("actor status %s unreadable: %s", p, e)
     updates = read_jsonl(rdir / "learner.jsonl")
     summary = {
         "run_id": config.transport.run_id, "learner": result.status,
@@ -368,6 +378,9 @@ def _write_outputs(result: RunResult, config: SSAGConfig) -> None:
         "training_success_rate": (sum(e["success"] for e in episodes) / len(episodes)
                                   if episodes else None),
         "actors": [s.__dict__ for s in result.actor_stats],
+        # sent = used + dropped + missing + pending + not_received, per actor stream
+        "accounting": {**balance(result.status.get("streams", {}), sent),
+                       "unattributed": result.status.get("unattributed", 0)},
     }
     write_json_atomic(rdir / "summary.json", summary)
     write_json_atomic(rdir / "evaluator_metrics.json", {"history": result.metrics})

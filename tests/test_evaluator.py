@@ -242,7 +242,9 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
         # arrive before the notice and are counted as malformed by the same poll
         assert pub.put_until(b"\x93probe", lambda: len(ev._inbox._items) > 0, 20)
         pub.put(_notice(1, ckpt))
-        out = ev.poll(timeout=20)
+        deadline, out = time.monotonic() + 30, None
+        while (out is None or out.status != "evaluated") and time.monotonic() < deadline:
+            out = ev.poll(timeout=5)  # a poll may see only probes
         assert out is not None and out.status == "evaluated" and out.version == 1
 
         # the published metrics: v/1, latest and one per category of the episode set
@@ -363,3 +365,23 @@ def test_query_reports_when_nothing_answers(setup, capsys):
     assert selector(keys, "all") == "ssag/r/metrics/**"
     with pytest.raises(ValueError, match="latest, v/<N>"):
         selector(keys, "v/x")
+
+
+@pytest.mark.timeout(90)
+def test_a_restarted_evaluator_catches_up_on_the_notices_it_missed(setup, tmp_path):
+    """The learner answers queries on ssag/<run>/checkpoint with its newest checkpoint's
+    notice (here: the client plays the learner); an evaluator that was down when it was
+    published asks on start and evaluates it."""
+    keys = RunKeys(RUN)
+    served = setup["client"].queryable(keys.checkpoint, lambda key, params: [
+        (keys.checkpoint, _notice(2, setup["ckpt"]), "application/msgpack")])
+    try:
+        with _evaluator(setup, tmp_path / "run") as ev:
+            caught: list[int] = []
+            assert _wait(lambda: caught.append(ev.catch_up(1.0)) or caught[-1] > 0, 15)
+            out = ev.poll(timeout=5)
+            assert out is not None and out.status == "evaluated" and out.version == 2
+            assert ev.store.versions() == [2]
+            assert ev.catch_up(5.0) == 1 and ev.poll(timeout=1).status == "already_evaluated"
+    finally:
+        served.close()

@@ -219,12 +219,14 @@ def test_learner_offer_and_update_count_every_payload(valid, learner, data):
     core = learner
     before = core.filter.accepted + core.rejects.total
     seq = data.draw(st.integers(0, 2**20))
-    base = synthetic_chunk(valid["cfg"], core.version, seq=seq, seed=seq % 97).encode(LIMIT)
+    # the learner stays at version 0 (reset after each update below): what is drawn must
+    # not depend on state left by earlier examples (a version's msgpack length would)
+    base = synthetic_chunk(valid["cfg"], 0, seq=seq, seed=seq % 97).encode(LIMIT)
     source = data.draw(st.sampled_from(["mutated", "mutated", "extreme", "bytes"]))
     if source == "mutated":
         payload = mutate(data, base)
     elif source == "extreme":
-        payload = extreme_chunk(data, valid["cfg"], core.version, seq)
+        payload = extreme_chunk(data, valid["cfg"], 0, seq)
     else:
         payload = data.draw(st.binary(max_size=200))
     core.offer(payload)
@@ -238,6 +240,7 @@ def test_learner_offer_and_update_count_every_payload(valid, learner, data):
         b = valid["cfg"].services.batch_chunks
         assert (res is None and core.version == version) or core.version == version + 1
         assert len(core.pending) <= waiting - b
+        core.version, core._weights = 0, None  # see above
 
 
 @pytest.fixture(scope="module")

@@ -251,7 +251,15 @@ def test_in_process_run_actor_learner_weights_checkpoint_and_resume(tmp_path):
     assert hashlib.sha256(open(last.path, "rb").read()).hexdigest() == last.content_hash
     assert last.counters["updates"] == 4 and last.counters["env_steps"] == core.env_steps > 0
     assert (res.run_dir / "learning_curve.png").stat().st_size > 1000
-    assert (res.run_dir / "summary.json").exists()
+    # every chunk the actor sent is accounted for (issue 11): used, dropped, missing, pending
+    # at the learner or sent after the learner's last one
+    import json
+
+    books = json.loads((res.run_dir / "summary.json").read_text())["accounting"]
+    assert books["balanced"], books
+    assert books["sent"] == actor.stats.chunks > 0 and books["used"] == 8
+    assert books["sent"] == (books["used"] + sum(books["dropped"].values()) + books["missing"]
+                             + books["pending"] + books["not_received"])
 
     # resume: counters continue; Adam's step count is updates × epochs × minibatches
     resumed = LearnerCore(cfg, res.run_dir, resume=True)
@@ -319,17 +327,17 @@ def test_learner_counts_bad_chunks_and_keeps_learning(tmp_path):
             bad = [b"\x93not a chunk", b"\x00" * 310_000,
                    Weights.from_state(0, {"w": np.zeros(3, np.float32)}).encode(1 << 20),
                    msgpack.packb(env, use_bin_type=True),
-                   synthetic_chunk(cfg, 7).encode(1 << 26),
-                   synthetic_chunk(cfg, 0, steps=3).encode(1 << 26)]
+                   synthetic_chunk(cfg, 7, seq=10).encode(1 << 26),
+                   synthetic_chunk(cfg, 0, steps=3, seq=11).encode(1 << 26)]
             for p in bad:
                 pub.put(p)
             probes = lambda: core.rejects["bad_value"]  # noqa: E731 - late ones still count
             assert _wait(lambda: core.rejects.total - probes() == 6, 20), core.rejects.as_dict()
             assert core.version == 0 and th.is_alive()
-            pub.put(good)
-            pub.put(synthetic_chunk(cfg, 0, seq=1, seed=1).encode(1 << 26))
+            pub.put(synthetic_chunk(cfg, 0, seq=20).encode(1 << 26))
+            pub.put(synthetic_chunk(cfg, 0, seq=21, seed=1).encode(1 << 26))
             assert _wait(lambda: core.version == 1, 30)
-            pub.put(synthetic_chunk(cfg, 0, seq=2, seed=2).encode(1 << 26))  # lag 1 > 0
+            pub.put(synthetic_chunk(cfg, 0, seq=22, seed=2).encode(1 << 26))  # lag 1 > 0
             assert _wait(lambda: core.rejects["stale"] == 1, 20)
         counts = core.rejects.as_dict()
         assert counts == {**dict.fromkeys(counts, 0), "malformed": 1, "oversized": 1,

@@ -49,8 +49,8 @@ def test_poisoned_chunks_of_the_issue_are_counted_and_the_learner_updates(tmp_pa
     assert core.offer(_mutated(good, env_steps=(t + 2) * cfg.env.task.max_steps)) is None
     counts = core.rejects.as_dict()
     assert counts["bad_shape"] == 1 and counts["bad_value"] == 4 and core.filter.accepted == 0
-    assert core.offer(good) is not None
-    assert core.offer(synthetic_chunk(cfg, 0, seq=1, seed=1).encode(LIMIT)) is not None
+    assert core.offer(synthetic_chunk(cfg, 0, seq=1).encode(LIMIT)) is not None
+    assert core.offer(synthetic_chunk(cfg, 0, seq=2, seed=1).encode(LIMIT)) is not None
     assert core.update() is not None and core.version == 1
 
 
@@ -59,8 +59,9 @@ def test_a_failed_update_is_rolled_back_counted_and_the_next_one_runs(tmp_path, 
     and the trainer exactly; the version stays; the batch is counted as update_failed."""
     cfg = tiny(tmp_path)
     core = LearnerCore(cfg, tmp_path / "run")
+    seqs = iter(range(100))  # rising: a repeated seq would be a duplicate
     for seq in range(2):
-        core.offer(synthetic_chunk(cfg, 0, seq=seq, seed=seq).encode(LIMIT))
+        core.offer(synthetic_chunk(cfg, 0, seq=next(seqs), seed=seq).encode(LIMIT))
     assert core.update() is not None
     before = {k: v.clone() for k, v in core.model.state_dict().items()}
     adam = core.trainer.optimizer.state_dict()["state"]
@@ -79,7 +80,7 @@ def test_a_failed_update_is_rolled_back_counted_and_the_next_one_runs(tmp_path, 
     for fault in (poisoning, raising):
         monkeypatch.setattr(core.trainer, "update", fault)
         for seq in range(2):
-            core.offer(synthetic_chunk(cfg, 1, seq=seq, seed=seq).encode(LIMIT))
+            core.offer(synthetic_chunk(cfg, 1, seq=next(seqs), seed=seq).encode(LIMIT))
         assert core.update() is None
         assert core.version == 1 and core.updates == 1 and core.trainer.updates == 1
         for k, v in core.model.state_dict().items():
@@ -89,7 +90,7 @@ def test_a_failed_update_is_rolled_back_counted_and_the_next_one_runs(tmp_path, 
     assert core.rejects["update_failed"] == 4
     monkeypatch.setattr(core.trainer, "update", real)
     for seq in range(2):
-        core.offer(synthetic_chunk(cfg, 1, seq=seq, seed=seq).encode(LIMIT))
+        core.offer(synthetic_chunk(cfg, 1, seq=next(seqs), seed=seq).encode(LIMIT))
     assert core.update() is not None and core.version == 2
 
 
@@ -232,3 +233,43 @@ def test_a_version_number_of_a_new_incarnation_is_evaluated_anew_and_the_old_kep
     assert again.get(7)["incarnation"] == 2 and again.has(7, 2) and not again.has(7, 1)
     kept = json.loads((tmp_path / "eval" / "v7.i1.json").read_text())
     assert kept == {"version": 7, "incarnation": 1, "SR": 0.25}
+
+
+def test_the_ledger_books_gaps_duplicates_drops_and_balances_the_run():
+    from common.transport.accounting import Ledger, balance
+
+    sent_chunks = {}
+
+    class C:  # the three fields the ledger reads
+        def __init__(self, actor, inc, seq):
+            self.actor_id, self.actor_incarnation, self.seq = actor, inc, seq
+
+    ledger = Ledger()
+    for seq in (0, 1, 4, 5, 6):  # 2 and 3 lost on the way
+        sent_chunks[seq] = C("a0", 7, seq)
+        assert ledger.receive(sent_chunks[seq])
+    assert not ledger.receive(C("a0", 7, 4))  # a replay
+    assert ledger.receive(C("a0", 8, 0))  # the restarted actor: a new stream
+    for seq in (0, 1, 4):
+        ledger.used(sent_chunks[seq])
+    ledger.dropped(sent_chunks[5], "stale")
+    rep = ledger.report()
+    assert rep["a0@7"] == {"seen_up_to": 7, "received": 5, "used": 3,
+                           "dropped": {"stale": 1}, "missing": 2, "pending": 1,
+                           "duplicates": 1}
+    books = balance(rep, {"a0@7": 9, "a0@8": 1})  # a0@7 sent 2 more the learner never saw
+    assert books["balanced"] and books["streams"]["a0@7"]["not_received"] == 2
+    assert (books["sent"], books["used"], books["missing"], books["pending"],
+            books["not_received"], books["dropped"]) == (10, 3, 2, 2, 2, {"stale": 1})
+    assert not balance(rep, {"a0@7": 6})["balanced"]  # fewer sent than seen: unexplained
+    assert not balance(rep, {"a0@7": 9})["balanced"]  # a stream whose sender is unknown
+
+
+def test_a_replayed_chunk_is_a_counted_duplicate(tmp_path):
+    cfg = tiny(tmp_path)
+    core = LearnerCore(cfg, tmp_path / "run")
+    payload = synthetic_chunk(cfg, 0, seq=3).encode(LIMIT)
+    assert core.offer(payload) is not None
+    assert core.offer(payload) is None and core.rejects["duplicate"] == 1
+    stream = core.ledger.report()["x@0"]
+    assert (stream["missing"], stream["received"], stream["pending"]) == (3, 1, 1)

@@ -143,7 +143,8 @@ def save_policy(path: str | os.PathLike[str], model: nn.Module,
                 optimizer: torch.optim.Optimizer | None = None,
                 counters: dict[str, int | float] | None = None) -> None:
     """Write ``{"model": state_dict, "optimizer": state_dict | None, "counters": {...}}``
-    atomically (temp file + rename); tensors and plain numbers only."""
+    atomically and durably (temp file, fsync, rename, fsync of the folder): after a crash
+    the file is the old one or the new one, never torn; tensors and plain numbers only."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     payload: dict[str, Any] = {
@@ -152,13 +153,23 @@ def save_policy(path: str | os.PathLike[str], model: nn.Module,
         "counters": dict(counters or {}),
     }
     fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=p.name, suffix=".tmp")
-    os.close(fd)
     try:
-        torch.save(payload, tmp)
+        with os.fdopen(fd, "wb") as f:
+            torch.save(payload, f)
+            f.flush()
+            os.fsync(f.fileno())  # the bytes are on disk before the name points at them
         os.replace(tmp, p)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+    try:  # and the rename itself survives a crash
+        dfd = os.open(p.parent, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError:
+        pass
 
 
 def load_policy(path: str | os.PathLike[str], model: nn.Module,

@@ -27,8 +27,11 @@ FUTURE = "future"
 #: Chunks of a batch whose PPO update failed (raised, or made a non-finite loss or weight);
 #: the update was rolled back.
 UPDATE_FAILED = "update_failed"
+#: A chunk whose (actor, incarnation, seq) was seen already (a replay; accounting.py).
+DUPLICATE = "duplicate"
 #: Every reason a message can be dropped for, in report order.
-REJECT_REASONS: tuple[str, ...] = (STALE, FUTURE, *(r.value for r in Reason), UPDATE_FAILED)
+REJECT_REASONS: tuple[str, ...] = (STALE, FUTURE, *(r.value for r in Reason), UPDATE_FAILED,
+                                   DUPLICATE)
 
 
 class RejectCounter:
@@ -133,6 +136,10 @@ class PolicyLagFilter:
     def accept(self, chunk: TrajectoryChunk | int, learner_version: int) -> bool:
         """True to keep ``chunk`` (or a chunk of that version of the current incarnation);
         counts a drop."""
+        return self.judge(chunk, learner_version) is None
+
+    def judge(self, chunk: TrajectoryChunk | int, learner_version: int) -> str | None:
+        """None to keep ``chunk``, else the reason it was dropped (counted)."""
         if isinstance(chunk, TrajectoryChunk):
             inc, version = chunk.policy_incarnation, chunk.policy_version
             what = f"{chunk.actor_id}/{chunk.seq} at ({inc}, {version})"
@@ -144,10 +151,10 @@ class PolicyLagFilter:
             self.counter.add(reason)
             self.drops.note(reason, f"{what}, learner at ({self.incarnation}, "
                             f"{learner_version})")
-            return False
+            return reason
         with self._lock:
             self.accepted += 1
-        return True
+        return None
 
     def admit(self, payload: object, learner_version: int,
               max_bytes: int) -> TrajectoryChunk | None:

@@ -25,15 +25,19 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from common.config import SSAGConfig
+from common.transport.accounting import stream_id
 from common.transport.codec import MessageError
 from common.transport.keys import RunKeys
 from common.transport.messages import Weights
 from common.transport.session import TransportSession, open_session
 from common.transport.staleness import STALE, RejectCounter
 from services.actor.actor import ActorLoop, EnvFactory, train_envs
-from services.runtime import append_jsonl, run_dir
+from services.runtime import append_jsonl, run_dir, write_json_atomic
 
 log = logging.getLogger(__name__)
+
+#: s between two rewrites of the actor's status file
+STATUS_S = 1.0
 
 
 @dataclass
@@ -41,7 +45,8 @@ class ActorStats:
     """Counters of one actor service (read by the deploy runner and ``bench train``)."""
 
     env_steps: int = 0
-    chunks: int = 0
+    chunks: int = 0  # sent: chunks 0 .. chunks-1 of stream <actor>@<incarnation>
+    stream: str = ""
     bytes_sent: int = 0
     transport_s: float = 0.0  # encode + put
     loop_s: float = 0.0  # everything after the first weights
@@ -52,6 +57,7 @@ class ActorStats:
     successes: int = 0
     weights_rejects: dict[str, int] = field(default_factory=dict)  # by reason
     failed_steps: int = 0  # env steps that raised (episode abandoned)
+    log_errors: int = 0  # failed appends to the episode log (disk full, ...)
     dropped_decisions: int = 0  # unsent decisions of abandoned episodes
 
 
@@ -68,7 +74,7 @@ class ActorService:
         factory = env_factory or train_envs
         envs = factory(config, config.services.envs_per_actor, seed)
         self.loop = ActorLoop(config, actor_id, envs, seed=seed)
-        self.stats = ActorStats()
+        self.stats = ActorStats(stream=stream_id(actor_id, self.loop.incarnation))
         self.rejects = RejectCounter()  # weights dropped, by reason
         self.log_path: Path | None = (run_dir(config) / "actors" / f"{actor_id}.jsonl"
                                       if log_episodes else None)
@@ -120,8 +126,14 @@ class ActorService:
         """Append the episodes finished since the last call to ``log_path`` and update the
         episode totals of :attr:`stats` (called after every loop step)."""
         if self.log_path is not None:
-            for ep in self.loop.episodes_since(self._logged):
-                append_jsonl(self.log_path, {"actor": self.actor_id, **asdict(ep)})
+            try:
+                for ep in self.loop.episodes_since(self._logged):
+                    append_jsonl(self.log_path, {"actor": self.actor_id, **asdict(ep)})
+            except OSError as e:  # disk full: the actor acts on, its totals stay exact
+                self.stats.log_errors += 1
+                if self.stats.log_errors == 1 or self.stats.log_errors % 100 == 0:
+                    log.error("actor %s: cannot write %s (%s; %d failure(s))", self.actor_id,
+                              self.log_path, e, self.stats.log_errors)
         self._logged = self.loop.totals.episodes
         self.stats.episodes = self.loop.totals.episodes
         self.stats.successes = self.loop.totals.successes
@@ -134,14 +146,34 @@ class ActorService:
         return self._run(session, stop)
 
     def _run(self, session: TransportSession, stop: threading.Event) -> ActorStats:
-        max_bytes = self.config.transport.max_message_bytes
         session.liveliness_token(self.keys.alive("actor", self.actor_id))
         weights_in = session.inbox(self.keys.weights, maxlen=1)
         pub = session.publisher(self.keys.traj(self.actor_id))
         self._fetch_newest(session, stop)
         t_start = time.perf_counter()
-        resync = self.config.services.weights_resync_s
         last_sync = time.monotonic()
+        try:
+            self._loop(session, stop, pub, weights_in, t_start, last_sync)
+        finally:
+            self.write_status()
+        return self.stats
+
+    def write_status(self) -> None:
+        """``<run>/actors/<id>.status.json``: the stats, ``sent`` chunks of this stream
+        included (the run's books, common/transport/accounting.py); a failed write counts
+        as a log error."""
+        if self.log_path is None:
+            return
+        try:
+            write_json_atomic(self.log_path.with_suffix(".status.json"), asdict(self.stats))
+        except OSError:
+            self.stats.log_errors += 1
+
+    def _loop(self, session: TransportSession, stop: threading.Event, pub, weights_in,
+              t_start: float, last_sync: float) -> None:
+        max_bytes = self.config.transport.max_message_bytes
+        resync = self.config.services.weights_resync_s
+        last_status = time.monotonic()
         while not stop.is_set():
             for item in weights_in.drain():
                 self.take_weights(item.payload, item.auth)
@@ -161,4 +193,6 @@ class ActorService:
             self.stats.dropped_decisions = self.loop.dropped_decisions
             self.record_episodes()
             self.stats.loop_s = time.perf_counter() - t_start
-        return self.stats
+            if time.monotonic() - last_status > STATUS_S:
+                self.write_status()
+                last_status = time.monotonic()

@@ -140,7 +140,7 @@ def selector(keys: RunKeys, what: str) -> str:
     raise KeyExprError(f"cannot ask for {what!r}: use latest, v/<N>, category/<cat> or all")
 
 
-def query(cfg: SSAGConfig, what: str, timeout: float, out: TextIO = sys.stdout) -> int:
+def query(cfg: SSAGConfig, what: str, timeout: float, out: TextIO | None = None) -> int:
     """Ask the evaluator for ``what`` and print the JSON reply; 0 on success, 1 (with an error
     on stderr) if nothing answered within ``timeout`` s or the reply is an error."""
     from common.transport.session import open_session
@@ -183,7 +183,8 @@ def query(cfg: SSAGConfig, what: str, timeout: float, out: TextIO = sys.stdout) 
         obj: dict = dict(sorted(parsed))
     else:  # several evaluators may answer: the highest version wins
         obj = max((m for _, m in parsed), key=lambda m: m.get("version") or -1)
-    print(json.dumps(obj, indent=2, sort_keys=True, ensure_ascii=False), file=out)
+    print(json.dumps(obj, indent=2, sort_keys=True, ensure_ascii=False),
+          file=out if out is not None else sys.stdout)  # resolved now: stdout may change
     return 0
 
 

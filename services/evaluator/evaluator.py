@@ -176,6 +176,7 @@ class Evaluator:
         next episode, unstored). Errors of one evaluation are logged and counted
         (``eval_errors``), never fatal."""
         self._stop_event = stop_event
+        self.catch_up()
         while not self._stopping():
             try:
                 self.poll(poll_s)
@@ -184,6 +185,18 @@ class Evaluator:
             except Exception:
                 log.exception("evaluation failed")
                 self._count("eval_errors")
+
+    def catch_up(self, timeout: float = 2.0) -> int:
+        """Ask the learner for its newest checkpoint's notice (announced while this evaluator
+        was down, or before its subscription was known) and queue it as if it had just
+        arrived; how many came. :meth:`poll` then evaluates it unless already done."""
+        replies, _ = self.session.get(self.keys.checkpoint,
+                                      timeout=min(timeout, self.config.transport.query_timeout_s))
+        for r in replies:
+            self._inbox._push(r)
+        if replies:
+            log.info("caught up on %d checkpoint notice(s) from the learner", len(replies))
+        return len(replies)
 
     def poll(self, timeout: float = 0.0) -> Outcome | None:
         """Wait up to ``timeout`` s for notices; take all that wait, and evaluate the newest

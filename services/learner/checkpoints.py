@@ -46,6 +46,20 @@ def newest_checkpoint(run_dir: Path) -> Path | None:
     return found[-1][1] if found else None
 
 
+def quarantine(path: Path) -> Path:
+    """Move an unreadable checkpoint to ``checkpoints/corrupt/`` (kept for inspection, out of
+    :func:`list_checkpoints` and of the pruning); its new path."""
+    folder = Path(path).parent / "corrupt"
+    folder.mkdir(exist_ok=True)
+    target = folder / Path(path).name
+    n = 1
+    while target.exists():
+        target = folder / f"{Path(path).name}.{n}"
+        n += 1
+    Path(path).replace(target)
+    return target
+
+
 def file_sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:

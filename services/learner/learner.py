@@ -35,10 +35,23 @@ from common.policy.network import PolicyNetwork
 from common.policy.observation import PolicyObservation
 from common.policy.ppo import PPOTrainer
 from common.policy.rollout import RolloutBuffer
-from common.transport.codec import Reason
+from common.transport.accounting import Ledger
+from common.transport.codec import MessageError, Reason
 from common.transport.messages import CheckpointNotice, TrajectoryChunk, Weights
-from common.transport.staleness import STALE, UPDATE_FAILED, PolicyLagFilter, RejectCounter
-from services.learner.checkpoints import newest_checkpoint, read_checkpoint, write_checkpoint
+from common.transport.staleness import (
+    DUPLICATE,
+    STALE,
+    UPDATE_FAILED,
+    PolicyLagFilter,
+    RejectCounter,
+)
+from services.learner.checkpoints import (
+    checkpoint_dir,
+    list_checkpoints,
+    quarantine,
+    read_checkpoint,
+    write_checkpoint,
+)
 from services.runtime import write_text_durable
 
 log = logging.getLogger(__name__)
@@ -51,6 +64,11 @@ COUNTERS = ("version", "updates", "env_steps", "samples", "chunks", "env_steps_r
 #: checkpoint counter ``fork_<k>`` = the last version of incarnation k this lineage inherited
 FORK = "fork_"
 INCARNATION_FILE = "incarnation"
+
+
+class ResumeError(ValueError):
+    """A learner that cannot start in its run folder as asked (nothing to resume, or
+    checkpoints that a fresh start would overwrite)."""
 
 
 def next_incarnation(run_dir: Path, inherited: int) -> int:
@@ -145,6 +163,9 @@ class LearnerCore:
         self.filter = PolicyLagFilter(config.transport.max_policy_lag, self.rejects)
         self.version = self.updates = self.env_steps = self.samples = self.chunks = 0
         self.env_steps_received = 0
+        self.offered = 0  # payloads offered (this learner process)
+        self.unattributed = 0  # of them undecodable or unsigned: they name no stream
+        self.ledger = Ledger()  # what became of each actor stream's chunks
         self.pending: list[TrajectoryChunk] = []
         self._weights: Weights | None = None
         self._expected = {
@@ -153,13 +174,17 @@ class LearnerCore:
             "steps": config.services.chunk_length,
         }
         self.resumed_from: Path | None = None
+        self.quarantined: list[Path] = []  # corrupt checkpoints moved aside on resume
         #: ancestor incarnation → the last version of it this learner inherited
         self.forks: dict[int, int] = {}
         inherited = 0
+        found = list_checkpoints(self.run_dir)
         if resume:
-            path = newest_checkpoint(self.run_dir)
-            if path is not None:
-                inherited = self._restore(path)
+            inherited = self._resume(found)
+        elif found:
+            raise ResumeError(f"{checkpoint_dir(self.run_dir)} holds checkpoints (newest "
+                              f"v{found[-1][0]}): continue them with --resume, or start in "
+                              "another run folder (transport.run_id); nothing was changed")
         #: this learner's incarnation: higher than every earlier start in this run folder
         self.incarnation = next_incarnation(self.run_dir, inherited)
         self.filter.set_lineage(self.incarnation, self.forks)
@@ -173,6 +198,23 @@ class LearnerCore:
         out.update({f"reject_{k}": v for k, v in self.rejects.as_dict().items()})
         out["accepted"] = self.filter.accepted
         return out
+
+    def _resume(self, found: list[tuple[int, Path]]) -> int:
+        """Restore the newest intact checkpoint of ``found`` (oldest first); a corrupt one is
+        moved aside to ``checkpoints/corrupt/`` (kept, never read again), saying so. The
+        incarnation that wrote it; :class:`ResumeError` if none is intact."""
+        for version, path in reversed(found):
+            try:
+                return self._restore(path)
+            except ValueError as e:
+                aside = quarantine(path)
+                log.warning("checkpoint v%d %s is unreadable (%s); moved to %s, falling back "
+                            "to the next older one", version, path.name, e, aside)
+                self.quarantined.append(aside)
+        where = checkpoint_dir(self.run_dir)
+        raise ResumeError(f"--resume: no intact checkpoint in {where} "
+                          f"({len(found)} unreadable)" if found else
+                          f"--resume: no checkpoint in {where} to resume from")
 
     def _restore(self, path: Path) -> int:
         """Load ``path``; the incarnation that wrote it (its versions become ours)."""
@@ -208,16 +250,28 @@ class LearnerCore:
         """Admit one received payload (module docstring, step 1); the chunk or None.
         ``auth``: the session's verdict on its signature (``unsigned`` / ``bad_signature``
         are counted and dropped unread)."""
+        self.offered += 1
         if auth is not None:
             self.rejects.add(auth)
+            self.unattributed += 1
             return None
-        chunk = self.filter.admit(payload, self.version,
-                                  self.config.transport.max_message_bytes)
-        if chunk is None:
+        try:
+            chunk = TrajectoryChunk.decode(payload, self.config.transport.max_message_bytes)
+        except MessageError as e:  # names no stream: counted apart from the books
+            self.rejects.add_error(e)
+            self.unattributed += 1
+            return None
+        if not self.ledger.receive(chunk):
+            self.rejects.add(DUPLICATE)
+            return None
+        reason = self.filter.judge(chunk, self.version)
+        if reason is not None:
+            self.ledger.dropped(chunk, reason)
             return None
         if not self._fits(chunk):
             self.filter.accepted -= 1
             self.rejects.add(Reason.BAD_SHAPE)
+            self.ledger.dropped(chunk, Reason.BAD_SHAPE.value)
             log.warning("chunk %s/%d does not fit the learner's network (T=%d, maps %s, "
                         "%d blocks, hidden %d)", chunk.actor_id, chunk.seq, chunk.steps,
                         tuple(chunk.maps.shape[1:]), chunk.log_priors.shape[1],
@@ -226,6 +280,7 @@ class LearnerCore:
         if not self._plausible(chunk):
             self.filter.accepted -= 1
             self.rejects.add(Reason.BAD_VALUE)
+            self.ledger.dropped(chunk, Reason.BAD_VALUE.value)
             log.warning("chunk %s/%d claims %d env steps for %d decisions", chunk.actor_id,
                         chunk.seq, chunk.env_steps, chunk.steps)
             return None
@@ -277,10 +332,14 @@ class LearnerCore:
         except Exception as e:  # noqa: BLE001 - a bad batch must never end the learner
             self._roll_back(snap)
             self.rejects.add(UPDATE_FAILED, len(batch))
+            for c in batch:
+                self.ledger.dropped(c, UPDATE_FAILED)
             log.warning("update on chunks %s rejected and rolled back (%s: %s)",
                         [f"{c.actor_id}/{c.seq}" for c in batch], type(e).__name__, e)
             return None
         dt = time.perf_counter() - t0
+        for c in batch:
+            self.ledger.used(c)
         n = sum(c.steps for c in batch)
         lags = [self.filter.lag(c.policy_incarnation, c.policy_version, self.version) or 0
                 for c in batch]
@@ -302,6 +361,7 @@ class LearnerCore:
             lag = self.filter.lag(c.policy_incarnation, c.policy_version, self.version)
             if lag is None or lag > self.filter.max_lag:
                 self.rejects.add(STALE)
+                self.ledger.dropped(c, STALE)
             else:
                 keep.append(c)
         self.pending = keep

@@ -31,6 +31,9 @@ from services.runtime import LEARNER_ID, RateMeter, append_jsonl, run_dir, write
 
 log = logging.getLogger(__name__)
 
+#: s between two log lines about failed writes of one file
+DISK_LOG_S = 30.0
+
 
 class LearnerService:
     """The learner (module docstring); ``max_updates`` stops it after that many updates of
@@ -46,12 +49,15 @@ class LearnerService:
         self.metrics_path = self.dir / "learner.jsonl"
         self.status_path = self.dir / "learner_status.json"
         self.notices: list[str] = []  # checkpoint paths announced
+        self._notice_payloads: list[bytes] = []  # the newest notice, for late joiners
         self._lock = threading.Lock()
         self._encoded: tuple[int, bytes] | None = None
         self._received = RateMeter()
         self._samples = RateMeter()
         self._last_checkpoint = self.core.version if self.core.resumed_from else -1
         self.locators: list[str] = []
+        self.disk_errors: dict[str, int] = {}  # failed writes per file (disk full, ...)
+        self._disk_logged: dict[str, float] = {}
         self.ready = threading.Event()  # session open, queryable declared
 
     def _weights_payload(self) -> bytes:
@@ -61,6 +67,13 @@ class LearnerService:
                 self._encoded = (version, self.core.weights().encode(
                     self.config.transport.max_message_bytes))
             return self._encoded[1]
+
+    def _answer_notices(self, key: str, params: str) -> list[tuple[str, bytes, str]]:
+        """The newest checkpoint's notice (an evaluator catching up; one reply: Zenoh's
+        default consolidation keeps one per key anyway)."""
+        with self._lock:
+            return [(self.keys.checkpoint, p, MSGPACK_ENCODING)
+                    for p in self._notice_payloads[-1:]]
 
     def _answer(self, key: str, params: str) -> Iterator[tuple[str, bytes, str]]:
         # served from a Zenoh thread: only the cached encoding (never encodes during an update
@@ -73,22 +86,43 @@ class LearnerService:
                 return self._run(s, stop)
         return self._run(session, stop)
 
+    def _disk(self, what: str, write, *args) -> bool:
+        """Run one file write; an OSError (disk full, folder unwritable) is logged (at most
+        once per ``DISK_LOG_S`` per file) and counted in ``disk_errors``, never raised: the
+        learner trains on and a later write may succeed. Whether it was written."""
+        try:
+            write(*args)
+            return True
+        except OSError as e:
+            self.disk_errors[what] = self.disk_errors.get(what, 0) + 1
+            now = time.monotonic()
+            if now - self._disk_logged.get(what, -DISK_LOG_S) >= DISK_LOG_S:
+                self._disk_logged[what] = now
+                log.error("cannot write %s (%s); training goes on (%d failure(s) so far)",
+                          what, e, self.disk_errors[what])
+            return False
+
     def _status(self, extra: dict | None = None) -> None:
         st = {**self.core.counters(), "pending": len(self.core.pending),
               "chunks_per_s": round(self._received.overall, 3),
               "samples_per_s": round(self._samples.overall, 3), "time": time.time(),
-              "checkpoints": self.notices[-3:], **(extra or {})}
-        write_json_atomic(self.status_path, st)
+              "checkpoints": self.notices[-3:], "disk_errors": dict(self.disk_errors),
+              "offered": self.core.offered, "unattributed": self.core.unattributed,
+              "streams": self.core.ledger.report(),
+              **(extra or {})}
+        self._disk("learner_status.json", write_json_atomic, self.status_path, st)
 
     def _run(self, session: TransportSession, stop: threading.Event) -> LearnerCore:
         core, cfg = self.core, self.config
-        write_json_atomic(self.dir / "config.json", cfg.model_dump(mode="json"))
+        self._disk("config.json", write_json_atomic, self.dir / "config.json",
+                   cfg.model_dump(mode="json"))
         session.liveliness_token(self.keys.alive("learner", LEARNER_ID))
         inbox = session.inbox(self.keys.traj_all, maxlen=cfg.services.inbox_limit)
         weights_pub = session.publisher(self.keys.weights)
         notice_pub = session.publisher(self.keys.checkpoint)
         self._weights_payload()
         session.queryable(self.keys.weights, self._answer)
+        session.queryable(self.keys.checkpoint, self._answer_notices)
         if cfg.transport.adminspace:
             self.locators = session.locators()
         weights_pub.put(self._weights_payload())
@@ -129,14 +163,26 @@ class LearnerService:
         return core
 
     def _checkpoint(self, publisher) -> None:
-        notice = self.core.checkpoint()
-        publisher.put(notice.encode(self.config.transport.max_message_bytes))
+        """Write a checkpoint and announce it; a failed write (disk full) announces nothing
+        and leaves no file behind (save_policy writes a temp file, renamed only once whole)."""
+        notice = None
+
+        def write() -> None:
+            nonlocal notice
+            notice = self.core.checkpoint()
+
+        if not self._disk("checkpoint", write) or notice is None:
+            return
+        payload = notice.encode(self.config.transport.max_message_bytes)
+        with self._lock:
+            self._notice_payloads = [payload]
+        publisher.put(payload)
         self.notices.append(notice.path)
         self._last_checkpoint = notice.version
         log.info("checkpoint v%d: %s", notice.version, Path(notice.path).name)
 
     def _log(self, res: UpdateResult) -> None:
-        append_jsonl(self.metrics_path, {
+        self._disk("learner.jsonl", append_jsonl, self.metrics_path, {
             "time": time.time(), "version": res.version, "updates": res.updates,
             "samples": res.samples, "update_s": round(res.update_s, 4),
             "samples_per_s": round(res.samples / res.update_s, 3) if res.update_s else None,
