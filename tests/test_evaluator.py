@@ -165,7 +165,25 @@ def setup(tmp_path_factory):
 
 def _evaluator(setup, run_dir: Path, **kw) -> Evaluator:
     kw.setdefault("episodes", 2)
+    kw.setdefault("fetch_timeout_s", 5.0)
     return Evaluator(setup["cfg"], setup["ev_session"], run_dir, sources=SOURCES, **kw)
+
+
+def _serve(setup, files: dict[int, Path]):
+    """The client plays the learner: its queryable ``ckpt/<N>`` serves the bytes of
+    ``files[N]``; returns once the evaluator's session gets answers (a handle to close)."""
+    keys = RunKeys(RUN)
+
+    def answer(key: str, params: str):
+        v = keys.version_of_checkpoint_file(key)
+        if v not in files:
+            raise LookupError(f"no checkpoint v{v}")
+        return [(key, files[v].read_bytes(), "application/octet-stream")]
+
+    handle = setup["client"].queryable(keys.checkpoint_files, answer)
+    replies, _ = _answered(setup["ev_session"], keys.checkpoint_file(min(files)))
+    assert replies, "the served checkpoints never reached the evaluator's session"
+    return handle
 
 
 def _notice(version: int, path: Path, digest: str | None = None) -> bytes:
@@ -184,23 +202,32 @@ def test_bad_notices_and_checkpoints_are_rejected_and_counted(setup, tmp_path):
     wide = load_config(overrides=[*SMALL, "policy.hidden_size=48"])
     save_policy(other_arch, PolicyNetwork(wide.policy, wide.reasoning,
                                           wide.goals.goal_grid_size))
+    served = _serve(setup, {2: good, 3: corrupt, 4: other_arch})
     with _evaluator(setup, tmp_path / "run") as ev:
+        t0 = time.monotonic()
         outs = [
             ev.handle_notice(b"\x93not a notice"),
             ev.handle_notice(_notice(1, tmp_path / "missing.pt", "0" * 64)),
             ev.handle_notice(_notice(2, good, "ab" * 32)),
             ev.handle_notice(_notice(3, corrupt)),
             ev.handle_notice(_notice(4, other_arch)),
+            # issue 11: a notice named a FIFO / /dev/zero and the evaluator opened it; paths
+            # in notices are never opened (here the good file: still not read, v6 unserved)
+            ev.handle_notice(CheckpointNotice(6, "/dev/zero", _sha(good)).encode(LIMIT)),
+            ev.handle_notice(CheckpointNotice(7, str(good), _sha(good)).encode(LIMIT)),
         ]
-        assert [o.status for o in outs] == ["rejected"] * 5
+        assert time.monotonic() - t0 < 30
+        served.close()
+        assert [o.status for o in outs] == ["rejected"] * 7
         assert [o.reason for o in outs] == [
             "rejected_malformed", "rejected_missing_file", "rejected_hash_mismatch",
-            "rejected_unloadable", "rejected_unloadable"]
+            "rejected_unloadable", "rejected_unloadable", "rejected_missing_file",
+            "rejected_missing_file"]
         assert "SHA-256" in outs[2].detail and "fit" in outs[4].detail
         st = ev.stats()
-        assert st["notices_received"] == 5 and st["evaluated"] == 0
+        assert st["notices_received"] == 7 and st["evaluated"] == 0
         assert (st["rejected_malformed"], st["rejected_missing_file"],
-                st["rejected_hash_mismatch"], st["rejected_unloadable"]) == (1, 1, 1, 2)
+                st["rejected_hash_mismatch"], st["rejected_unloadable"]) == (1, 3, 1, 2)
         assert ev.store.versions() == []
         # with a run secret, the session flags unsigned / badly signed notices: never read
         for auth in ("unsigned", "bad_signature"):
@@ -229,6 +256,7 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
     keys = RunKeys(RUN)
     run_dir = tmp_path / "run"
     published = client.inbox(keys.metrics_all)
+    served = _serve(setup, dict.fromkeys(range(1, 5), ckpt))
     with _evaluator(setup, run_dir, evaluator_id="ev0") as ev:
         # the token needs a moment to reach the other session: poll for up to 10 s
         deadline, alive = time.monotonic() + 10, []
@@ -343,6 +371,7 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
         assert out.status == "already_evaluated" and ev2.stats()["evaluated"] == 0
         replies, _ = _answered(client, keys.metrics_latest)
         assert parse_metrics(replies[0].payload, LIMIT)["version"] == 4
+    served.close()
     assert sorted(p.name for p in (run_dir / "eval").iterdir()) == [
         "index.json", "v1.json", "v4.json"]
     published.close()
@@ -375,6 +404,7 @@ def test_a_restarted_evaluator_catches_up_on_the_notices_it_missed(setup, tmp_pa
     keys = RunKeys(RUN)
     served = setup["client"].queryable(keys.checkpoint, lambda key, params: [
         (keys.checkpoint, _notice(2, setup["ckpt"]), "application/msgpack")])
+    files = _serve(setup, {2: setup["ckpt"]})
     try:
         with _evaluator(setup, tmp_path / "run") as ev:
             caught: list[int] = []
@@ -385,3 +415,4 @@ def test_a_restarted_evaluator_catches_up_on_the_notices_it_missed(setup, tmp_pa
             assert ev.catch_up(5.0) == 1 and ev.poll(timeout=1).status == "already_evaluated"
     finally:
         served.close()
+        files.close()

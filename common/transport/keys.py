@@ -4,7 +4,8 @@ Every key starts with ``ssag/<run>/``::
 
     ssag/<run>/traj/<actor>                  trajectory chunks of one actor (msgpack)
     ssag/<run>/weights                       versioned policy weights (msgpack; + queryable)
-    ssag/<run>/checkpoint                    checkpoint notices (msgpack)
+    ssag/<run>/checkpoint                    checkpoint notices (msgpack; + queryable: newest)
+    ssag/<run>/ckpt/<N>                      checkpoint file of version N (queryable, bytes)
     ssag/<run>/metrics/latest                newest evaluator metrics (JSON)
     ssag/<run>/metrics/v/<N>                 metrics of policy version N (JSON)
     ssag/<run>/metrics/category/<cat>        newest metrics of one goal category (JSON)
@@ -88,6 +89,23 @@ class RunKeys:
     @property
     def checkpoint(self) -> str:
         return f"{self.prefix}/checkpoint"
+
+    def checkpoint_file(self, version: int) -> str:
+        """The learner's queryable serving the bytes of checkpoint ``version``."""
+        if isinstance(version, bool) or not isinstance(version, int) or version < 0:
+            raise KeyExprError(f"checkpoint version must be an int >= 0, got {version!r}")
+        return f"{self.prefix}/ckpt/{version}"
+
+    @property
+    def checkpoint_files(self) -> str:
+        return f"{self.prefix}/ckpt/*"
+
+    def version_of_checkpoint_file(self, key: str) -> int:
+        """The version of a concrete ``ckpt/<N>`` key; :class:`KeyExprError` otherwise."""
+        rest = self._one_chunk_after(key, "ckpt", "version")
+        if not (rest.isdigit() and rest.isascii()):
+            raise KeyExprError(f"{key!r} is not ssag/{self.run}/ckpt/<version>")
+        return int(rest)
 
     # --- metrics ------------------------------------------------------------------------------
     @property

@@ -83,7 +83,9 @@ def serve(argv: list[str]) -> int:
                    help="run folder (default: <services.runs_dir>/<run id>, i.e. runs/<run id>)")
     p.add_argument("--id", default=None, help="evaluator id (liveliness token)")
     p.add_argument("--checkpoint-root", default=None,
-                   help="folder that relative checkpoint paths are relative to (default: cwd)")
+                   help="folder of the learner's policy_vNNNNNN.pt files, read when the "
+                        "learner does not serve a version over Zenoh (default: "
+                        "<run-dir>/checkpoints)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")

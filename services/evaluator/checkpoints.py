@@ -59,15 +59,26 @@ def load_verified_policy(config: SSAGConfig, path: Path, content_hash: str
     checkpoint ``path`` whose bytes hash to ``content_hash`` (:func:`read_verified`);
     :class:`CheckpointRejected` with ``rejected_unloadable`` if those bytes are not a policy
     of this configuration's architecture."""
+    return load_verified_bytes(config, read_verified(path, content_hash), content_hash,
+                               str(path))
+
+
+def load_verified_bytes(config: SSAGConfig, data: bytes, content_hash: str, label: str
+                        ) -> tuple[Any, dict[str, int | float]]:
+    """:func:`load_verified_policy` of checkpoint bytes (fetched from the learner); ``label``
+    names them in errors."""
     from common.policy.network import PolicyNetwork
     from common.policy.ppo import load_policy
 
-    data = read_verified(path, content_hash)
+    digest = sha256_hex(data)
+    if digest != content_hash:
+        raise CheckpointRejected("rejected_hash_mismatch", f"{label}: SHA-256 {digest[:12]}… "
+                                 f"!= notice {content_hash[:12]}…")
     network = PolicyNetwork(config.policy, config.reasoning, config.goals.goal_grid_size)
     try:
         # load_policy hands its argument to torch.load(weights_only=True), which reads a file
         # object as well as a path: these are exactly the bytes that were hashed.
-        counters = load_policy(_NamedBytes(data, str(path)), network)  # type: ignore[arg-type]
+        counters = load_policy(_NamedBytes(data, label), network)  # type: ignore[arg-type]
     except ValueError as e:
         raise CheckpointRejected("rejected_unloadable", str(e)) from None
     import torch
@@ -75,10 +86,11 @@ def load_verified_policy(config: SSAGConfig, path: Path, content_hash: str
     bad = [k for k, v in network.state_dict().items()
            if v.is_floating_point() and not bool(torch.isfinite(v).all())]
     if bad:
-        raise CheckpointRejected("rejected_unloadable", f"{path}: non-finite weights in "
+        raise CheckpointRejected("rejected_unloadable", f"{label}: non-finite weights in "
                                  f"{bad[:3]}")
     network.eval()
     return network, counters
 
 
-__all__ = ["CheckpointRejected", "load_verified_policy", "read_verified", "sha256_hex"]
+__all__ = ["CheckpointRejected", "load_verified_bytes", "load_verified_policy",
+           "read_verified", "sha256_hex"]

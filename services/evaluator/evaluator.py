@@ -13,8 +13,10 @@ given (the caller opens and closes the session):
 
 For each notice (:meth:`Evaluator.handle_notice`): decode it (malformed → rejected, counted);
 skip a version already in the store (restart-safe: the store is reloaded from disk; a version
-number of another learner incarnation is evaluated anew, the older record kept aside); read the
-checkpoint, check its SHA-256 against the notice and load those same bytes with
+number of another learner incarnation is evaluated anew, the older record kept aside); fetch the
+checkpoint's bytes by version from the learner (``ssag/<run>/ckpt/<N>``, a signed reply; else
+this evaluator's own ``<checkpoint_root>/policy_v<N>.pt``; never a path named by a message),
+check their SHA-256 against the notice and load those same bytes with
 ``torch.load(weights_only=True)`` (:mod:`services.evaluator.checkpoints`; missing file,
 mismatch, unloadable → rejected, counted); play the fixed held-out episode set (val split
 unless told otherwise; test only when asked for explicitly) with the greedy ``ssag-ppo``
@@ -44,7 +46,7 @@ from common.transport.codec import MessageError
 from common.transport.keys import RunKeys
 from common.transport.messages import JSON_ENCODING, CheckpointNotice
 from common.transport.session import TransportSession
-from services.evaluator.checkpoints import CheckpointRejected, load_verified_policy, sha256_hex
+from services.evaluator.checkpoints import CheckpointRejected, load_verified_bytes, sha256_hex
 from services.evaluator.queries import MetricsReplies, key_matches
 from services.evaluator.records import (
     AGENT_NAME,
@@ -88,15 +90,17 @@ class Evaluator:
     evaluate; :meth:`close` undeclares everything (the session stays open: its owner closes
     it). ``episodes`` held-out episodes of ``split`` (:func:`~common.agents.harness.
     benchmark_episodes` with ``seed`` over ``sources``) are chosen once, so every version is
-    measured on the same set. Relative checkpoint paths resolve against ``checkpoint_root``
-    (default: the working directory)."""
+    measured on the same set. Checkpoint bytes are fetched from the learner by version
+    (``ssag/<run>/ckpt/<N>``, up to ``fetch_timeout_s``), else read from
+    ``<checkpoint_root>/policy_v<N>.pt`` (default ``<run_dir>/checkpoints``)."""
 
     def __init__(self, config: SSAGConfig, session: TransportSession,
                  run_dir: str | os.PathLike[str], *, episodes: int = 6, split: str = "val",
                  seed: int = 0, sources: Sequence[str] = ("r2v", "procthor", "generated"),
                  evaluator_id: str | None = None,
                  checkpoint_root: str | os.PathLike[str] | None = None,
-                 max_waiting_notices: int = 64, catalog: Any = None) -> None:
+                 max_waiting_notices: int = 64, catalog: Any = None,
+                 fetch_timeout_s: float = 30.0) -> None:
         from common.agents.harness import benchmark_episodes
         from common.ssag.cooccurrence import load_cooccurrence
         from common.world.catalog import SceneCatalog
@@ -114,7 +118,9 @@ class Evaluator:
         self.split = split
         self.seed = int(seed)
         self.evaluator_id = evaluator_id or f"evaluator-{os.getpid()}"
-        self.checkpoint_root = Path(checkpoint_root) if checkpoint_root is not None else None
+        self.checkpoint_root = (Path(checkpoint_root) if checkpoint_root is not None
+                                else self.run_dir / "checkpoints")
+        self.fetch_timeout_s = fetch_timeout_s
         self.store = EvalStore(self.run_dir / "eval")
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
         self.replies = MetricsReplies(self.keys, self.store, self.stats)
@@ -249,26 +255,42 @@ class Evaluator:
         self._write_index()
         return Outcome("rejected", version, reason, detail)
 
-    def _resolve(self, path: str) -> Path:
-        p = Path(path)
-        if p.is_absolute() or self.checkpoint_root is None:
-            return p
-        return self.checkpoint_root / p
+    def _fetch(self, version: int) -> tuple[bytes, str]:
+        """The bytes of checkpoint ``version`` and where they came from: asked of the
+        learner's queryable ``ckpt/<N>`` (signed replies only), else read from the regular
+        file ``<checkpoint_root>/policy_v<N>.pt`` of this evaluator's own configuration.
+        Never a path named by a message (a notice's ``path`` is for people only)."""
+        key = self.keys.checkpoint_file(version)
+        replies, errors = self.session.get(key, timeout=self.fetch_timeout_s)
+        signed = [r for r in replies if r.auth is None and r.key == key]
+        if signed:
+            return signed[0].payload, key
+        local = self.checkpoint_root / f"policy_v{version:06d}.pt"
+        if local.is_file():  # a regular file: never a FIFO or a device
+            try:
+                return local.read_bytes(), str(local)
+            except OSError as e:
+                errors.append(f"{local}: {e}")
+        why = "; ".join([*errors, *(f"dropped reply: {r.auth}" for r in replies
+                                    if r.auth is not None)]) or "no answer"
+        raise CheckpointRejected("rejected_missing_file", f"v{version}: the learner did not "
+                                 f"serve {key} ({why}) and {local} is not a file")
 
     def evaluate_notice(self, notice: CheckpointNotice) -> Outcome:
-        """Verify, load (:func:`~services.evaluator.checkpoints.load_verified_policy`),
-        benchmark, store and publish one decoded notice."""
+        """Fetch (:meth:`_fetch`), verify and load
+        (:func:`~services.evaluator.checkpoints.load_verified_bytes`), benchmark, store and
+        publish one decoded notice."""
         v = notice.version
         if self.store.has(v, notice.incarnation):
             self._count("already_evaluated")
             return Outcome("already_evaluated", v)
-        path = self._resolve(notice.path)
         try:
-            network, stored_counters = load_verified_policy(self.config, path,
-                                                            notice.content_hash)
+            data, source = self._fetch(v)
+            network, stored_counters = load_verified_bytes(self.config, data,
+                                                           notice.content_hash, source)
         except CheckpointRejected as e:
             return self._reject(v, e.reason, e.detail)
-        record = self._benchmark(notice, network, stored_counters, str(path))
+        record = self._benchmark(notice, network, stored_counters, source)
         with self._lock:
             self.store.put(record, self.counters)
             self.counters["evaluated"] += 1

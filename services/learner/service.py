@@ -26,11 +26,14 @@ from common.config import SSAGConfig
 from common.transport.keys import RunKeys
 from common.transport.messages import MSGPACK_ENCODING
 from common.transport.session import TransportSession, open_session
+from services.learner.checkpoints import checkpoint_path, list_checkpoints
 from services.learner.learner import LearnerCore, UpdateResult
 from services.runtime import LEARNER_ID, RateMeter, append_jsonl, run_dir, write_json_atomic
 
 log = logging.getLogger(__name__)
 
+#: encoding of the checkpoint bytes served on ssag/<run>/ckpt/<N> (a torch.save zip)
+CHECKPOINT_ENCODING = "application/octet-stream"
 #: s between two log lines about failed writes of one file
 DISK_LOG_S = 30.0
 
@@ -74,6 +77,15 @@ class LearnerService:
         with self._lock:
             return [(self.keys.checkpoint, p, MSGPACK_ENCODING)
                     for p in self._notice_payloads[-1:]]
+
+    def _answer_checkpoint(self, key: str, params: str) -> list[tuple[str, bytes, str]]:
+        """The bytes of checkpoint ``ckpt/<N>`` (signed by the session like every reply):
+        the evaluator fetches them by version and never opens a path a message names."""
+        path = checkpoint_path(self.dir, self.keys.version_of_checkpoint_file(key))
+        if not path.is_file():
+            raise LookupError(f"no checkpoint {path.name} (kept: "
+                              f"{[v for v, _ in list_checkpoints(self.dir)]})")
+        return [(key, path.read_bytes(), CHECKPOINT_ENCODING)]
 
     def _answer(self, key: str, params: str) -> Iterator[tuple[str, bytes, str]]:
         # served from a Zenoh thread: only the cached encoding (never encodes during an update
@@ -123,6 +135,7 @@ class LearnerService:
         self._weights_payload()
         session.queryable(self.keys.weights, self._answer)
         session.queryable(self.keys.checkpoint, self._answer_notices)
+        session.queryable(self.keys.checkpoint_files, self._answer_checkpoint)
         if cfg.transport.adminspace:
             self.locators = session.locators()
         weights_pub.put(self._weights_payload())
