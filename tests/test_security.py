@@ -84,16 +84,16 @@ def test_transport_security_fields_reach_zenoh(tmp_path):
         load_config(overrides=["transport.tls.enable_mtls=maybe"])
 
 
-def _certificates(folder: Path) -> dict[str, Path]:
-    """A CA and a certificate for 127.0.0.1 signed by it (EC P-256, valid one day)."""
+def _certificates(folder: Path, ip: str = "127.0.0.1") -> dict[str, Path]:
+    """A CA and a certificate for ``ip`` signed by it (EC P-256, valid one day)."""
     ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"]
     run = lambda *a: subprocess.run(["openssl", *a], cwd=folder, check=True,  # noqa: E731
                                     capture_output=True, timeout=60)
     run("req", "-x509", *ec, "-keyout", "ca.key", "-out", "ca.pem", "-days", "1", "-subj",
         "/CN=ssag-test-ca", "-addext", "basicConstraints=critical,CA:TRUE",
         "-addext", "keyUsage=critical,keyCertSign,cRLSign")
-    run("req", *ec, "-keyout", "host.key", "-out", "host.csr", "-subj", "/CN=127.0.0.1")
-    (folder / "ext.cnf").write_text("subjectAltName=IP:127.0.0.1\nbasicConstraints=CA:FALSE\n"
+    run("req", *ec, "-keyout", "host.key", "-out", "host.csr", "-subj", f"/CN={ip}")
+    (folder / "ext.cnf").write_text(f"subjectAltName=IP:{ip}\nbasicConstraints=CA:FALSE\n"
                                     "extendedKeyUsage=serverAuth,clientAuth\n")
     run("x509", "-req", "-in", "host.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
         "-CAcreateserial", "-out", "host.pem", "-days", "1", "-extfile", "ext.cnf")
