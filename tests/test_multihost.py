@@ -3,7 +3,8 @@ evaluator (clients) run as separate processes, each in its own working folder wi
 file (each holds its own copy of the run secret, the CA and its credentials), configured from
 deploy/*.toml with the router address replaced by 127.0.0.2 (small networks and batches set
 with --set for speed), over TLS with user/password, the ACL and the run secret. One actor is
-SIGKILLed mid-run and restarted: it rejoins with the newest weights. The run ends to end:
+SIGKILLed mid-run and restarted: it rejoins with the newest weights; then the learner is
+SIGKILLed and resumed: the clients reconnect and re-sync, training goes on. End to end:
 weights out, trajectories in, checkpoints fetched over Zenoh and evaluated, metrics read by a
 client in a fifth folder. Loopback addresses only."""
 
@@ -119,6 +120,20 @@ def test_multi_host_rehearsal_on_loopback(tmp_path):
             return len(a1) == 2 and min(v["received"] for v in a1) > 0
 
         assert _wait(rejoined, 300, procs.values()), tail()
+        # the learner host crashes (SIGKILL, maybe mid-update or mid-checkpoint) and is
+        # resumed: a new incarnation from its newest intact checkpoint; the clients reconnect
+        # and re-sync on their own, training goes on
+        before = _status(status)
+        procs["learner"].send_signal(signal.SIGKILL)
+        procs["learner"].wait(30)
+        procs["learner"] = _start(learner, [
+            "-m", "services.learner", "--config", str(ROOT / "deploy" / "learner.toml"),
+            "--resume", *sets, "--set", f'transport.listen=["{endpoint}"]'],
+            logs / "learner.log")
+        assert _wait(lambda: _status(status).get("incarnation") == 2 and
+                     _status(status).get("version", 0) > before["version"], 300,
+                     procs.values()), tail()
+        assert _status(status)["updates"] > before["updates"]  # counters went on
         # the evaluator fetched a checkpoint over Zenoh (no shared folder) and evaluated it
         evals = evaluator / "runs" / "exp1" / "eval"
         assert _wait(lambda: any(evals.glob("v*.json")), 300, procs.values()), tail()
@@ -137,7 +152,8 @@ def test_multi_host_rehearsal_on_loopback(tmp_path):
         final = _status(status)
         assert final["stopped"] and final["version"] >= 2
         assert final["reject_unsigned"] == final["reject_bad_signature"] == 0
-        assert {k.split("@")[0] for k in final["streams"]} == {"a0", "a1"}
+        assert {k.split("@")[0] for k in final["streams"]} == {"a0", "a1"}  # since resume
+        assert final["incarnation"] == 2
     finally:
         for p in procs.values():
             if p.poll() is None:
