@@ -75,7 +75,9 @@ class Ledger:
             return True
 
     def _stream(self, chunk: TrajectoryChunk) -> Stream:
-        return self.streams[stream_id(chunk.actor_id, chunk.actor_incarnation)]
+        # setdefault: a chunk handed to the learner directly (bench train) was never received
+        return self.streams.setdefault(stream_id(chunk.actor_id, chunk.actor_incarnation),
+                                       Stream())
 
     def used(self, chunk: TrajectoryChunk) -> None:
         with self._lock:

@@ -2,7 +2,10 @@
 
 Runs the learner until SIGINT/SIGTERM (or N updates); writes ``<runs_dir>/<run_id>/``
 (checkpoints, learner.jsonl, learner_status.json, config.json). ``--resume`` continues from
-the newest checkpoint of the run (version, updates, env steps and reject counts go on).
+the newest intact checkpoint of the run (version, updates, env steps and reject counts go on;
+an unreadable newer one is moved to checkpoints/corrupt/, saying so) as a new incarnation, and
+fails (exit 2) when there is none; without ``--resume`` a run folder holding checkpoints is
+refused (exit 2), nothing in it changed.
 """
 
 from __future__ import annotations
