@@ -120,6 +120,7 @@ def test_multi_host_rehearsal_on_loopback(tmp_path):
             return len(a1) == 2 and min(v["received"] for v in a1) > 0
 
         assert _wait(rejoined, 300, procs.values()), tail()
+        assert _status(status)["actors_lost"] >= 1  # the SIGKILLed actor's token went
         # the learner host crashes (SIGKILL, maybe mid-update or mid-checkpoint) and is
         # resumed: a new incarnation from its newest intact checkpoint; the clients reconnect
         # and re-sync on their own, training goes on

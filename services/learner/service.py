@@ -53,6 +53,8 @@ class LearnerService:
         self.status_path = self.dir / "learner_status.json"
         self.notices: list[str] = []  # checkpoint paths announced
         self._notice_payloads: list[bytes] = []  # the newest notice, for late joiners
+        self.actors_alive: set[str] = set()  # actor ids whose liveliness token is up
+        self.actors_lost = 0  # tokens that went away (crash, partition, stop)
         self._lock = threading.Lock()
         self._encoded: tuple[int, bytes] | None = None
         self._received = RateMeter()
@@ -70,6 +72,21 @@ class LearnerService:
                 self._encoded = (version, self.core.weights().encode(
                     self.config.transport.max_message_bytes))
             return self._encoded[1]
+
+    def _actor_seen(self, key: str, alive: bool) -> None:
+        """Liveliness of the actors (a Zenoh thread): who is up, and who went (a crash, a
+        partition: its unsent chunks show as the stream's not_received / missing)."""
+        try:
+            _, actor = self.keys.parse_alive(key)
+        except ValueError:
+            return
+        with self._lock:
+            if alive:
+                self.actors_alive.add(actor)
+            elif actor in self.actors_alive:
+                self.actors_alive.discard(actor)
+                self.actors_lost += 1
+                log.warning("actor %s is gone (its liveliness token ended)", actor)
 
     def _answer_notices(self, key: str, params: str) -> list[tuple[str, bytes, str]]:
         """The newest checkpoint's notice (an evaluator catching up; one reply: Zenoh's
@@ -115,12 +132,15 @@ class LearnerService:
             return False
 
     def _status(self, extra: dict | None = None) -> None:
+        with self._lock:
+            alive, lost = sorted(self.actors_alive), self.actors_lost
         st = {**self.core.counters(), "pending": len(self.core.pending),
               "chunks_per_s": round(self._received.overall, 3),
               "samples_per_s": round(self._samples.overall, 3), "time": time.time(),
               "checkpoints": self.notices[-3:], "disk_errors": dict(self.disk_errors),
               "offered": self.core.offered, "unattributed": self.core.unattributed,
               "streams": self.core.ledger.report(),
+              "actors_alive": alive, "actors_lost": lost,
               **(extra or {})}
         self._disk("learner_status.json", write_json_atomic, self.status_path, st)
 
@@ -129,6 +149,7 @@ class LearnerService:
         self._disk("config.json", write_json_atomic, self.dir / "config.json",
                    cfg.model_dump(mode="json"))
         session.liveliness_token(self.keys.alive("learner", LEARNER_ID))
+        session.watch_liveliness(self.keys.alive_role("actor"), self._actor_seen)
         inbox = session.inbox(self.keys.traj_all, maxlen=cfg.services.inbox_limit)
         weights_pub = session.publisher(self.keys.weights)
         notice_pub = session.publisher(self.keys.checkpoint)
