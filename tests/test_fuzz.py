@@ -7,6 +7,7 @@ long run by hand: ``SSAG_FUZZ_EXAMPLES=10000 python -m pytest tests/test_fuzz.py
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 
 import msgpack
 import numpy as np
@@ -193,9 +194,10 @@ EXTREMES = {"rewards": [1e4, -1e4], "values": [1e6, -1e6], "log_probs": [-2e9, 0
             "node_features": [1e6, -1e6], "edge_features": [1e6, -1e6]}
 
 
-def extreme_chunk(data: st.DataObject, cfg, version: int, seq: int) -> bytes:
-    """A valid chunk whose chosen float fields hold in-range extremes."""
-    chunk = synthetic_chunk(cfg, version, seq=seq, seed=seq % 97)
+def extreme_chunk(data: st.DataObject, cfg, version: int, seq: int, inc: int) -> bytes:
+    """A valid chunk (stream ``inc``) whose chosen float fields hold in-range extremes."""
+    chunk = replace(synthetic_chunk(cfg, version, seq=seq, seed=seq % 97),
+                    actor_incarnation=inc)
     fields = {}
     for name in data.draw(st.lists(st.sampled_from(sorted(EXTREMES)), min_size=1,
                                    max_size=3, unique=True)):
@@ -205,8 +207,6 @@ def extreme_chunk(data: st.DataObject, cfg, version: int, seq: int) -> bytes:
             idx = data.draw(st.lists(st.integers(0, flat.size - 1), min_size=1, max_size=4))
             flat[idx] = data.draw(st.sampled_from(EXTREMES[name]))
         fields[name] = a
-    from dataclasses import replace
-
     return replace(chunk, **fields).encode(LIMIT)
 
 
@@ -219,14 +219,19 @@ def test_learner_offer_and_update_count_every_payload(valid, learner, data):
     core = learner
     before = core.filter.accepted + core.rejects.total
     seq = data.draw(st.integers(0, 2**20))
+    # a drawn stream (actor incarnation) per example: a seq at or below one seen before in
+    # its stream is a duplicate, so one stream for all would soon reject everything so
+    inc = data.draw(st.integers(0, 2**40))
     # the learner stays at version 0 (reset after each update below): what is drawn must
     # not depend on state left by earlier examples (a version's msgpack length would)
-    base = synthetic_chunk(valid["cfg"], 0, seq=seq, seed=seq % 97).encode(LIMIT)
+    chunk = replace(synthetic_chunk(valid["cfg"], 0, seq=seq, seed=seq % 97),
+                    actor_incarnation=inc)
+    base = chunk.encode(LIMIT)
     source = data.draw(st.sampled_from(["mutated", "mutated", "extreme", "bytes"]))
     if source == "mutated":
         payload = mutate(data, base)
     elif source == "extreme":
-        payload = extreme_chunk(data, valid["cfg"], 0, seq)
+        payload = extreme_chunk(data, valid["cfg"], 0, seq, inc)
     else:
         payload = data.draw(st.binary(max_size=200))
     core.offer(payload)
