@@ -166,7 +166,25 @@ def setup(tmp_path_factory):
 def _evaluator(setup, run_dir: Path, **kw) -> Evaluator:
     kw.setdefault("episodes", 2)
     kw.setdefault("baseline", None)  # the baseline is checked where it is the subject
+    kw.setdefault("fetch_timeout_s", 5.0)
     return Evaluator(setup["cfg"], setup["ev_session"], run_dir, sources=SOURCES, **kw)
+
+
+def _serve(setup, files: dict[int, Path]):
+    """The client plays the learner: its queryable ``ckpt/<N>`` serves the bytes of
+    ``files[N]``; returns once the evaluator's session gets answers (a handle to close)."""
+    keys = RunKeys(RUN)
+
+    def answer(key: str, params: str):
+        v = keys.version_of_checkpoint_file(key)
+        if v not in files:
+            raise LookupError(f"no checkpoint v{v}")
+        return [(key, files[v].read_bytes(), "application/octet-stream")]
+
+    handle = setup["client"].queryable(keys.checkpoint_files, answer)
+    replies, _ = _answered(setup["ev_session"], keys.checkpoint_file(min(files)))
+    assert replies, "the served checkpoints never reached the evaluator's session"
+    return handle
 
 
 def _notice(version: int, path: Path, digest: str | None = None) -> bytes:
@@ -185,23 +203,38 @@ def test_bad_notices_and_checkpoints_are_rejected_and_counted(setup, tmp_path):
     wide = load_config(overrides=[*SMALL, "policy.hidden_size=48"])
     save_policy(other_arch, PolicyNetwork(wide.policy, wide.reasoning,
                                           wide.goals.goal_grid_size))
+    served = _serve(setup, {2: good, 3: corrupt, 4: other_arch})
     with _evaluator(setup, tmp_path / "run") as ev:
+        t0 = time.monotonic()
         outs = [
             ev.handle_notice(b"\x93not a notice"),
             ev.handle_notice(_notice(1, tmp_path / "missing.pt", "0" * 64)),
             ev.handle_notice(_notice(2, good, "ab" * 32)),
             ev.handle_notice(_notice(3, corrupt)),
             ev.handle_notice(_notice(4, other_arch)),
+            # issue 11: a notice named a FIFO / /dev/zero and the evaluator opened it; paths
+            # in notices are never opened (here the good file: still not read, v6 unserved)
+            ev.handle_notice(CheckpointNotice(6, "/dev/zero", _sha(good)).encode(LIMIT)),
+            ev.handle_notice(CheckpointNotice(7, str(good), _sha(good)).encode(LIMIT)),
         ]
-        assert [o.status for o in outs] == ["rejected"] * 5
+        assert time.monotonic() - t0 < 30
+        served.close()
+        assert [o.status for o in outs] == ["rejected"] * 7
         assert [o.reason for o in outs] == [
             "rejected_malformed", "rejected_missing_file", "rejected_hash_mismatch",
-            "rejected_unloadable", "rejected_unloadable"]
+            "rejected_unloadable", "rejected_unloadable", "rejected_missing_file",
+            "rejected_missing_file"]
         assert "SHA-256" in outs[2].detail and "fit" in outs[4].detail
         st = ev.stats()
-        assert st["notices_received"] == 5 and st["evaluated"] == 0
+        assert st["notices_received"] == 7 and st["evaluated"] == 0
         assert (st["rejected_malformed"], st["rejected_missing_file"],
-                st["rejected_hash_mismatch"], st["rejected_unloadable"]) == (1, 1, 1, 2)
+                st["rejected_hash_mismatch"], st["rejected_unloadable"]) == (1, 3, 1, 2)
+        assert ev.store.versions() == []
+        # with a run secret, the session flags unsigned / badly signed notices: never read
+        for auth in ("unsigned", "bad_signature"):
+            out = ev.handle_notice(_notice(5, good), auth=auth)
+            assert (out.status, out.reason) == ("rejected", f"rejected_{auth}")
+        assert ev.stats()["rejected_unsigned"] == ev.stats()["rejected_bad_signature"] == 1
         assert ev.store.versions() == []
         index = json.loads((tmp_path / "run" / "eval" / "index.json").read_text())
         assert index["counters"]["rejected_unloadable"] == 2 and index["versions"] == []
@@ -224,6 +257,7 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
     keys = RunKeys(RUN)
     run_dir = tmp_path / "run"
     published = client.inbox(keys.metrics_all)
+    served = _serve(setup, dict.fromkeys(range(1, 5), ckpt))
     with _evaluator(setup, run_dir, evaluator_id="ev0", baseline="frontier") as ev:
         # the token needs a moment to reach the other session: poll for up to 10 s
         deadline, alive = time.monotonic() + 10, []
@@ -233,8 +267,13 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
         assert all(e.split == "val" for e in ev.episodes) and len(ev.episodes) == 2
         pub = client.publisher(keys.checkpoint)
         assert pub.wait_matched(10)
+        # garbage probes until one arrives (a put right after matching may be lost); they
+        # arrive before the notice and are counted as malformed by the same poll
+        assert pub.put_until(b"\x93probe", lambda: len(ev._inbox._items) > 0, 20)
         pub.put(_notice(1, ckpt))
-        out = ev.poll(timeout=20)
+        deadline, out = time.monotonic() + 30, None
+        while (out is None or out.status != "evaluated") and time.monotonic() < deadline:
+            out = ev.poll(timeout=5)  # a poll may see only probes
         assert out is not None and out.status == "evaluated" and out.version == 1
 
         # the published metrics: v/1, latest and one per category of the episode set
@@ -351,6 +390,7 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
         assert out.status == "already_evaluated" and ev2.stats()["evaluated"] == 0
         replies, _ = _answered(client, keys.metrics_latest)
         assert parse_metrics(replies[0].payload, LIMIT)["version"] == 4
+    served.close()
     assert sorted(p.name for p in (run_dir / "eval").iterdir()) == [
         "baseline_frontier.json", "index.json", "v1.json", "v4.json"]
     published.close()
@@ -373,3 +413,25 @@ def test_query_reports_when_nothing_answers(setup, capsys):
     assert selector(keys, "all") == "ssag/r/metrics/**"
     with pytest.raises(ValueError, match="latest, v/<N>"):
         selector(keys, "v/x")
+
+
+@pytest.mark.timeout(90)
+def test_a_restarted_evaluator_catches_up_on_the_notices_it_missed(setup, tmp_path):
+    """The learner answers queries on ssag/<run>/checkpoint with its newest checkpoint's
+    notice (here: the client plays the learner); an evaluator that was down when it was
+    published asks on start and evaluates it."""
+    keys = RunKeys(RUN)
+    served = setup["client"].queryable(keys.checkpoint, lambda key, params: [
+        (keys.checkpoint, _notice(2, setup["ckpt"]), "application/msgpack")])
+    files = _serve(setup, {2: setup["ckpt"]})
+    try:
+        with _evaluator(setup, tmp_path / "run") as ev:
+            caught: list[int] = []
+            assert _wait(lambda: caught.append(ev.catch_up(1.0)) or caught[-1] > 0, 15)
+            out = ev.poll(timeout=5)
+            assert out is not None and out.status == "evaluated" and out.version == 2
+            assert ev.store.versions() == [2]
+            assert ev.catch_up(5.0) == 1 and ev.poll(timeout=1).status == "already_evaluated"
+    finally:
+        served.close()
+        files.close()

@@ -36,7 +36,7 @@ from common.mapping.frames import map_from_world
 from common.policy.network import PolicyNetwork
 from common.reasoning.labels import node_truth
 from common.ssag.cooccurrence import Cooccurrence, load_cooccurrence
-from common.transport.messages import TrajectoryChunk, Weights, pack_graphs
+from common.transport.messages import TrajectoryChunk, Weights, pack_graphs, state_spec
 from common.world.env import ObjectNavEnv
 from common.world.noise import Pose
 from common.world.scene import Scene
@@ -65,17 +65,19 @@ class TrainingAgent(PolicyAgent):
         self.chunk_length = config.services.chunk_length
         self.label_rooms = config.services.label_rooms
         self.version: int | None = None
+        self.incarnation = 0  # of the learner that made the weights acting now
         self.decisions_made = 0
-        #: policy version of each chunk begun (decision k·T), oldest first
-        self.chunk_versions: collections.deque[int] = collections.deque()
-        self._next: tuple[int, dict[str, torch.Tensor]] | None = None
+        #: policy (incarnation, version) of each chunk begun (decision k·T), oldest first
+        self.chunk_versions: collections.deque[tuple[int, int]] = collections.deque()
+        self._next: tuple[int, int, dict[str, torch.Tensor]] | None = None
         self._scene: Scene | None = None
         self._frame = None
 
-    def offer_weights(self, version: int, state: Mapping[str, torch.Tensor]) -> None:
+    def offer_weights(self, version: int, state: Mapping[str, torch.Tensor],
+                      incarnation: int = 0) -> None:
         """Weights to load at the next chunk boundary (the first decision if none yet); a
         later offer replaces one not yet loaded."""
-        self._next = (int(version), dict(state))
+        self._next = (int(incarnation), int(version), dict(state))
 
     def begin_episode(self, obs: Mapping[str, Any], info: Mapping[str, Any], scene: Scene,
                       start: tuple[float, float, float]) -> None:
@@ -93,12 +95,12 @@ class TrainingAgent(PolicyAgent):
     def _decide(self, truth: Any) -> tuple[int, int] | None:
         if self.decisions_made % self.chunk_length == 0:
             if self._next is not None:
-                version, state = self._next
+                incarnation, version, state = self._next
                 self.set_state_dict(state)
-                self.version, self._next = version, None
+                self.incarnation, self.version, self._next = incarnation, version, None
             if self.version is None:
                 raise RuntimeError("TrainingAgent: no policy weights before the first decision")
-            self.chunk_versions.append(self.version)
+            self.chunk_versions.append((self.incarnation, self.version))
         cell = super()._decide(truth)
         self.decisions_made += 1
         if self.label_rooms and self._open is not None and self._scene is not None:
@@ -111,7 +113,8 @@ class TrainingAgent(PolicyAgent):
 
 
 def chunk_from_decisions(actor_id: str, seq: int, version: int, decisions: Sequence[Decision],
-                         next_value: float, env_steps: int) -> TrajectoryChunk:
+                         next_value: float, env_steps: int, policy_incarnation: int = 0,
+                         actor_incarnation: int = 0) -> TrajectoryChunk:
     """The :class:`TrajectoryChunk` of T consecutive closed decisions of one environment."""
     if not decisions:
         raise ValueError("a chunk needs at least one decision")
@@ -135,7 +138,8 @@ def chunk_from_decisions(actor_id: str, seq: int, version: int, decisions: Seque
         log_priors=np.stack([d.log_prior for d in decisions]).astype(np.float32),
         node_labels=np.concatenate(labels) if labels else np.zeros(0, np.int64),
         hidden=np.asarray(decisions[0].hidden, np.float32),
-        next_value=0.0 if decisions[-1].done else float(next_value))
+        next_value=0.0 if decisions[-1].done else float(next_value),
+        policy_incarnation=int(policy_incarnation), actor_incarnation=int(actor_incarnation))
 
 
 @dataclass
@@ -199,7 +203,15 @@ class ActorLoop:
             maxlen=config.services.episode_history)
         self.totals = EpisodeTotals()
         self.version: int | None = None  # version of the newest weights offered
-        self._created = -float("inf")
+        self.key: tuple[int, int] | None = None  # (incarnation, version) of those weights
+        #: this actor's start (ms since the epoch): tells its chunks from a predecessor's
+        #: of the same id, whose sequence numbers also start at 0
+        self.incarnation = int(time.time() * 1000)
+        #: name → (dtype, shape) of the network's state: received weights must match it
+        self.spec = state_spec(self.slots[0].agent.network.state_dict())
+        #: env steps that raised (the episode was abandoned, its unsent decisions dropped)
+        self.failed_steps = 0
+        self.dropped_decisions = 0
 
     @property
     def has_weights(self) -> bool:
@@ -207,17 +219,19 @@ class ActorLoop:
 
     def offer_weights(self, weights: Weights) -> bool:
         """Hand ``weights`` (hash already verified by :meth:`Weights.decode`) to every agent if
-        the learner made them after the newest taken so far (``created``); True if taken.
+        they come after the newest taken so far in ``(incarnation, version)`` order
+        (:attr:`Weights.key`); True if taken, :class:`BadValue` if they do not fit the network.
 
-        Ordering by creation time, not by version, lets a learner restarted from an older
-        checkpoint take the actors back to its own (lower) version; repeats and late replies
-        of older weights are ignored."""
-        if weights.created <= self._created:
+        A restarted learner has a higher incarnation, so its weights take the actors back to
+        its own (possibly lower) version number; repeats and late replies of older weights
+        are ignored. The sender's clock (``created``) plays no part."""
+        if self.key is not None and weights.key <= self.key:
             return False
+        weights.check_fits(self.spec)  # BadValue: not this network's tensors
         state = {k: torch.from_numpy(np.array(v)) for k, v in weights.state.items()}
         for s in self.slots:
-            s.agent.offer_weights(weights.version, state)
-        self.version, self._created = weights.version, float(weights.created)
+            s.agent.offer_weights(weights.version, state, weights.incarnation)
+        self.version, self.key = weights.version, weights.key
         return True
 
     def episodes_since(self, finished: int) -> list[EpisodeRecord]:
@@ -240,31 +254,52 @@ class ActorLoop:
             raise RuntimeError("ActorLoop.step before any weights were offered")
         out: list[TrajectoryChunk] = []
         for i, s in enumerate(self.slots):
-            if s.obs is None:
-                obs, info = s.env.reset(seed=s.seed if s.episodes == 0 else None)
-                assert s.env.scene is not None and s.env.episode is not None
-                s.agent.begin_episode(obs, info, s.env.scene, s.env.episode.start)
-                s.obs, s.info, s.collided = obs, info, False
-            action = s.agent.act(s.obs, None, s.collided, info=s.info)
-            obs, _, terminated, truncated, info = s.env.step(action)
-            self.env_steps += 1
-            s.steps_since_chunk += 1
-            s.obs, s.info, s.collided = obs, info, bool(info["collided"])
-            if terminated or truncated:
-                m = info["metrics"]
-                s.agent.finish(info, success=m["success"] > 0.5)
-                s.episodes += 1
-                record = EpisodeRecord(
-                    i, str(info["scene"]), str(info["goal_name"]), int(info["steps"]),
-                    float(m["success"]), float(m["spl"]),
-                    int(s.agent.version if s.agent.version is not None else -1), time.time())
-                self.episodes.append(record)
-                self.totals.add(record)
-                s.obs = None
-            s.pending += s.agent.decisions
-            s.agent.decisions.clear()
-            out += self._emit(s)
+            try:
+                out += self._step_slot(i, s)
+            except Exception as e:  # noqa: BLE001 - one failed env step must not end the actor
+                self._abandon(s, e)
         return out
+
+    def _abandon(self, s: EnvSlot, error: Exception) -> None:
+        """Give up the slot's episode after a failed step: its decisions not yet sent are
+        dropped (counted), the next decision opens a new episode and a new chunk."""
+        self.failed_steps += 1
+        dropped = len(s.pending) + len(s.agent.decisions)
+        self.dropped_decisions += dropped
+        log.warning("actor %s: env step failed (%s: %s); episode abandoned, %d decisions "
+                    "dropped", self.actor_id, type(error).__name__, error, dropped)
+        s.pending.clear()
+        s.agent.decisions.clear()
+        s.agent.decisions_made = 0
+        s.agent.chunk_versions.clear()
+        s.obs, s.steps_since_chunk = None, 0
+
+    def _step_slot(self, i: int, s: EnvSlot) -> list[TrajectoryChunk]:
+        """One env step of slot ``i``; the chunks it completed."""
+        if s.obs is None:
+            obs, info = s.env.reset(seed=s.seed if s.episodes == 0 else None)
+            assert s.env.scene is not None and s.env.episode is not None
+            s.agent.begin_episode(obs, info, s.env.scene, s.env.episode.start)
+            s.obs, s.info, s.collided = obs, info, False
+        action = s.agent.act(s.obs, None, s.collided, info=s.info)
+        obs, _, terminated, truncated, info = s.env.step(action)
+        self.env_steps += 1
+        s.steps_since_chunk += 1
+        s.obs, s.info, s.collided = obs, info, bool(info["collided"])
+        if terminated or truncated:
+            m = info["metrics"]
+            s.agent.finish(info, success=m["success"] > 0.5)
+            s.episodes += 1
+            record = EpisodeRecord(
+                i, str(info["scene"]), str(info["goal_name"]), int(info["steps"]),
+                float(m["success"]), float(m["spl"]),
+                int(s.agent.version if s.agent.version is not None else -1), time.time())
+            self.episodes.append(record)
+            self.totals.add(record)
+            s.obs = None
+        s.pending += s.agent.decisions
+        s.agent.decisions.clear()
+        return self._emit(s)
 
     def _emit(self, s: EnvSlot) -> list[TrajectoryChunk]:
         t = self.config.services.chunk_length
@@ -279,9 +314,9 @@ class ActorLoop:
                 next_value = s.agent.open_decision.value
             else:  # pragma: no cover - a closed, not-done decision always has a successor
                 break
-            version = s.agent.chunk_versions.popleft()
+            incarnation, version = s.agent.chunk_versions.popleft()
             out.append(chunk_from_decisions(self.actor_id, self.seq, version, part, next_value,
-                                            s.steps_since_chunk))
+                                            s.steps_since_chunk, incarnation, self.incarnation))
             self.seq += 1
             self.decisions += t
             s.steps_since_chunk = 0

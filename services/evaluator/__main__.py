@@ -88,7 +88,9 @@ def serve(argv: list[str]) -> int:
                    help="run folder (default: <services.runs_dir>/<run id>, i.e. runs/<run id>)")
     p.add_argument("--id", default=None, help="evaluator id (liveliness token)")
     p.add_argument("--checkpoint-root", default=None,
-                   help="folder that relative checkpoint paths are relative to (default: cwd)")
+                   help="folder of the learner's policy_vNNNNNN.pt files, read when the "
+                        "learner does not serve a version over Zenoh (default: "
+                        "<run-dir>/checkpoints)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
@@ -147,7 +149,7 @@ def selector(keys: RunKeys, what: str) -> str:
     raise KeyExprError(f"cannot ask for {what!r}: use latest, v/<N>, category/<cat> or all")
 
 
-def query(cfg: SSAGConfig, what: str, timeout: float, out: TextIO = sys.stdout) -> int:
+def query(cfg: SSAGConfig, what: str, timeout: float, out: TextIO | None = None) -> int:
     """Ask the evaluator for ``what`` and print the JSON reply; 0 on success, 1 (with an error
     on stderr) if nothing answered within ``timeout`` s or the reply is an error."""
     from common.transport.session import open_session
@@ -167,6 +169,11 @@ def query(cfg: SSAGConfig, what: str, timeout: float, out: TextIO = sys.stdout) 
             if replies or errors:
                 break
             time.sleep(min(0.05, max(0.0, deadline - time.monotonic())))
+    forged = [r for r in replies if r.auth is not None]
+    replies = [r for r in replies if r.auth is None]
+    if forged:
+        print(f"warning: {len(forged)} repl(ies) to {sel} dropped: "
+              + ", ".join(sorted({r.auth for r in forged})), file=sys.stderr)
     if errors and not replies:
         print(f"error: {sel}: " + "; ".join(errors), file=sys.stderr)
         return 1
@@ -185,7 +192,8 @@ def query(cfg: SSAGConfig, what: str, timeout: float, out: TextIO = sys.stdout) 
         obj: dict = dict(sorted(parsed))
     else:  # several evaluators may answer: the highest version wins
         obj = max((m for _, m in parsed), key=lambda m: m.get("version") or -1)
-    print(json.dumps(obj, indent=2, sort_keys=True, ensure_ascii=False), file=out)
+    print(json.dumps(obj, indent=2, sort_keys=True, ensure_ascii=False),
+          file=out if out is not None else sys.stdout)  # resolved now: stdout may change
     return 0
 
 

@@ -12,8 +12,11 @@ given (the caller opens and closes the session):
 * the liveliness token ``ssag/<run>/alive/evaluator/<id>``.
 
 For each notice (:meth:`Evaluator.handle_notice`): decode it (malformed → rejected, counted);
-skip a version already in the store (restart-safe: the store is reloaded from disk); read the
-checkpoint, check its SHA-256 against the notice and load those same bytes with
+skip a version already in the store (restart-safe: the store is reloaded from disk; a version
+number of another learner incarnation is evaluated anew, the older record kept aside); fetch the
+checkpoint's bytes by version from the learner (``ssag/<run>/ckpt/<N>``, a signed reply; else
+this evaluator's own ``<checkpoint_root>/policy_v<N>.pt``; never a path named by a message),
+check their SHA-256 against the notice and load those same bytes with
 ``torch.load(weights_only=True)`` (:mod:`services.evaluator.checkpoints`; missing file,
 mismatch, unloadable → rejected, counted); play the fixed held-out episode set (val split
 unless told otherwise; test only when asked for explicitly) with the greedy ``ssag-ppo``
@@ -43,7 +46,7 @@ from common.transport.codec import MessageError
 from common.transport.keys import RunKeys
 from common.transport.messages import JSON_ENCODING, CheckpointNotice
 from common.transport.session import TransportSession
-from services.evaluator.checkpoints import CheckpointRejected, load_verified_policy, sha256_hex
+from services.evaluator.checkpoints import CheckpointRejected, load_verified_bytes, sha256_hex
 from services.evaluator.queries import MetricsReplies, key_matches
 from services.evaluator.records import (
     AGENT_NAME,
@@ -87,8 +90,9 @@ class Evaluator:
     evaluate; :meth:`close` undeclares everything (the session stays open: its owner closes
     it). ``episodes`` held-out episodes of ``split`` (:func:`~common.agents.harness.
     benchmark_episodes` with ``seed`` over ``sources``) are chosen once, so every version is
-    measured on the same set. Relative checkpoint paths resolve against ``checkpoint_root``
-    (default: the working directory)."""
+    measured on the same set. Checkpoint bytes are fetched from the learner by version
+    (``ssag/<run>/ckpt/<N>``, up to ``fetch_timeout_s``), else read from
+    ``<checkpoint_root>/policy_v<N>.pt`` (default ``<run_dir>/checkpoints``)."""
 
     def __init__(self, config: SSAGConfig, session: TransportSession,
                  run_dir: str | os.PathLike[str], *, episodes: int = 6, split: str = "val",
@@ -96,7 +100,8 @@ class Evaluator:
                  evaluator_id: str | None = None,
                  checkpoint_root: str | os.PathLike[str] | None = None,
                  max_waiting_notices: int = 64, catalog: Any = None,
-                 min_start_distance: float = 3.0, baseline: str | None = "ssag") -> None:
+                 fetch_timeout_s: float = 30.0, min_start_distance: float = 3.0,
+                 baseline: str | None = "ssag") -> None:
         from common.agents.harness import benchmark_episodes
         from common.ssag.cooccurrence import load_cooccurrence
         from common.world.catalog import SceneCatalog
@@ -114,7 +119,9 @@ class Evaluator:
         self.split = split
         self.seed = int(seed)
         self.evaluator_id = evaluator_id or f"evaluator-{os.getpid()}"
-        self.checkpoint_root = Path(checkpoint_root) if checkpoint_root is not None else None
+        self.checkpoint_root = (Path(checkpoint_root) if checkpoint_root is not None
+                                else self.run_dir / "checkpoints")
+        self.fetch_timeout_s = fetch_timeout_s
         self.store = EvalStore(self.run_dir / "eval")
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
         self.replies = MetricsReplies(self.keys, self.store, self.stats)
@@ -185,6 +192,7 @@ class Evaluator:
         next episode, unstored). Errors of one evaluation are logged and counted
         (``eval_errors``), never fatal."""
         self._stop_event = stop_event
+        self.catch_up()
         while not self._stopping():
             try:
                 self.poll(poll_s)
@@ -194,6 +202,18 @@ class Evaluator:
                 log.exception("evaluation failed")
                 self._count("eval_errors")
 
+    def catch_up(self, timeout: float = 2.0) -> int:
+        """Ask the learner for its newest checkpoint's notice (announced while this evaluator
+        was down, or before its subscription was known) and queue it as if it had just
+        arrived; how many came. :meth:`poll` then evaluates it unless already done."""
+        replies, _ = self.session.get(self.keys.checkpoint,
+                                      timeout=min(timeout, self.config.transport.query_timeout_s))
+        for r in replies:
+            self._inbox._push(r)
+        if replies:
+            log.info("caught up on %d checkpoint notice(s) from the learner", len(replies))
+        return len(replies)
+
     def poll(self, timeout: float = 0.0) -> Outcome | None:
         """Wait up to ``timeout`` s for notices; take all that wait, and evaluate the newest
         version not yet evaluated (falling back to the next newest if it is rejected); the
@@ -202,20 +222,21 @@ class Evaluator:
         first = self._inbox.get(timeout)
         if first is None:
             return None
-        notices: dict[int, CheckpointNotice] = {}
+        notices: dict[tuple[int, int], CheckpointNotice] = {}
         outcome: Outcome | None = None
         for item in (first, *self._inbox.drain()):
             self._count("notices_received")
-            n = self._decode(item.payload)
+            n = self._decode(item.payload, item.auth)
             if isinstance(n, Outcome):
                 outcome = n
-            elif self.store.has(n.version) or n.version in notices:
+            elif self.store.has(n.version, n.incarnation) or (n.incarnation,
+                                                                 n.version) in notices:
                 self._count("already_evaluated")
                 outcome = Outcome("already_evaluated", n.version)
             else:
-                notices[n.version] = n
-        for k, version in enumerate(sorted(notices, reverse=True)):
-            outcome = self.evaluate_notice(notices[version])
+                notices[n.incarnation, n.version] = n
+        for k, key in enumerate(sorted(notices, reverse=True)):
+            outcome = self.evaluate_notice(notices[key])
             if outcome.status == "evaluated":
                 with self._lock:
                     self.counters["superseded"] += len(notices) - k - 1
@@ -223,13 +244,16 @@ class Evaluator:
                 break
         return outcome
 
-    def handle_notice(self, payload: bytes) -> Outcome:
-        """Decode one notice payload (msgpack) and evaluate it now (module docstring)."""
+    def handle_notice(self, payload: bytes, auth: str | None = None) -> Outcome:
+        """Decode one notice payload (msgpack) and evaluate it now (module docstring);
+        ``auth`` is the session's verdict on its signature (None: signed or no secret)."""
         self._count("notices_received")
-        n = self._decode(payload)
+        n = self._decode(payload, auth)
         return n if isinstance(n, Outcome) else self.evaluate_notice(n)
 
-    def _decode(self, payload: bytes) -> CheckpointNotice | Outcome:
+    def _decode(self, payload: bytes, auth: str | None = None) -> CheckpointNotice | Outcome:
+        if auth is not None:
+            return self._reject(None, f"rejected_{auth}", "not signed with the run secret")
         try:
             return CheckpointNotice.decode(payload, self.config.transport.max_message_bytes)
         except MessageError as e:
@@ -241,26 +265,42 @@ class Evaluator:
         self._write_index()
         return Outcome("rejected", version, reason, detail)
 
-    def _resolve(self, path: str) -> Path:
-        p = Path(path)
-        if p.is_absolute() or self.checkpoint_root is None:
-            return p
-        return self.checkpoint_root / p
+    def _fetch(self, version: int) -> tuple[bytes, str]:
+        """The bytes of checkpoint ``version`` and where they came from: asked of the
+        learner's queryable ``ckpt/<N>`` (signed replies only), else read from the regular
+        file ``<checkpoint_root>/policy_v<N>.pt`` of this evaluator's own configuration.
+        Never a path named by a message (a notice's ``path`` is for people only)."""
+        key = self.keys.checkpoint_file(version)
+        replies, errors = self.session.get(key, timeout=self.fetch_timeout_s)
+        signed = [r for r in replies if r.auth is None and r.key == key]
+        if signed:
+            return signed[0].payload, key
+        local = self.checkpoint_root / f"policy_v{version:06d}.pt"
+        if local.is_file():  # a regular file: never a FIFO or a device
+            try:
+                return local.read_bytes(), str(local)
+            except OSError as e:
+                errors.append(f"{local}: {e}")
+        why = "; ".join([*errors, *(f"dropped reply: {r.auth}" for r in replies
+                                    if r.auth is not None)]) or "no answer"
+        raise CheckpointRejected("rejected_missing_file", f"v{version}: the learner did not "
+                                 f"serve {key} ({why}) and {local} is not a file")
 
     def evaluate_notice(self, notice: CheckpointNotice) -> Outcome:
-        """Verify, load (:func:`~services.evaluator.checkpoints.load_verified_policy`),
-        benchmark, store and publish one decoded notice."""
+        """Fetch (:meth:`_fetch`), verify and load
+        (:func:`~services.evaluator.checkpoints.load_verified_bytes`), benchmark, store and
+        publish one decoded notice."""
         v = notice.version
-        if self.store.has(v):
+        if self.store.has(v, notice.incarnation):
             self._count("already_evaluated")
             return Outcome("already_evaluated", v)
-        path = self._resolve(notice.path)
         try:
-            network, stored_counters = load_verified_policy(self.config, path,
-                                                            notice.content_hash)
+            data, source = self._fetch(v)
+            network, stored_counters = load_verified_bytes(self.config, data,
+                                                           notice.content_hash, source)
         except CheckpointRejected as e:
             return self._reject(v, e.reason, e.detail)
-        record = self._benchmark(notice, network, stored_counters, str(path))
+        record = self._benchmark(notice, network, stored_counters, source)
         with self._lock:
             self.store.put(record, self.counters)
             self.counters["evaluated"] += 1

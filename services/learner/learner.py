@@ -19,7 +19,9 @@ checkpoint, resume.
 
 from __future__ import annotations
 
+import copy
 import logging
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,16 +35,57 @@ from common.policy.network import PolicyNetwork
 from common.policy.observation import PolicyObservation
 from common.policy.ppo import PPOTrainer
 from common.policy.rollout import RolloutBuffer
-from common.transport.codec import Reason
+from common.transport.accounting import Ledger
+from common.transport.codec import MessageError, Reason
 from common.transport.messages import CheckpointNotice, TrajectoryChunk, Weights
-from common.transport.staleness import STALE, PolicyLagFilter, RejectCounter
-from services.learner.checkpoints import newest_checkpoint, read_checkpoint, write_checkpoint
+from common.transport.staleness import (
+    DUPLICATE,
+    STALE,
+    UPDATE_FAILED,
+    PolicyLagFilter,
+    RejectCounter,
+)
+from services.learner.checkpoints import (
+    checkpoint_dir,
+    list_checkpoints,
+    quarantine,
+    read_checkpoint,
+    write_checkpoint,
+)
+from services.runtime import write_text_durable
 
 log = logging.getLogger(__name__)
 
 #: ``env_steps``: env steps of the chunks learned from; ``env_steps_received``: of every
 #: admitted chunk (stale ones dropped later included).
 COUNTERS = ("version", "updates", "env_steps", "samples", "chunks", "env_steps_received")
+
+
+#: checkpoint counter ``fork_<k>`` = the last version of incarnation k this lineage inherited
+FORK = "fork_"
+INCARNATION_FILE = "incarnation"
+
+
+class ResumeError(ValueError):
+    """A learner that cannot start in its run folder as asked (nothing to resume, or
+    checkpoints that a fresh start would overwrite)."""
+
+
+def next_incarnation(run_dir: Path, inherited: int) -> int:
+    """One more than every incarnation started in ``run_dir`` (its ``incarnation`` file) and
+    than ``inherited`` (the resumed checkpoint's); written durably before it is used, so a
+    crash can never make two learners share one."""
+    path = Path(run_dir) / INCARNATION_FILE
+    try:
+        last = int(path.read_text().strip())
+    except FileNotFoundError:
+        last = 0
+    except (OSError, ValueError) as e:
+        log.warning("%s unreadable (%s): incarnations restart above the checkpoint's", path, e)
+        last = 0
+    incarnation = max(last, inherited) + 1
+    write_text_durable(path, f"{incarnation}\n")
+    return incarnation
 
 
 def check_batch_geometry(config: SSAGConfig) -> None:
@@ -120,6 +163,9 @@ class LearnerCore:
         self.filter = PolicyLagFilter(config.transport.max_policy_lag, self.rejects)
         self.version = self.updates = self.env_steps = self.samples = self.chunks = 0
         self.env_steps_received = 0
+        self.offered = 0  # payloads offered (this learner process)
+        self.unattributed = 0  # of them undecodable or unsigned: they name no stream
+        self.ledger = Ledger()  # what became of each actor stream's chunks
         self.pending: list[TrajectoryChunk] = []
         self._weights: Weights | None = None
         self._expected = {
@@ -128,20 +174,50 @@ class LearnerCore:
             "steps": config.services.chunk_length,
         }
         self.resumed_from: Path | None = None
+        self.quarantined: list[Path] = []  # corrupt checkpoints moved aside on resume
+        #: ancestor incarnation → the last version of it this learner inherited
+        self.forks: dict[int, int] = {}
+        inherited = 0
+        found = list_checkpoints(self.run_dir)
         if resume:
-            path = newest_checkpoint(self.run_dir)
-            if path is not None:
-                self._restore(path)
+            inherited = self._resume(found)
+        elif found:
+            raise ResumeError(f"{checkpoint_dir(self.run_dir)} holds checkpoints (newest "
+                              f"v{found[-1][0]}): continue them with --resume, or start in "
+                              "another run folder (transport.run_id); nothing was changed")
+        #: this learner's incarnation: higher than every earlier start in this run folder
+        self.incarnation = next_incarnation(self.run_dir, inherited)
+        self.filter.set_lineage(self.incarnation, self.forks)
 
     # ---- state -------------------------------------------------------------------------
 
     def counters(self) -> dict[str, int | float]:
         out: dict[str, int | float] = {k: getattr(self, k) for k in COUNTERS}
+        out["incarnation"] = self.incarnation
+        out.update({f"{FORK}{k}": v for k, v in self.forks.items()})
         out.update({f"reject_{k}": v for k, v in self.rejects.as_dict().items()})
         out["accepted"] = self.filter.accepted
         return out
 
-    def _restore(self, path: Path) -> None:
+    def _resume(self, found: list[tuple[int, Path]]) -> int:
+        """Restore the newest intact checkpoint of ``found`` (oldest first); a corrupt one is
+        moved aside to ``checkpoints/corrupt/`` (kept, never read again), saying so. The
+        incarnation that wrote it; :class:`ResumeError` if none is intact."""
+        for version, path in reversed(found):
+            try:
+                return self._restore(path)
+            except ValueError as e:
+                aside = quarantine(path)
+                log.warning("checkpoint v%d %s is unreadable (%s); moved to %s, falling back "
+                            "to the next older one", version, path.name, e, aside)
+                self.quarantined.append(aside)
+        where = checkpoint_dir(self.run_dir)
+        raise ResumeError(f"--resume: no intact checkpoint in {where} "
+                          f"({len(found)} unreadable)" if found else
+                          f"--resume: no checkpoint in {where} to resume from")
+
+    def _restore(self, path: Path) -> int:
+        """Load ``path``; the incarnation that wrote it (its versions become ours)."""
         counters = read_checkpoint(path, self.model, self.trainer.optimizer)
         for k in COUNTERS:
             setattr(self, k, int(counters.get(k, 0)))
@@ -151,7 +227,12 @@ class LearnerCore:
         self.trainer.updates = self.updates
         self.trainer.generator.manual_seed(self.config.seed + 1_000_003 * self.updates)
         self.resumed_from = path
+        written_by = int(counters.get("incarnation", 0))
+        self.forks = {int(k[len(FORK):]): int(v) for k, v in counters.items()
+                      if k.startswith(FORK) and k[len(FORK):].isdigit()}
+        self.forks[written_by] = self.version
         log.info("resumed from %s: version %d, %d updates", path, self.version, self.updates)
+        return written_by
 
     # ---- chunks --------------------------------------------------------------------------
 
@@ -160,19 +241,48 @@ class LearnerCore:
         return (c.steps == e["steps"] and tuple(c.maps.shape[1:]) == e["maps"]
                 and c.log_priors.shape[1] == e["actions"] and c.hidden.shape == (e["hidden"],))
 
-    def offer(self, payload: object) -> TrajectoryChunk | None:
-        """Admit one received payload (module docstring, step 1); the chunk or None."""
-        chunk = self.filter.admit(payload, self.version,
-                                  self.config.transport.max_message_bytes)
-        if chunk is None:
+    def _plausible(self, c: TrajectoryChunk) -> bool:
+        """At most one episode's steps per decision, plus the open decision's (env_steps
+        counts the steps since the previous chunk)."""
+        return c.env_steps <= (c.steps + 1) * self.config.env.task.max_steps
+
+    def offer(self, payload: object, auth: str | None = None) -> TrajectoryChunk | None:
+        """Admit one received payload (module docstring, step 1); the chunk or None.
+        ``auth``: the session's verdict on its signature (``unsigned`` / ``bad_signature``
+        are counted and dropped unread)."""
+        self.offered += 1
+        if auth is not None:
+            self.rejects.add(auth)
+            self.unattributed += 1
+            return None
+        try:
+            chunk = TrajectoryChunk.decode(payload, self.config.transport.max_message_bytes)
+        except MessageError as e:  # names no stream: counted apart from the books
+            self.rejects.add_error(e)
+            self.unattributed += 1
+            return None
+        if not self.ledger.receive(chunk):
+            self.rejects.add(DUPLICATE)
+            return None
+        reason = self.filter.judge(chunk, self.version)
+        if reason is not None:
+            self.ledger.dropped(chunk, reason)
             return None
         if not self._fits(chunk):
             self.filter.accepted -= 1
             self.rejects.add(Reason.BAD_SHAPE)
+            self.ledger.dropped(chunk, Reason.BAD_SHAPE.value)
             log.warning("chunk %s/%d does not fit the learner's network (T=%d, maps %s, "
                         "%d blocks, hidden %d)", chunk.actor_id, chunk.seq, chunk.steps,
                         tuple(chunk.maps.shape[1:]), chunk.log_priors.shape[1],
                         chunk.hidden.shape[0])
+            return None
+        if not self._plausible(chunk):
+            self.filter.accepted -= 1
+            self.rejects.add(Reason.BAD_VALUE)
+            self.ledger.dropped(chunk, Reason.BAD_VALUE.value)
+            log.warning("chunk %s/%d claims %d env steps for %d decisions", chunk.actor_id,
+                        chunk.seq, chunk.env_steps, chunk.steps)
             return None
         self.pending.append(chunk)
         self.env_steps_received += chunk.env_steps
@@ -184,20 +294,55 @@ class LearnerCore:
 
     # ---- PPO ---------------------------------------------------------------------------
 
-    def update(self) -> UpdateResult:
-        """Step 2 of the module docstring on the oldest ``batch_chunks`` waiting chunks."""
+    def _snapshot(self) -> tuple[dict, dict, int, torch.Tensor]:
+        return (copy.deepcopy(self.model.state_dict()),
+                copy.deepcopy(self.trainer.optimizer.state_dict()), self.trainer.updates,
+                self.trainer.generator.get_state())
+
+    def _roll_back(self, snap: tuple[dict, dict, int, torch.Tensor]) -> None:
+        self.model.load_state_dict(snap[0])
+        self.trainer.optimizer.load_state_dict(snap[1])
+        self.trainer.updates = snap[2]
+        self.trainer.generator.set_state(snap[3])
+
+    def _finite_model(self) -> bool:
+        return all(bool(torch.isfinite(v).all()) for v in self.model.state_dict().values()
+                   if v.is_floating_point())
+
+    def update(self) -> UpdateResult | None:
+        """Step 2 of the module docstring on the oldest ``batch_chunks`` waiting chunks.
+
+        Guarded: if building the rollout or the PPO step raises, or leaves a non-finite loss
+        or weight, the model, Adam and the trainer are rolled back to before the update, the
+        batch is counted as ``update_failed`` (one per chunk) and None is returned; the
+        version does not change."""
         b = self.config.services.batch_chunks
         if len(self.pending) < b:
             raise RuntimeError(f"update needs {b} chunks, {len(self.pending)} wait")
         batch, self.pending = self.pending[:b], self.pending[b:]
         t0 = time.perf_counter()
         ppo = self.config.ppo
-        buf = rollout_from_chunks(batch, self.model.num_actions, self.model.hidden_size,
-                                  ppo.gamma, ppo.gae_lambda)
-        stats = self.trainer.update(buf)
+        snap = self._snapshot()
+        try:
+            buf = rollout_from_chunks(batch, self.model.num_actions, self.model.hidden_size,
+                                      ppo.gamma, ppo.gae_lambda)
+            stats = self.trainer.update(buf)
+            if not (math.isfinite(stats.get("loss", 0.0)) and self._finite_model()):
+                raise FloatingPointError("the update made a non-finite loss or weight")
+        except Exception as e:  # noqa: BLE001 - a bad batch must never end the learner
+            self._roll_back(snap)
+            self.rejects.add(UPDATE_FAILED, len(batch))
+            for c in batch:
+                self.ledger.dropped(c, UPDATE_FAILED)
+            log.warning("update on chunks %s rejected and rolled back (%s: %s)",
+                        [f"{c.actor_id}/{c.seq}" for c in batch], type(e).__name__, e)
+            return None
         dt = time.perf_counter() - t0
+        for c in batch:
+            self.ledger.used(c)
         n = sum(c.steps for c in batch)
-        lags = [self.version - c.policy_version for c in batch]
+        lags = [self.filter.lag(c.policy_incarnation, c.policy_version, self.version) or 0
+                for c in batch]
         self.version += 1
         self.updates += 1
         self.samples += n
@@ -213,8 +358,10 @@ class LearnerCore:
     def _drop_stale(self) -> None:
         keep = []
         for c in self.pending:
-            if self.version - c.policy_version > self.filter.max_lag:
+            lag = self.filter.lag(c.policy_incarnation, c.policy_version, self.version)
+            if lag is None or lag > self.filter.max_lag:
                 self.rejects.add(STALE)
+                self.ledger.dropped(c, STALE)
             else:
                 keep.append(c)
         self.pending = keep
@@ -224,7 +371,8 @@ class LearnerCore:
         if self._weights is None or self._weights.version != self.version:
             state = {k: v.detach().cpu().numpy().copy()
                      for k, v in self.model.state_dict().items()}
-            self._weights = Weights.from_state(self.version, state)
+            self._weights = Weights.from_state(self.version, state,
+                                               incarnation=self.incarnation)
         return self._weights
 
     def checkpoint(self) -> CheckpointNotice:
@@ -233,7 +381,8 @@ class LearnerCore:
         path, digest = write_checkpoint(self.run_dir, self.version, self.model,
                                         self.trainer.optimizer, counters,
                                         self.config.services.keep_checkpoints)
-        return CheckpointNotice(self.version, str(path.resolve()), digest, counters)
+        return CheckpointNotice(self.version, str(path.resolve()), digest, counters,
+                                incarnation=self.incarnation)
 
     @property
     def checkpoint_due(self) -> bool:
