@@ -275,8 +275,10 @@ def test_trained_policy_agents_load_their_checkpoint(tmp_path, name):
     if name == "semexp":
         over += ["policy.use_graph_stream=false", "policy.use_poe=false"]
     cfg = load_config(overrides=over)
-    with pytest.raises(ValueError, match="policy.checkpoint"):
-        make_agent(name, cfg)
+    # no policy.checkpoint: the packaged warm start, which fits only the default network
+    wide = load_config(overrides=[*over, "policy.hidden_size=32"])
+    with pytest.raises(ValueError, match=f"common/policy/data/{name}.pt"):
+        make_agent(name, wide)
     net = PolicyNetwork(cfg.policy, cfg.reasoning, cfg.goals.goal_grid_size)
     path = tmp_path / "policy.pt"
     save_policy(path, net)

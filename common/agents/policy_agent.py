@@ -6,7 +6,9 @@ rebuild every ``graph_interval`` steps, goal reached, goal unreachable) the poli
 embeddings + GRU) scores the G×G goal grid; the PoE experts of Eq. (11)–(13) (semantic heatmap
 from the network's own GAT fused with the prior by Eq. 8, frontier mask) refine it into the
 action distribution :func:`common.policy.actions.action_distribution` (logits + log w), from
-which a block is sampled (training) or taken greedily (evaluation) and turned into a map goal.
+which a block is sampled (training) or taken greedily (evaluation; ties go to the block whose
+centre is nearest the agent, as :func:`~common.goals.poe.poe_goal` breaks them, so a uniform
+π_θ picks what ``ssag`` picks) and turned into a map goal.
 Goal detection, look-before-STOP and the FMM planner are the modular agent's.
 
 With ``PolicyConfig.decide_at_interval`` (default) the policy decides once per long-term-goal
@@ -34,13 +36,31 @@ import torch
 from common.agents.agent import Truth
 from common.agents.modular import ModularAgent
 from common.config import SSAGConfig
-from common.goals.poe import poe_goal
-from common.policy.actions import action_distribution, block_goal_cell, expert_log_prior
+from common.goals.checks import agent_cell
+from common.goals.poe import GoalSelection, poe_goal
+from common.policy.actions import (
+    action_distribution,
+    block_goal_cell,
+    expert_log_prior,
+    greedy_block,
+)
 from common.policy.network import PolicyNetwork
 from common.policy.observation import PolicyObservation, collate, observation_from_perception
 from common.policy.reward import PerceptionReward
 from common.ssag.cooccurrence import Cooccurrence
 from common.world.actions import Action
+
+
+@dataclass(frozen=True, eq=False)
+class DecisionState:
+    """What the last policy decision saw (for the warm start's collector,
+    :mod:`common.policy.pretrain_data`)."""
+
+    obs: PolicyObservation
+    selection: GoalSelection
+    log_prior: np.ndarray  #: float32 (G²,)
+    retired: np.ndarray | None  #: the agent's retired frontier cells (``also_explored``)
+    action: int
 
 
 @dataclass
@@ -77,6 +97,7 @@ class PolicyAgent(ModularAgent):
         self._open: Decision | None = None
         self.hidden = self.network.initial_hidden(1)
         self._torch_rng = torch.Generator().manual_seed(int(seed))
+        self.last_decision: DecisionState | None = None
         self._info: Mapping[str, Any] | None = None
         self.reward: PerceptionReward | None = None
 
@@ -169,9 +190,11 @@ class PolicyAgent(ModularAgent):
             if self.sample:
                 a = int(torch.multinomial(dist.probs[0], 1, generator=self._torch_rng))
             else:
-                a = int(torch.argmax(dist.probs[0]))
+                a = greedy_block(dist.probs[0].numpy(), sel.edges,
+                                 agent_cell(pose, self.res, grid.shape[1]))
             logp = float(dist.log_prob(torch.tensor([a]))[0])
         self.hidden = out.hidden
+        self.last_decision = DecisionState(pobs, sel, log_prior, retired, a)
         if self.record:
             self._close(done=False)
             self._open = Decision(pobs, a, logp, float(out.value[0]), log_prior, hidden_before,

@@ -4,8 +4,9 @@
 prior only (the paper's "w/o GAT"); ``ssag``: PoE with the GAT fused with the prior by Eq. (8)
 (needs a trained reasoner, :mod:`common.reasoning`); ``oracle-rooms``: PoE with the true room
 type under each room (privileged: the ceiling for room reasoning); ``oracle-path``: follows the
-true geodesic (privileged: the SPL ceiling); ``ssag-ppo`` / ``semexp``: a trained PPO policy
-with / without the graph stream and PoE (``policy.checkpoint``).
+true geodesic (privileged: the SPL ceiling); ``ssag-ppo`` / ``semexp``: a trained policy
+with / without the graph stream and PoE (``policy.checkpoint``, default the packaged warm
+start of :mod:`common.policy.defaults`).
 """
 
 from __future__ import annotations
@@ -117,10 +118,10 @@ def _oracle_path(cfg: SSAGConfig, seed: int) -> Agent:
 
 def _policy_agent(semexp: bool):
     """``ssag-ppo`` (the trained PPO policy + GAT stream + PoE, greedy) or ``semexp`` (the same
-    policy without the graph stream and without PoE, Table 2's SemExp-style baseline). Both
-    need ``policy.checkpoint``: a checkpoint trained with the same switches
-    (``deploy/local_all.py --set policy.use_graph_stream=false --set policy.use_poe=false`` for
-    semexp)."""
+    policy without the graph stream and without PoE, Table 2's SemExp-style baseline), from
+    ``policy.checkpoint`` (a checkpoint trained with the same switches: ``deploy/local_all.py
+    --set policy.use_graph_stream=false --set policy.use_poe=false`` for semexp) or, when it
+    is unset, the packaged warm start (:mod:`common.policy.defaults`)."""
 
     def factory(cfg: SSAGConfig, seed: int) -> Agent:
         from common.agents.policy_agent import PolicyAgent
@@ -130,12 +131,12 @@ def _policy_agent(semexp: bool):
         if semexp:
             cfg = cfg.model_copy(update={"policy": cfg.policy.model_copy(
                 update={"use_graph_stream": False, "use_poe": False})})
-        if not cfg.policy.checkpoint:
-            name = "semexp" if semexp else "ssag-ppo"
-            raise ValueError(f"agent {name!r} needs policy.checkpoint (a trained policy file, "
-                             "e.g. runs/<run>/checkpoints/policy_vNNNNNN.pt)")
+        from common.policy.defaults import default_policy
+
+        name = "semexp" if semexp else "ssag-ppo"
+        path = cfg.policy.checkpoint or default_policy(name)
         net = PolicyNetwork(cfg.policy, cfg.reasoning, cfg.goals.goal_grid_size)
-        load_policy(cfg.policy.checkpoint, net)
+        load_policy(path, net)
         agent = PolicyAgent(cfg, load_cooccurrence(), network=net, seed=seed, sample=False)
         agent.name = "semexp" if semexp else "ssag-ppo"
         return agent

@@ -44,6 +44,7 @@ from common.config.env import (  # noqa: F401
 from common.config.learning import (  # noqa: F401
     PolicyConfig,
     PPOConfig,
+    PretrainConfig,
     RewardConfig,
 )
 from common.config.navigation import (  # noqa: F401

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from common.config.base import Strict
@@ -9,6 +11,47 @@ from common.config.base import Strict
 # --------------------------------------------------------------------------------------------
 # Policy and learning: the §3.4 network, the Eq. (9-10) reward and PPO (§4.2)
 # --------------------------------------------------------------------------------------------
+
+
+PretrainTarget = Literal["detour", "potential"]
+PretrainObjective = Literal["behaviour", "policy"]
+
+
+class PretrainConfig(Strict):
+    """The supervised warm start of π_θ (``python -m common.policy pretrain``,
+    :mod:`common.policy.pretrain`): decision states of TRAIN-split episodes driven by the
+    agent itself, labelled from privileged truth (:mod:`common.policy.labels`), cross-entropy
+    to the target over the G×G blocks. Not in the paper (§4.2 trains PPO from scratch); the
+    warm start follows PONI (object potentials from training maps) and PIRLNav (a supervised
+    start before RL), NOTES.md."""
+
+    episodes: int = Field(240, ge=1, le=100_000, description="train-split episodes per round")
+    rounds: int = Field(1, ge=1, le=10, description="DAgger rounds: round r > 0 is driven by "
+                        "the policy trained on rounds < r")
+    chunk_episodes: int = Field(16, ge=1, le=10_000, description="episodes per cache file "
+                                "(the unit of resumption)")
+    workers: int = Field(2, ge=1, le=64, description="spawned collector processes")
+    target: PretrainTarget = Field("detour", description="'detour': the oracle's block "
+                                   "(agent→block→goal path length), softened; 'potential': "
+                                   "PONI's object potential")
+    objective: PretrainObjective = Field("behaviour", description="'behaviour': cross-entropy "
+                                         "of the distribution the agent samples (π_θ·PoE "
+                                         "experts, Eq. 11); 'policy': of π_θ alone")
+    tau: float = Field(1.0, gt=0, le=100, description="m, temperature of the detour target")
+    potential_horizon: float = Field(10.0, gt=0, description="m, H of PONI's object "
+                                     "potential clamp((H − d)/H, 0, 1)")
+    potential_tau: float = Field(0.1, gt=0, description="temperature of the potential target")
+    snap: float = Field(0.25, ge=0, le=2, description="m, a candidate cell takes the best "
+                        "true distance within this radius (pose drift, agent radius)")
+    holdout: float = Field(0.15, ge=0, lt=1, description="share of the train scenes held out "
+                           "to choose the epoch (never val/test)")
+    epochs: int = Field(12, ge=1, le=10_000)
+    batch_episodes: int = Field(8, ge=1, le=1024, description="episode sequences per batch")
+    lr: float = Field(1e-3, gt=0, lt=1, description="Adam learning rate (PONI: 1e-3)")
+    weight_decay: float = Field(0.0, ge=0, lt=1)
+    seed: int = Field(0, ge=0, description="collection and shuffling seed")
+    freeze_gat: bool = Field(True, description="keep the graph stream at the packaged "
+                             "reasoner's weights (it also drives the PoE semantic expert)")
 
 
 class PolicyConfig(Strict):
@@ -42,7 +85,9 @@ class PolicyConfig(Strict):
     # policy decision). False: decide at every goal change (many more, shorter decisions).
     decide_at_interval: bool = Field(True, description="policy decisions only at the interval")
     checkpoint: str | None = Field(None, min_length=1, description="policy checkpoint file "
-                                   "(save_policy) to load; None = fresh weights (§4.2)")
+                                   "(save_policy) to load; None = the packaged warm "
+                                   "start for ssag-ppo / semexp, fresh weights elsewhere")
+    pretrain: PretrainConfig = PretrainConfig()
 
     @model_validator(mode="after")
     def _crop(self) -> PolicyConfig:

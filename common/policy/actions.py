@@ -28,10 +28,13 @@ from common.goals.checks import PositionLike, agent_cell
 from common.goals.frontier import cell_classes, reachable_mask
 from common.goals.poe import GoalSelection
 
-__all__ = ["MASKED_LOGIT", "action_distribution", "block_goal_cell", "expert_log_prior"]
+__all__ = ["MASKED_LOGIT", "action_distribution", "block_goal_cell", "expert_log_prior",
+           "greedy_block"]
 
 #: Log-weight of a block that may not be chosen (probability exactly 0 after softmax).
 MASKED_LOGIT = -1e9
+#: Probabilities within this relative margin of the best count as tied (as ``poe_goal``).
+TIE_RTOL = 1e-5
 
 
 def expert_log_prior(selection: GoalSelection, eps: float, config: PolicyConfig) -> np.ndarray:
@@ -94,3 +97,17 @@ def block_goal_cell(grid: np.ndarray, selection: GoalSelection, block: int,
     k = int(np.argmin(d2))
     return (int(rr[k] + rs.start), int(cc[k] + cs.start)), source
 
+
+def greedy_block(probs: np.ndarray, edges: np.ndarray, agent: tuple[int, int]) -> int:
+    """The most probable block of ``probs`` (G²,) (row-major); ties (within
+    :data:`TIE_RTOL` relative) go to the block whose centre is nearest the agent's map cell
+    ``(row, col)``, then row-major, as :func:`common.goals.poe.poe_goal`'s argmax."""
+    p = np.asarray(probs, dtype=np.float64).ravel()
+    g = len(edges) - 1
+    if p.shape != (g * g,):
+        raise ValueError(f"probs: expected ({g * g},) for a {g}×{g} grid, got {p.shape}")
+    ties = np.flatnonzero(p >= p.max() * (1.0 - TIE_RTOL))
+    centres = (edges[:-1] + edges[1:] - 1) / 2.0
+    ti, tj = np.divmod(ties, g)
+    d2 = (centres[ti] - agent[0]) ** 2 + (centres[tj] - agent[1]) ** 2
+    return int(ties[int(np.argmin(d2))])

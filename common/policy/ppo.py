@@ -40,8 +40,11 @@ from common.policy.actions import action_distribution
 from common.policy.network import PolicyNetwork
 from common.policy.rollout import RolloutBuffer
 
-__all__ = ["PPOTrainer", "explained_variance", "load_policy", "ppo_loss", "room_type_loss",
-           "save_policy"]
+#: Version of the policy file layout; bump when the network or the file changes meaning.
+POLICY_FORMAT = "ssag.policy/1"
+
+__all__ = ["POLICY_FORMAT", "PPOTrainer", "explained_variance", "load_policy", "ppo_loss",
+           "room_type_loss", "save_policy"]
 
 
 def room_type_loss(room_logits: Tensor | None, labels: Tensor) -> Tensor:
@@ -141,13 +144,21 @@ class PPOTrainer:
 
 def save_policy(path: str | os.PathLike[str], model: nn.Module,
                 optimizer: torch.optim.Optimizer | None = None,
-                counters: dict[str, int | float] | None = None) -> None:
-    """Write ``{"model": state_dict, "optimizer": state_dict | None, "counters": {...}}``
-    atomically (temp file + rename); tensors and plain numbers only."""
+                counters: dict[str, int | float] | None = None, half: bool = False) -> None:
+    """Write ``{"format": POLICY_FORMAT, "model": state_dict, "optimizer": state_dict | None,
+    "counters": {...}}`` atomically (temp file + rename); tensors and plain numbers only.
+    ``half`` stores floating weights as float16 (the packaged files: half the size; loading
+    casts them back to the model's dtype)."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
+
+    def tensor(v: Tensor) -> Tensor:
+        v = v.detach().cpu()
+        return v.half() if half and v.is_floating_point() else v
+
     payload: dict[str, Any] = {
-        "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "format": POLICY_FORMAT,
+        "model": {k: tensor(v) for k, v in model.state_dict().items()},
         "optimizer": None if optimizer is None else optimizer.state_dict(),
         "counters": dict(counters or {}),
     }
@@ -171,6 +182,14 @@ def load_policy(path: str | os.PathLike[str], model: nn.Module,
         raise ValueError(f"policy checkpoint {path}: cannot load ({e})") from e
     if not isinstance(payload, dict) or "model" not in payload:
         raise ValueError(f"policy checkpoint {path}: not a policy checkpoint")
+    if payload.get("format") != POLICY_FORMAT:
+        raise ValueError(f"policy checkpoint {path}: format {payload.get('format')!r}, expected "
+                         f"{POLICY_FORMAT!r} (written by another code version)")
+    grid = getattr(model, "num_actions", None)
+    actor = payload["model"].get("actor.bias")
+    if grid is not None and isinstance(actor, Tensor) and actor.shape != (grid,):
+        raise ValueError(f"policy checkpoint {path}: trained for {actor.shape[0]} goal blocks, "
+                         f"the model has {grid} (goals.goal_grid_size² differs)")
     try:
         model.load_state_dict(payload["model"])
     except RuntimeError as e:

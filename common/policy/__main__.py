@@ -1,0 +1,139 @@
+"""``python -m common.policy pretrain --out DIR``: the supervised warm start of π_θ.
+
+Collects (and caches) decision states of ``policy.pretrain.episodes`` TRAIN-split episodes
+(:mod:`common.policy.pretrain_data`), trains the ``ssag-ppo`` network (graph stream + PoE) on
+them (:mod:`common.policy.pretrain`), runs ``policy.pretrain.rounds − 1`` DAgger rounds (new
+episodes driven by the policy just trained, added to the data, training continued), then trains
+the ``semexp`` network (no graph stream, no PoE, π_θ alone) on all the data. Writes under
+``--out``: ``ssag-ppo.pt`` and ``semexp.pt`` (:func:`~common.policy.ppo.save_policy`, float16
+weights), ``<name>.metrics.json`` (per-epoch loss and held-out greedy regret, the uniform-π
+baseline, data sizes, the command) and ``<name>.curve.png``. The packaged defaults in
+``common/policy/data/`` are this command's output with ``--out common/policy/data``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from common.cli import add_config_args, config_from_args
+
+
+def _pretrain_config(cfg, args):
+    upd = {k: v for k, v in (("episodes", args.episodes), ("rounds", args.rounds),
+                             ("epochs", args.epochs), ("workers", args.workers),
+                             ("target", args.target), ("objective", args.objective))
+           if v is not None}
+    if not upd:
+        return cfg
+    pre = cfg.policy.pretrain.model_copy(update=upd)
+    pre = type(pre).model_validate(pre.model_dump())  # re-check the CLI values
+    return cfg.model_copy(update={"policy": cfg.policy.model_copy(update={"pretrain": pre})})
+
+
+def _variant(cfg, name: str):
+    """The config of ``ssag-ppo`` (graph stream + PoE) or ``semexp`` (neither, π_θ alone)."""
+    full = name == "ssag-ppo"
+    pre = cfg.policy.pretrain if full else cfg.policy.pretrain.model_copy(
+        update={"objective": "policy"})
+    pol = cfg.policy.model_copy(update={"use_graph_stream": full, "use_poe": full,
+                                        "pretrain": pre})
+    return cfg.model_copy(update={"policy": pol})
+
+
+def _network(cfg):
+    from common.policy.network import PolicyNetwork
+    from common.reasoning import load_default_reasoner
+
+    net = PolicyNetwork(cfg.policy, cfg.reasoning, cfg.goals.goal_grid_size)
+    if net.gat is not None:
+        net.gat.load_state_dict(load_default_reasoner().state_dict())
+    return net
+
+
+def _train(cfg, name: str, ds, out: Path, net, extra: dict, progress: bool) -> Path:
+    from common.policy.ppo import save_policy
+    from common.policy.pretrain import fit, history_json, plot_history
+
+    t0 = time.perf_counter()
+    hist = fit(net, ds, cfg, progress=progress)
+    path = out / f"{name}.pt"
+    save_policy(path, net, counters={"pretrain_best_epoch": hist.best_epoch,
+                                     "pretrain_states": ds.size,
+                                     "goal_grid_size": cfg.goals.goal_grid_size}, half=True)
+    info = dict(extra, train_seconds=time.perf_counter() - t0, states=ds.size,
+                episodes=len(ds.sequences()), pretrain=cfg.policy.pretrain.model_dump())
+    (out / f"{name}.metrics.json").write_text(history_json(hist, info) + "\n")
+    plot_history(hist, out / f"{name}.curve.png", f"{name} warm start ({ds.size} states)")
+    best = hist.epochs[hist.best_epoch] if hist.best_epoch >= 0 else {}
+    print(json.dumps({"variant": name, "baseline": hist.baseline, "best": best}), flush=True)
+    return path
+
+
+def cmd_pretrain(args: argparse.Namespace) -> int:
+    import torch
+
+    from common.policy.pretrain_data import DecisionSet, cached_decision_set
+
+    torch.set_num_threads(args.threads)
+    cfg = _pretrain_config(config_from_args(args), args)
+    pcfg = cfg.policy.pretrain
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    progress = not args.no_progress
+    extra = {"command": " ".join(["python -m common.policy"] + sys.argv[1:])}
+    t0 = time.perf_counter()
+    full = _variant(cfg, "ssag-ppo")
+    sets = [cached_decision_set(full, pcfg.episodes, pcfg.seed, 0, None, args.cache_dir,
+                                progress=progress)]
+    net = _network(full)
+    extra["collect_seconds"] = [time.perf_counter() - t0]
+    path = _train(full, "ssag-ppo", sets[0], out, net, extra, progress)
+    for r in range(1, pcfg.rounds):
+        driver = out / f"ssag-ppo.round{r - 1}.pt"
+        driver.write_bytes(path.read_bytes())
+        t1 = time.perf_counter()
+        sets.append(cached_decision_set(full, pcfg.episodes, pcfg.seed + r, r, str(driver),
+                                        args.cache_dir, progress=progress))
+        extra["collect_seconds"].append(time.perf_counter() - t1)
+        path = _train(full, "ssag-ppo", DecisionSet.join(sets), out, net, extra, progress)
+    if not args.skip_semexp:
+        semexp = _variant(cfg, "semexp")
+        data = sets[0] if len(sets) == 1 else DecisionSet.join(sets)
+        _train(semexp, "semexp", data, out, _network(semexp), extra, progress)
+    print(f"wrote {out} in {time.perf_counter() - t0:.0f} s", flush=True)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m common.policy", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("pretrain", help="supervised warm start of π_θ (TRAIN split only)")
+    add_config_args(p)
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--episodes", type=int, default=None, help="policy.pretrain.episodes")
+    p.add_argument("--rounds", type=int, default=None, help="policy.pretrain.rounds (DAgger)")
+    p.add_argument("--epochs", type=int, default=None, help="policy.pretrain.epochs")
+    p.add_argument("--workers", type=int, default=None, help="policy.pretrain.workers")
+    p.add_argument("--target", choices=("detour", "potential"), default=None)
+    p.add_argument("--objective", choices=("behaviour", "policy"), default=None)
+    p.add_argument("--skip-semexp", action="store_true", help="train ssag-ppo only")
+    p.add_argument("--cache-dir", default=None, help="decision-set cache (default: world "
+                   "cache)")
+    p.add_argument("--threads", type=int, default=2, help="torch threads for training")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_pretrain)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as e:  # bad data files, bad settings: name them and stop
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

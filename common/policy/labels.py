@@ -1,0 +1,174 @@
+"""Privileged labels over the G×G goal grid for the supervised warm start of π_θ.
+
+For a decision state (the agent's map, its :class:`~common.goals.poe.GoalSelection`) every
+block ``b`` has the goal cell the agent would drive to if it chose ``b`` (:func:`block_cells`,
+the rule of :func:`common.policy.actions.block_goal_cell`: the reachable frontier cell nearest
+the block centre, else the reachable traversable cell nearest it). :func:`block_distances`
+maps those cells through the map frame into the scene and reads two TRUE geodesic distances:
+
+* ``d_goal[b]``: from the cell to the success region (``GoalField.distance_to_success``);
+* ``d_agent[b]``: from the agent's true position to the cell (one FMM over the true navigable
+  grid, :func:`common.world.geodesic.geodesic_distance`).
+
+A candidate cell of the estimated map may fall on a true cell that is not navigable (pose drift,
+the agent radius 0.18 m vs the map clearance 0.15 m): both fields are min-filtered over a disk
+of ``snap`` m first, so such a cell takes its nearest navigable neighbour's value.
+
+Two targets (distributions over the blocks with a candidate cell, 0 elsewhere):
+
+* ``"detour"`` (:func:`detour_target`): the oracle's pick, softened. The path through block
+  ``b`` costs ``c_b = d_agent[b] + d_goal[b]``; its regret is ``c_b − min c``; the target is
+  ``q ∝ exp(−regret / τ)``. Blocks on a shortest path to the goal have regret 0.
+* ``"potential"`` (:func:`potential_target`): PONI's object potential per block,
+  ``p_b = clamp((H − d_goal[b]) / H, 0, 1)`` (``H`` = 10 m), as ``q ∝ exp((p_b − max p) / τ_p)``
+  — it rates where the goal is, not what it costs to get there.
+
+:func:`regret` scores a choice: ``c_choice − min c`` in metres (0 = an oracle's choice).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import cv2
+import numpy as np
+
+from common.config import GoalConfig
+from common.goals.checks import PositionLike, agent_cell
+from common.goals.frontier import cell_classes, reachable_mask
+from common.goals.poe import GoalSelection
+from common.mapping.frames import MapFrame
+from common.world.geodesic import GoalField, geodesic_distance
+from common.world.raster import disk
+
+__all__ = ["BIG_DISTANCE", "TargetKind", "block_cells", "block_distances", "detour_target",
+           "potential_target", "regret", "target_distribution"]
+
+TargetKind = Literal["detour", "potential"]
+
+#: Stand-in for ``inf`` inside the min filter (cv2 works on finite floats), metres.
+BIG_DISTANCE = 1e4
+
+
+def block_cells(grid: np.ndarray, selection: GoalSelection, agent: PositionLike,
+                resolution: float, config: GoalConfig,
+                also_explored: np.ndarray | None = None) -> np.ndarray:
+    """(G², 2) int64 map cells ``(row, col)`` of every block's goal cell (module docstring),
+    ``(-1, -1)`` for a block without a candidate; row-major blocks."""
+    g = selection.distribution.shape[0]
+    size = grid.shape[1]
+    frontier = selection.frontier if selection.frontier is not None \
+        else np.zeros((size, size), dtype=bool)
+    _, blocked, traversable = cell_classes(grid, resolution, config.clearance, also_explored)
+    if config.reachable_only:
+        traversable &= reachable_mask(blocked, agent_cell(agent, resolution, size), resolution)
+    out = np.full((g * g, 2), -1, dtype=np.int64)
+    for i in range(g):
+        for j in range(g):
+            rs, cs = selection.block_slices(i, j)
+            cells = frontier[rs, cs]
+            if not cells.any():
+                cells = traversable[rs, cs]
+                if not cells.any():
+                    continue
+            rr, cc = np.nonzero(cells)
+            cr, cc0 = (rs.start + rs.stop - 1) / 2.0, (cs.start + cs.stop - 1) / 2.0
+            k = int(np.argmin((rr + rs.start - cr) ** 2 + (cc + cs.start - cc0) ** 2))
+            out[i * g + j] = (rr[k] + rs.start, cc[k] + cs.start)
+    return out
+
+
+def _snapped(field: np.ndarray, radius_cells: float) -> np.ndarray:
+    """Min of ``field`` over a disk (inf kept as inf)."""
+    f = np.where(np.isfinite(field), field, BIG_DISTANCE).astype(np.float32)
+    if radius_cells >= 1:
+        f = cv2.erode(f, disk(radius_cells), borderType=cv2.BORDER_CONSTANT,
+                      borderValue=BIG_DISTANCE)
+    return np.where(f >= BIG_DISTANCE, np.inf, f).astype(np.float32)
+
+
+def block_distances(cells: np.ndarray, frame: MapFrame, goal_field: GoalField,
+                    agent_world: tuple[float, float], snap: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """``(d_agent, d_goal)`` float32 (G²,) in metres for :func:`block_cells`'s ``cells``
+    (module docstring); ``inf`` for blocks without a cell or cells off every navigable path."""
+    res = goal_field.resolution
+    nav = np.asarray(goal_field.navigable, dtype=bool)
+    h, w = nav.shape
+    k = snap / res
+    src = np.zeros_like(nav)
+    ar, ac = int(math.floor(agent_world[1] / res)), int(math.floor(agent_world[0] / res))
+    if 0 <= ar < h and 0 <= ac < w:
+        src[ar, ac] = True
+        if not nav[ar, ac]:  # an agent against a wall: the navigable cells within snap
+            r = max(1, int(math.ceil(k)))
+            win = np.zeros_like(nav)
+            win[max(ar - r, 0):ar + r + 1, max(ac - r, 0):ac + r + 1] = True
+            src = win & nav if (win & nav).any() else src
+    from_agent = _snapped(geodesic_distance(nav, src, res), k)
+    to_goal = _snapped(np.asarray(goal_field.distance_to_success, dtype=np.float32), k)
+    d_agent = np.full(len(cells), np.inf, dtype=np.float32)
+    d_goal = np.full(len(cells), np.inf, dtype=np.float32)
+    ok = cells[:, 0] >= 0
+    if ok.any():
+        mres = frame.resolution
+        wx, wy = frame.map_to_world((cells[ok, 1] + 0.5) * mres, (cells[ok, 0] + 0.5) * mres)
+        r = np.floor(np.asarray(wy) / res).astype(np.int64)
+        c = np.floor(np.asarray(wx) / res).astype(np.int64)
+        inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+        da = np.full(len(r), np.inf, dtype=np.float32)
+        dg = np.full(len(r), np.inf, dtype=np.float32)
+        da[inside] = from_agent[r[inside], c[inside]]
+        dg[inside] = to_goal[r[inside], c[inside]]
+        d_agent[ok], d_goal[ok] = da, dg
+    return d_agent, d_goal
+
+
+def _softmax_over(score: np.ndarray, valid: np.ndarray) -> np.ndarray | None:
+    if not valid.any():
+        return None
+    s = np.where(valid, score, -np.inf)
+    e = np.where(valid, np.exp(s - s[valid].max()), 0.0)
+    return (e / e.sum()).astype(np.float32)
+
+
+def detour_target(d_agent: np.ndarray, d_goal: np.ndarray, tau: float) -> np.ndarray | None:
+    """``q ∝ exp(−(c − min c) / τ)``, ``c = d_agent + d_goal`` (module docstring); None when no
+    block has a finite cost."""
+    if not tau > 0:
+        raise ValueError(f"tau: must be > 0 m, got {tau}")
+    cost = np.asarray(d_agent, np.float64) + np.asarray(d_goal, np.float64)
+    return _softmax_over(-cost / tau, np.isfinite(cost))
+
+
+def potential_target(d_agent: np.ndarray, d_goal: np.ndarray, horizon: float,
+                     tau: float) -> np.ndarray | None:
+    """PONI's object potential ``clamp((H − d_goal)/H, 0, 1)`` as ``q ∝ exp(p / τ)`` over blocks
+    with a finite cost (module docstring); None when there is none."""
+    if not (horizon > 0 and tau > 0):
+        raise ValueError(f"horizon and tau must be > 0, got {horizon}, {tau}")
+    dg = np.asarray(d_goal, np.float64)
+    pot = np.clip((horizon - dg) / horizon, 0.0, 1.0)
+    valid = np.isfinite(dg) & np.isfinite(np.asarray(d_agent, np.float64))
+    return _softmax_over(np.where(valid, pot, 0.0) / tau, valid)
+
+
+def target_distribution(kind: TargetKind, d_agent: np.ndarray, d_goal: np.ndarray, tau: float,
+                        horizon: float, potential_tau: float) -> np.ndarray | None:
+    """The target ``kind`` (``"detour"`` or ``"potential"``) for one state."""
+    if kind == "detour":
+        return detour_target(d_agent, d_goal, tau)
+    if kind == "potential":
+        return potential_target(d_agent, d_goal, horizon, potential_tau)
+    raise ValueError(f"target: unknown {kind!r}; expected 'detour' or 'potential'")
+
+
+def regret(choice: int, d_agent: np.ndarray, d_goal: np.ndarray) -> float:
+    """``c_choice − min c`` in metres (module docstring); nan when no block has a finite cost,
+    inf when the choice has none."""
+    cost = np.asarray(d_agent, np.float64) + np.asarray(d_goal, np.float64)
+    finite = np.isfinite(cost)
+    if not finite.any():
+        return math.nan
+    return float(cost[int(choice)] - cost[finite].min())

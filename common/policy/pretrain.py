@@ -1,0 +1,269 @@
+"""The supervised warm start of π_θ from privileged labels (PONI / PIRLNav style, NOTES.md).
+
+Data: :mod:`common.policy.pretrain_data` (decision states of TRAIN-split episodes, in episode
+order). Target per state: :func:`common.policy.labels.target_distribution`
+(``PretrainConfig.target``). The network is :class:`~common.policy.network.PolicyNetwork`; its
+graph stream starts from the packaged reasoner and stays frozen (``freeze_gat``), so the PoE
+semantic expert it feeds is the ``ssag`` agent's.
+
+Loss (:func:`sequence_loss`): the GRU runs over each episode's states in order from a zero
+state, as the agent runs it; per state the cross-entropy ``−Σ_b q_b log P(b)`` of the target q
+against
+
+* ``objective = "behaviour"``: the distribution the agent draws from, ``softmax(logits +
+  log w)`` with the PoE experts of Eq. (11) (``use_poe``), unselectable blocks masked;
+* ``objective = "policy"``: π_θ alone (masked), later multiplied with the experts when acting.
+
+Model choice (:func:`evaluate`): on the states of held-out TRAIN scenes (``holdout``), the
+regret (m, :func:`common.policy.labels.regret`) of the block the greedy agent would take
+(argmax of the behaviour distribution, ties to the block nearest the agent, as ``ssag-ppo``
+acts), its mean and the share within 0.5 m of an oracle's choice; the epoch with the lowest
+mean regret is kept. The uniform π_θ (the ``ssag`` agent's PoE choice) is the baseline.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+from torch_geometric.data import Batch, Data
+from tqdm import tqdm
+
+from common.config import PretrainConfig, SSAGConfig
+from common.goals.poe import block_edges
+from common.policy.actions import MASKED_LOGIT, greedy_block
+from common.policy.labels import regret, target_distribution
+from common.policy.network import PolicyNetwork
+from common.policy.observation import PolicyBatch
+from common.policy.pretrain_data import DecisionSet
+
+__all__ = ["HIT_METRES", "PretrainHistory", "evaluate", "fit", "holdout_split", "log_priors",
+           "sequence_logits", "sequence_loss", "state_batch", "targets"]
+
+#: A greedy pick within this many metres of an oracle's counts as a hit.
+HIT_METRES = 0.5
+#: Regret (m) counted in the mean for a pick whose cell is on no true path (``off_path``).
+UNREACHABLE_REGRET = 10.0
+
+
+def state_batch(ds: DecisionSet, idx: np.ndarray) -> PolicyBatch:
+    """The :class:`PolicyBatch` of states ``idx`` (in that order)."""
+    graphs = []
+    for i in idx:
+        g = ds.graph(int(i))
+        graphs.append(Data(x=torch.from_numpy(np.ascontiguousarray(g["x"])),
+                           edge_index=torch.from_numpy(np.ascontiguousarray(g["edge_index"])),
+                           edge_attr=torch.from_numpy(np.ascontiguousarray(g["edge_attr"])),
+                           num_nodes=len(g["x"])))
+    return PolicyBatch(torch.from_numpy(ds.maps[idx]), torch.from_numpy(ds.goal[idx]),
+                       torch.from_numpy(ds.pose[idx].astype(np.float32)),
+                       Batch.from_data_list(graphs))
+
+
+def log_priors(ds: DecisionSet, idx: np.ndarray, use_poe: bool) -> Tensor:
+    """(n, G²) ``log w`` of the PoE experts (``use_poe``) or 0, unselectable blocks at
+    :data:`MASKED_LOGIT` (as :func:`common.policy.actions.expert_log_prior` when acting)."""
+    sel = torch.from_numpy(ds.selectable[idx])
+    w = torch.from_numpy(ds.log_w[idx].astype(np.float32)) if use_poe else torch.zeros(sel.shape)
+    # a state without any selectable block is unmasked when acting too
+    any_sel = sel.any(dim=1, keepdim=True)
+    return torch.where(sel | ~any_sel, w, torch.full_like(w, MASKED_LOGIT))
+
+
+def targets(ds: DecisionSet, cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``q`` (N, G²) float32 targets restricted to selectable blocks and ``valid`` (N,) (a
+    state with no finite-cost block has no target)."""
+    n, a = ds.selectable.shape
+    q = np.zeros((n, a), dtype=np.float32)
+    valid = np.zeros(n, dtype=bool)
+    da, dg = ds.d_agent.astype(np.float32), ds.d_goal.astype(np.float32)
+    for i in range(n):
+        t = target_distribution(cfg.target, np.where(ds.selectable[i], da[i], np.inf), dg[i],
+                                cfg.tau, cfg.potential_horizon, cfg.potential_tau)
+        if t is not None:
+            q[i], valid[i] = t, True
+    return q, valid
+
+
+def holdout_split(ds: DecisionSet, share: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Episode sequences split by SCENE: a scene is held out when the first 8 hex digits of
+    sha256(name), over 16⁸, fall below ``share``."""
+    train, held = [], []
+    for seq in ds.sequences():
+        name = str(ds.scene[seq[0]])
+        u = int(hashlib.sha256(name.encode()).hexdigest()[:8], 16) / 16 ** 8
+        (held if u < share else train).append(seq)
+    return train, held
+
+
+def sequence_logits(net: PolicyNetwork, ds: DecisionSet,
+                    seqs: list[np.ndarray]) -> tuple[Tensor, np.ndarray]:
+    """Actor logits (n, G²) of every state of ``seqs`` (concatenated in order) with the GRU
+    run along each sequence from zero; returns them and the state indices."""
+    flat = np.concatenate(seqs)
+    x, _ = net.encode(state_batch(ds, flat))
+    t_max, b = max(len(s) for s in seqs), len(seqs)
+    grid = x.new_zeros(t_max, b, x.shape[1])
+    pos = [(t, k) for k, s in enumerate(seqs) for t in range(len(s))]
+    tt = torch.tensor([p[0] for p in pos])
+    kk = torch.tensor([p[1] for p in pos])
+    grid = grid.index_put((tt, kk), x)
+    h = net.initial_hidden(b)
+    outs = []
+    for t in range(t_max):
+        h = net.gru(grid[t], h)
+        outs.append(h)
+    hidden = torch.stack(outs)[tt, kk]
+    return net.actor(hidden), flat
+
+
+def sequence_loss(net: PolicyNetwork, ds: DecisionSet, seqs: list[np.ndarray], q: np.ndarray,
+                  valid: np.ndarray, behaviour: bool, use_poe: bool) -> Tensor:
+    """Mean cross-entropy over the valid states of ``seqs`` (module docstring)."""
+    logits, flat = sequence_logits(net, ds, seqs)
+    prior = log_priors(ds, flat, use_poe and behaviour)
+    logp = torch.log_softmax(logits + prior, dim=1)
+    qt = torch.from_numpy(q[flat])
+    ce = -(qt * torch.where(qt > 0, logp, torch.zeros_like(logp))).sum(dim=1)
+    v = torch.from_numpy(valid[flat])
+    return ce[v].mean() if bool(v.any()) else ce.sum() * 0.0
+
+
+def _greedy_regrets(ds: DecisionSet, flat: np.ndarray, logits: Tensor | None,
+                    use_poe: bool, map_size: int) -> list[float]:
+    prior = log_priors(ds, flat, use_poe)
+    scores = prior if logits is None else logits + prior
+    probs = torch.softmax(scores, dim=1).numpy()
+    edges = block_edges(map_size, ds.grid_size)
+    da, dg = ds.d_agent.astype(np.float32), ds.d_goal.astype(np.float32)
+    out = []
+    for row, i in enumerate(flat):
+        r = regret(greedy_block(probs[row], edges, tuple(ds.cell[i])), da[i], dg[i])
+        if not math.isnan(r):
+            out.append(r)
+    return out
+
+
+def _summary(regrets: list[float]) -> dict[str, float]:
+    r = np.asarray(regrets, dtype=np.float64)
+    finite = np.isfinite(r)
+    return {"regret_m": float(np.mean(np.where(finite, r, UNREACHABLE_REGRET)))
+            if len(r) else math.nan,
+            "off_path": float(np.mean(~finite)) if len(r) else math.nan,
+            "regret_median_m": float(np.median(r)) if len(r) else math.nan,
+            "hit": float(np.mean(r <= HIT_METRES)) if len(r) else math.nan,
+            "states": int(len(r))}
+
+
+@torch.no_grad()
+def evaluate(net: PolicyNetwork | None, ds: DecisionSet, seqs: list[np.ndarray],
+             use_poe: bool, map_size: int, batch: int = 16) -> dict[str, float]:
+    """Greedy regret of ``net`` (None: a uniform π_θ) on ``seqs`` (module docstring); an
+    infinite regret (a block off every true path, share ``off_path``) counts as
+    :data:`UNREACHABLE_REGRET` in the mean."""
+    regrets: list[float] = []
+    for k in range(0, len(seqs), batch):
+        part = seqs[k:k + batch]
+        if net is None:
+            regrets += _greedy_regrets(ds, np.concatenate(part), None, use_poe, map_size)
+        else:
+            logits, flat = sequence_logits(net, ds, part)
+            regrets += _greedy_regrets(ds, flat, logits, use_poe, map_size)
+    return _summary(regrets)
+
+
+@dataclass
+class PretrainHistory:
+    """Per-epoch figures of :func:`fit`."""
+
+    epochs: list[dict[str, float]] = field(default_factory=list)
+    baseline: dict[str, float] = field(default_factory=dict)
+    best_epoch: int = -1
+
+
+def fit(net: PolicyNetwork, ds: DecisionSet, config: SSAGConfig, epochs: int | None = None,
+        progress: bool = True) -> PretrainHistory:
+    """Train ``net`` in place on ``ds`` (module docstring); keeps the best epoch's weights."""
+    pcfg = config.policy.pretrain
+    use_poe = config.policy.use_poe
+    behaviour = pcfg.objective == "behaviour"
+    map_size = config.perception.mapping.map_size_cells
+    q, valid = targets(ds, pcfg)
+    train, held = holdout_split(ds, pcfg.holdout)
+    if not train:
+        train, held = held, []
+    if pcfg.freeze_gat and net.gat is not None:
+        for p in net.gat.parameters():
+            p.requires_grad_(False)
+    params = [p for p in net.parameters() if p.requires_grad]
+    opt = torch.optim.Adam(params, lr=pcfg.lr, weight_decay=pcfg.weight_decay)
+    gen = np.random.default_rng(pcfg.seed)
+    torch.manual_seed(pcfg.seed)
+    hist = PretrainHistory()
+    eval_seqs = held or train
+    hist.baseline = evaluate(None, ds, eval_seqs, use_poe, map_size)
+    best = (math.inf, None)
+    net.eval()  # no dropout: the function that acts
+    for epoch in range(epochs or pcfg.epochs):
+        t0 = time.perf_counter()
+        order = gen.permutation(len(train))
+        losses = []
+        bar = tqdm(range(0, len(order), pcfg.batch_episodes), desc=f"pretrain epoch {epoch}",
+                   unit="batch", disable=not progress, leave=False)
+        for k in bar:
+            seqs = [train[i] for i in order[k:k + pcfg.batch_episodes]]
+            loss = sequence_loss(net, ds, seqs, q, valid, behaviour, use_poe)
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(params, 1.0)
+            opt.step()
+            losses.append(float(loss.detach()))
+            bar.set_postfix_str(f"loss {np.mean(losses):.3f}")
+        row = {"epoch": epoch, "train_loss": float(np.mean(losses)),
+               "seconds": time.perf_counter() - t0}
+        row.update({f"holdout_{k}": v for k, v in
+                    evaluate(net, ds, eval_seqs, use_poe, map_size).items()})
+        hist.epochs.append(row)
+        tqdm.write(json.dumps(row))
+        if row["holdout_regret_m"] < best[0]:
+            best = (row["holdout_regret_m"],
+                    {k: v.detach().clone() for k, v in net.state_dict().items()})
+            hist.best_epoch = epoch
+    if best[1] is not None:
+        net.load_state_dict(best[1])
+    return hist
+
+
+def history_json(hist: PretrainHistory, extra: dict[str, Any]) -> str:
+    return json.dumps({"baseline_uniform_pi": hist.baseline, "best_epoch": hist.best_epoch,
+                       "epochs": hist.epochs, **extra}, indent=1)
+
+
+def plot_history(hist: PretrainHistory, path: str | Path, title: str) -> None:
+    """Train loss and held-out greedy regret per epoch (with the uniform-π line)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = [r["epoch"] for r in hist.epochs]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    ax[0].plot(ep, [r["train_loss"] for r in hist.epochs], marker="o")
+    ax[0].set(xlabel="epoch", ylabel="cross-entropy", title="train loss")
+    ax[1].plot(ep, [r["holdout_regret_m"] for r in hist.epochs], marker="o", label="π_θ")
+    ax[1].axhline(hist.baseline.get("regret_m", math.nan), color="gray", ls="--",
+                  label="uniform π (ssag)")
+    ax[1].set(xlabel="epoch", ylabel="m", title="held-out greedy regret")
+    ax[1].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,430 @@
+"""Decision states with privileged labels, for the warm start of π_θ (:mod:`.pretrain`).
+
+Collection (:func:`collect_episode`): episode ``k`` resets an :class:`~common.world.env.
+ObjectNavEnv` of the TRAIN split (default noise) with seed ``(seed, k)`` and plays it to the end
+with the ``ssag-ppo`` agent itself (:class:`~common.agents.policy_agent.PolicyAgent`, greedy):
+in round 0 with a UNIFORM π_θ (actor weights zero, graph stream = the packaged reasoner), which
+is the ``ssag`` agent's PoE; in DAgger round ``r > 0`` with the policy trained on the rounds
+before (so the states are the ones the learner visits). Every policy decision is a state: one
+per graph rebuild (every ``graph_interval`` = 25 steps) while the goal is not on the map,
+whatever the driving agent then does, i.e. exactly the states ``ssag-ppo`` decides in, in
+order, so the GRU is trained on the sequences it sees. Each state keeps the policy input
+(:class:`~common.policy.observation.PolicyObservation`), the PoE experts' log weight
+``log w`` (Eq. 11, unmasked), the selectable blocks, the agent's map cell and the true
+distances of every block (:func:`common.policy.labels.block_distances`).
+
+Storage (:class:`DecisionSet`, compressed ``.npz``, ``allow_pickle=False``): per state
+``maps`` uint8 (N, C, K, K), ``goal``, ``pose``, ``cell``, ``selectable`` (N, G²) bool,
+``log_w``, ``d_agent``, ``d_goal`` (N, G²) float16 (inf kept), ``episode``, ``step``, ``scene``;
+graphs as concatenated node / edge arrays with offsets; ``meta`` JSON (version, grid, map
+shape, key). :func:`cached_decision_set` writes chunks of ``chunk_episodes`` episodes under
+``<cache_dir>/policy/`` named by a hash of everything that shapes them (config, reasoner and
+driving-policy weights), so an interrupted build resumes at the first missing chunk, and a file
+of another version, another grid or a truncated one is refused naming it
+(:class:`PretrainDataError`; the cache regenerates such a chunk).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import zipfile
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from common.config import SSAGConfig
+from common.ssag.edge_features import EDGE_DIM
+from common.ssag.node_features import NODE_DIM
+
+#: Bump when anything that changes stored decision sets changes (collection, labels, layout).
+DATA_VERSION = 1
+
+__all__ = ["DATA_VERSION", "DecisionSet", "PretrainDataError", "cached_decision_set",
+           "collect_episode", "data_key"]
+
+
+class PretrainDataError(ValueError):
+    """A decision-set file that cannot be read or does not fit; the message names it."""
+
+
+_STATE = ("maps", "goal", "pose", "cell", "selectable", "log_w", "d_agent", "d_goal",
+          "episode", "step", "scene")
+_GRAPH = ("x", "edge_index", "edge_attr", "node_ptr", "edge_ptr")
+
+
+@dataclass(frozen=True, eq=False)
+class DecisionSet:
+    """Decision states with labels (module docstring for the fields)."""
+
+    maps: np.ndarray
+    goal: np.ndarray
+    pose: np.ndarray
+    cell: np.ndarray
+    selectable: np.ndarray
+    log_w: np.ndarray
+    d_agent: np.ndarray
+    d_goal: np.ndarray
+    episode: np.ndarray
+    step: np.ndarray
+    scene: np.ndarray
+    x: np.ndarray
+    edge_index: np.ndarray
+    edge_attr: np.ndarray
+    node_ptr: np.ndarray
+    edge_ptr: np.ndarray
+    meta: str = "{}"
+
+    def __post_init__(self) -> None:
+        n = len(self.goal)
+        if self.maps.ndim != 4 or self.maps.dtype != np.uint8 or len(self.maps) != n:
+            raise PretrainDataError(f"maps: expected uint8 (N={n}, C, K, K), got "
+                                    f"{self.maps.dtype} {self.maps.shape}")
+        a = self.selectable.shape[1] if self.selectable.ndim == 2 else -1
+        nodes = int(self.node_ptr[-1]) if len(self.node_ptr) else -1
+        edges = int(self.edge_ptr[-1]) if len(self.edge_ptr) else -1
+        checks = {"pose": (n, 4), "cell": (n, 2), "selectable": (n, a), "log_w": (n, a),
+                  "d_agent": (n, a), "d_goal": (n, a), "episode": (n,), "step": (n,),
+                  "scene": (n,), "x": (nodes, NODE_DIM), "edge_index": (2, edges),
+                  "edge_attr": (edges, EDGE_DIM), "node_ptr": (n + 1,), "edge_ptr": (n + 1,)}
+        for name, shape in checks.items():
+            got = getattr(self, name).shape
+            if got != shape:
+                raise PretrainDataError(f"{name} has shape {got}, expected {shape}")
+        for ptr in ("node_ptr", "edge_ptr"):
+            p = getattr(self, ptr)
+            if p[0] != 0 or (np.diff(p) < 0).any():
+                raise PretrainDataError(f"{ptr} must start at 0 and not decrease")
+
+    @property
+    def size(self) -> int:
+        return len(self.goal)
+
+    @property
+    def grid_size(self) -> int:
+        return int(round(self.selectable.shape[1] ** 0.5))
+
+    def graph(self, i: int) -> dict[str, np.ndarray]:
+        a, b = int(self.node_ptr[i]), int(self.node_ptr[i + 1])
+        c, d = int(self.edge_ptr[i]), int(self.edge_ptr[i + 1])
+        return {"x": self.x[a:b], "edge_index": self.edge_index[:, c:d],
+                "edge_attr": self.edge_attr[c:d]}
+
+    def sequences(self) -> list[np.ndarray]:
+        """State indices per episode, in step order (episodes in first-seen order)."""
+        order: dict[int, list[int]] = {}
+        for i, e in enumerate(self.episode.tolist()):
+            order.setdefault(int(e), []).append(i)
+        return [np.array(sorted(v, key=lambda i: int(self.step[i])), dtype=np.int64)
+                for v in order.values()]
+
+    @classmethod
+    def concat(cls, parts: list[dict[str, Any]], meta: str = "{}",
+               map_shape: tuple[int, ...] | None = None,
+               grid: int | None = None) -> DecisionSet:
+        """A set from per-state dicts (keys of the fields; ``x``, ``edge_index`` (local
+        node indices), ``edge_attr`` per state); no dicts give an empty set of ``map_shape``
+        and ``grid``."""
+        if not parts:
+            if map_shape is None or grid is None:
+                raise PretrainDataError("no decision states to store")
+            return cls._empty(map_shape, grid, meta)
+        nn_ = [len(p["x"]) for p in parts]
+        ne = [p["edge_index"].shape[1] for p in parts]
+
+        def stack(name: str, dtype) -> np.ndarray:
+            return np.stack([np.asarray(p[name], dtype) for p in parts])
+
+        return cls(
+            maps=stack("maps", np.uint8), goal=stack("goal", np.int64),
+            pose=stack("pose", np.float32), cell=stack("cell", np.int64),
+            selectable=stack("selectable", bool), log_w=stack("log_w", np.float16),
+            d_agent=stack("d_agent", np.float16), d_goal=stack("d_goal", np.float16),
+            episode=stack("episode", np.int64), step=stack("step", np.int64),
+            scene=np.array([str(p["scene"]) for p in parts], dtype=np.str_),
+            x=np.concatenate([np.asarray(p["x"], np.float32).reshape(-1, NODE_DIM)
+                              for p in parts]),
+            edge_index=np.concatenate([np.asarray(p["edge_index"], np.int64).reshape(2, -1)
+                                       for p in parts], axis=1),
+            edge_attr=np.concatenate([np.asarray(p["edge_attr"], np.float32).reshape(-1, EDGE_DIM)
+                                      for p in parts]),
+            node_ptr=np.concatenate([[0], np.cumsum(nn_)]).astype(np.int64),
+            edge_ptr=np.concatenate([[0], np.cumsum(ne)]).astype(np.int64), meta=meta)
+
+    @classmethod
+    def _empty(cls, map_shape: tuple[int, ...], grid: int, meta: str) -> DecisionSet:
+        a = grid * grid
+        z = np.zeros
+        return cls(maps=z((0, *map_shape), np.uint8), goal=z(0, np.int64),
+                   pose=z((0, 4), np.float32), cell=z((0, 2), np.int64),
+                   selectable=z((0, a), bool), log_w=z((0, a), np.float16),
+                   d_agent=z((0, a), np.float16), d_goal=z((0, a), np.float16),
+                   episode=z(0, np.int64), step=z(0, np.int64), scene=np.array([], np.str_),
+                   x=z((0, NODE_DIM), np.float32), edge_index=z((2, 0), np.int64),
+                   edge_attr=z((0, EDGE_DIM), np.float32), node_ptr=z(1, np.int64),
+                   edge_ptr=z(1, np.int64), meta=meta)
+
+    @classmethod
+    def join(cls, sets: list[DecisionSet], meta: str = "{}") -> DecisionSet:
+        """The states of ``sets`` one after the other."""
+        if not sets:
+            raise PretrainDataError("no decision sets to join")
+        arrays: dict[str, np.ndarray] = {}
+        for name in (*_STATE, "x", "edge_attr"):
+            arrays[name] = np.concatenate([getattr(s, name) for s in sets])
+        arrays["edge_index"] = np.concatenate([s.edge_index for s in sets], axis=1)
+        for ptr in ("node_ptr", "edge_ptr"):
+            offs = np.cumsum([0] + [int(getattr(s, ptr)[-1]) for s in sets[:-1]])
+            arrays[ptr] = np.concatenate([[0]] + [getattr(s, ptr)[1:] + o
+                                                  for s, o in zip(sets, offs, strict=True)])
+        return cls(**arrays, meta=meta)
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write atomically as compressed ``.npz`` (no pickled objects)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {name: getattr(self, name) for name in (*_STATE, *_GRAPH)}
+        arrays["meta"] = np.array(self.meta)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez_compressed(f, **arrays)
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], grid_size: int | None = None,
+             map_shape: tuple[int, int, int] | None = None) -> DecisionSet:
+        """Read :meth:`save`'s file; refuse (:class:`PretrainDataError` naming the file) one
+        that is unreadable or truncated, of another :data:`DATA_VERSION`, or (when given) of
+        another goal grid size or map shape."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                missing = [n for n in (*_STATE, *_GRAPH, "meta") if n not in z.files]
+                if missing:
+                    raise PretrainDataError(f"decision set {path}: missing arrays {missing}")
+                meta = json.loads(str(z["meta"]))
+                if meta.get("version") != DATA_VERSION:
+                    raise PretrainDataError(
+                        f"decision set {path}: version {meta.get('version')!r}, expected "
+                        f"{DATA_VERSION} (written by another code version)")
+                arrays = {n: z[n] for n in (*_STATE, *_GRAPH)}
+        except PretrainDataError:
+            raise
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as e:
+            raise PretrainDataError(f"decision set {path} cannot be read (truncated or not "
+                                    f"a decision set): {e}") from None
+        try:
+            ds = cls(**arrays, meta=json.dumps(meta))
+        except PretrainDataError as e:
+            raise PretrainDataError(f"decision set {path}: {e}") from None
+        if grid_size is not None and ds.grid_size != grid_size:
+            raise PretrainDataError(f"decision set {path}: goal grid {ds.grid_size}, expected "
+                                    f"{grid_size} (goals.goal_grid_size)")
+        if map_shape is not None and tuple(ds.maps.shape[1:]) != tuple(map_shape):
+            raise PretrainDataError(f"decision set {path}: maps {tuple(ds.maps.shape[1:])}, "
+                                    f"expected {tuple(map_shape)} (policy map settings)")
+        return ds
+
+
+# ---- collection -------------------------------------------------------------------------------
+
+
+def collect_episode(env, agent, config: SSAGConfig, seed: int, k: int) -> list[dict[str, Any]]:
+    """Play episode ``k`` with ``agent`` (a greedy PolicyAgent) and return its decision states
+    with labels (module docstring)."""
+    from common.mapping.frames import map_from_world
+    from common.policy.actions import expert_log_prior
+    from common.policy.labels import block_cells, block_distances
+    from common.world.noise import Pose
+
+    mcfg = config.perception.mapping
+    poe_only = config.policy.model_copy(update={"use_poe": True, "mask_unselectable": False})
+    obs, info = env.reset(seed=int(np.random.SeedSequence([seed, k]).generate_state(1)[0]))
+    agent.reset(obs, None)
+    frame = map_from_world(Pose(*env.episode.start), mcfg.map_size_cells, mcfg.resolution)
+    out: list[dict[str, Any]] = []
+    collided = False
+    for t in range(config.env.task.max_steps + 1):
+        agent.last_decision = None
+        true_xy = info["pose"][:2]
+        action = agent.act(obs, None, collided)
+        d = agent.last_decision
+        if d is not None:
+            per = agent.perception
+            pose = per.map.pose
+            cells = block_cells(per.map.grid, d.selection, pose, per.resolution,
+                                config.goals, d.retired)
+            da, dg = block_distances(cells, frame, env.goal_field, true_xy,
+                                     config.policy.pretrain.snap)
+            row, col = per.map.agent_cell
+            g = d.obs.graph
+            out.append({
+                "maps": d.obs.maps, "goal": d.obs.goal, "pose": d.obs.pose,
+                "cell": (row, col), "selectable": d.selection.selectable.ravel(),
+                "log_w": expert_log_prior(d.selection, config.goals.eps, poe_only),
+                "d_agent": da, "d_goal": dg, "episode": k, "step": t, "scene": env.scene.name,
+                "x": g.x.numpy(), "edge_index": g.edge_index.numpy(),
+                "edge_attr": g.edge_attr.numpy(),
+            })
+        obs, _, terminated, truncated, info = env.step(int(action))
+        collided = bool(info["collided"])
+        if terminated or truncated:
+            break
+    return out
+
+
+def driver_network(config: SSAGConfig, weights: str | None):
+    """The collecting agent's network: the packaged reasoner as graph stream and a uniform
+    π_θ (actor zero) when ``weights`` is None, else the policy file ``weights``."""
+    import torch
+
+    from common.policy.network import PolicyNetwork
+    from common.policy.ppo import load_policy
+    from common.reasoning import load_default_reasoner
+
+    cfg = config.policy.model_copy(update={"use_graph_stream": True, "use_poe": True})
+    net = PolicyNetwork(cfg, config.reasoning, config.goals.goal_grid_size)
+    if weights is None:
+        assert net.gat is not None
+        net.gat.load_state_dict(load_default_reasoner().state_dict())
+        with torch.no_grad():
+            net.actor.weight.zero_()
+            net.actor.bias.zero_()
+    else:
+        load_policy(weights, net)
+    net.eval()
+    return net
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _make_runner(config: SSAGConfig, weights: str | None) -> dict[str, Any]:
+    import torch
+
+    from common.agents.policy_agent import PolicyAgent
+    from common.ssag.cooccurrence import load_cooccurrence
+    from common.world.env import ObjectNavEnv
+
+    torch.set_num_threads(1)
+    cfg = config.model_copy(update={"policy": config.policy.model_copy(
+        update={"use_graph_stream": True, "use_poe": True})})
+    env = ObjectNavEnv(cfg, split="train")
+    agent = PolicyAgent(cfg, load_cooccurrence(), network=driver_network(cfg, weights),
+                        sample=False)
+    return {"config": cfg, "env": env, "agent": agent}
+
+
+def _worker_init(config_json: str, weights: str | None) -> None:
+    _WORKER.clear()
+    _WORKER.update(_make_runner(SSAGConfig.model_validate_json(config_json), weights))
+
+
+def _worker_episode(args: tuple[int, int]) -> list[dict[str, Any]]:
+    seed, k = args
+    w = _WORKER
+    w["agent"].seed = k
+    return collect_episode(w["env"], w["agent"], w["config"], seed, k)
+
+
+def _file_digest(path: str | os.PathLike[str]) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def data_key(config: SSAGConfig, seed: int, weights: str | None) -> str:
+    """Hash of everything that shapes collected states (not how many are collected)."""
+    from common.reasoning.checkpoint import DEFAULT_CHECKPOINT
+
+    h = hashlib.sha256()
+    pol = config.policy.model_dump_json(exclude={"pretrain", "checkpoint", "use_poe",
+                                                 "use_graph_stream"})
+    for part in (str(DATA_VERSION), str(seed), config.world.model_dump_json(),
+                 config.env.model_dump_json(), config.perception.model_dump_json(),
+                 config.goals.model_dump_json(), config.planning.model_dump_json(),
+                 config.reasoning.model_dump_json(exclude={"dataset", "training"}), pol,
+                 str(config.policy.pretrain.snap), _file_digest(DEFAULT_CHECKPOINT),
+                 _file_digest(weights) if weights else "uniform"):
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()[:16]
+
+
+def cached_decision_set(config: SSAGConfig, episodes: int, seed: int = 0, round_: int = 0,
+                        weights: str | None = None,
+                        cache_dir: str | os.PathLike[str] | None = None,
+                        workers: int | None = None, progress: bool = True) -> DecisionSet:
+    """Episodes ``0 .. episodes − 1`` of round ``round_`` (driven by ``weights``, None =
+    uniform π_θ), read from / written to ``<cache_dir>/policy/train-r<round>-s<seed>-
+    e<first>-<last>-<key>.npz`` chunks (module docstring); episode ids in the set are
+    ``round_ · 10⁶ + k``."""
+    from common.policy.observation import map_channels
+
+    pcfg = config.policy.pretrain
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    root = Path(cache_dir) if cache_dir is not None else config.world.cache_dir
+    key = data_key(config, seed, weights)
+    g = config.goals.goal_grid_size
+    k_ = config.policy.map_input_size
+    shape = (map_channels(config.policy), k_, k_)
+    step = pcfg.chunk_episodes
+    paths = {}
+    sets: dict[int, DecisionSet] = {}
+    for first in range(0, episodes, step):
+        last = min(first + step, episodes) - 1
+        paths[first] = root / "policy" / f"train-r{round_}-s{seed}-e{first}-{last}-{key}.npz"
+        if paths[first].exists():
+            try:
+                sets[first] = DecisionSet.load(paths[first], g, shape)
+            except PretrainDataError as e:
+                tqdm.write(f"regenerating: {e}")
+    todo = [f for f in paths if f not in sets]
+    jobs = [(seed, k) for f in todo for k in range(f, min(f + step, episodes))]
+    bar = tqdm(total=episodes, initial=episodes - len(jobs), unit="ep",
+               desc=f"decision states[round {round_}]", disable=not progress)
+    workers = pcfg.workers if workers is None else workers
+    pending: dict[int, list[dict[str, Any]]] = {f: [] for f in todo}
+    done: dict[int, int] = {f: 0 for f in todo}
+
+    def take(k: int, states: list[dict[str, Any]]) -> None:
+        f = (k // step) * step
+        for s in states:
+            s["episode"] = round_ * 1_000_000 + k
+        pending[f].extend(states)
+        done[f] += 1
+        bar.update(1)
+        if done[f] == min(f + step, episodes) - f:
+            meta = json.dumps({"version": DATA_VERSION, "grid": g, "key": key,
+                               "round": round_, "first": f, "seed": seed})
+            sets[f] = DecisionSet.concat(pending.pop(f), meta=meta, map_shape=shape, grid=g)
+            sets[f].save(paths[f])
+
+    if jobs and workers <= 1:
+        runner = _make_runner(config, weights)
+        for s, k in jobs:
+            runner["agent"].seed = k
+            take(k, collect_episode(runner["env"], runner["agent"], runner["config"], s, k))
+    elif jobs:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
+                                 initializer=_worker_init,
+                                 initargs=(config.model_dump_json(), weights)) as pool:
+            for (_, k), states in zip(jobs, pool.map(_worker_episode, jobs), strict=True):
+                take(k, states)
+    bar.close()
+    parts = [sets[f] for f in sorted(sets) if sets[f].size]
+    if not parts:
+        raise PretrainDataError(f"round {round_}: {episodes} episodes gave no decision state")
+    return parts[0] if len(parts) == 1 else DecisionSet.join(
+        parts, meta=json.dumps({"version": DATA_VERSION, "grid": g}))

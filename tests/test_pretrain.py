@@ -1,0 +1,334 @@
+"""The warm start of π_θ: privileged block labels, the decision-set cache, the training loop,
+the packaged policies."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from common.config import GoalConfig, load_config
+from common.goals.poe import poe_goal
+from common.mapping.channels import EXPLORED, OBSTACLE
+from common.mapping.frames import MapFrame
+from common.policy.actions import block_goal_cell, greedy_block
+from common.policy.labels import (
+    block_cells,
+    block_distances,
+    detour_target,
+    potential_target,
+    regret,
+)
+from common.policy.pretrain_data import DATA_VERSION, DecisionSet, PretrainDataError
+from common.world.geodesic import GoalField, geodesic_distance
+from common.world.noise import Pose
+
+RES = 0.05
+
+
+# ---- labels -----------------------------------------------------------------------------------
+
+
+def corridor_field(wall: bool = False) -> GoalField:
+    """A 2 m × 3 m open floor (40 × 60 cells of 5 cm), the success region its east column
+    (c = 59); with ``wall`` a wall at c = 30 over rows 0..29 (a 0.5 m gap at rows 30..39)."""
+    nav = np.ones((40, 60), dtype=bool)
+    if wall:
+        nav[:30, 30] = False
+    success = np.zeros_like(nav)
+    success[:, 59] = True
+    d = geodesic_distance(nav, success, RES)
+    return GoalField("corridor", 0, RES, d, nav, success, d)
+
+
+def test_block_distances_are_the_true_geodesics_of_the_chosen_cells():
+    # the map's start corner (12, 12) m is the world point (0.25, 1.0): map cell (240+dr, 240+dc)
+    # is world cell (20+dr, 5+dc)
+    frame = MapFrame(Pose(0.25, 1.0, 0.0), 480, RES)
+    field = corridor_field()
+    agent = (5.5 * RES, 20.5 * RES)  # centre of world cell (20, 5)
+    cells = np.array([[240, 250], [230, 240], [-1, -1], [240 + 25, 240]])  # last: off the floor
+    d_agent, d_goal = block_distances(cells, frame, field, agent, snap=0.0)
+    # flat front: distance to the east column is exact, (59 - c) cells
+    assert d_goal[0] == pytest.approx((59 - 15) * RES, abs=1e-4)
+    assert d_goal[1] == pytest.approx((59 - 5) * RES, abs=1e-4)
+    # point source: within a third of a cell of the straight line
+    assert d_agent[0] == pytest.approx(10 * RES, abs=0.34 * RES)
+    assert d_agent[1] == pytest.approx(10 * RES, abs=0.34 * RES)
+    assert math.isinf(d_agent[2]) and math.isinf(d_goal[2])
+    assert math.isinf(d_agent[3]) and math.isinf(d_goal[3])
+
+
+def test_block_distances_go_round_walls_and_snap_onto_navigable_cells():
+    frame = MapFrame(Pose(0.25, 1.0, 0.0), 480, RES)
+    field = corridor_field(wall=True)
+    agent = (5.5 * RES, 5.5 * RES)  # world cell (5, 5), north of the wall's west side
+    # world cell (5, 40): behind the wall; on the wall itself (5, 30)
+    cells = np.array([[240 - 15, 240 + 35], [240 - 15, 240 + 25]])
+    d_agent, _ = block_distances(cells, frame, field, agent, snap=0.0)
+    # round the wall's end at (30, 30): two straight legs from (5, 5) and to (5, 40)
+    around = (math.hypot(25, 25) + math.hypot(25, 10)) * RES
+    assert d_agent[0] >= around - 0.5 * RES
+    assert d_agent[0] <= around + 3 * RES
+    assert math.isinf(d_agent[1])  # a wall cell, no snapping
+    snapped, _ = block_distances(cells, frame, field, agent, snap=0.1)
+    assert math.isfinite(snapped[1])  # its west neighbour (5, 29), 1 cell away, is on the floor
+    assert snapped[1] <= 24 * RES + 0.5 * RES
+
+
+def test_targets_and_regret_by_hand():
+    d_agent = np.array([1.0, 2.0, 0.5, np.inf], np.float32)
+    d_goal = np.array([1.0, 1.0, 4.0, 0.0], np.float32)
+    q = detour_target(d_agent, d_goal, tau=1.0)  # costs 2, 3, 4.5, inf
+    z = 1 + math.exp(-1) + math.exp(-2.5)
+    assert q == pytest.approx([1 / z, math.exp(-1) / z, math.exp(-2.5) / z, 0.0], rel=1e-5)
+    p = potential_target(d_agent, np.array([0.0, 5.0, 12.0, 0.0]), horizon=10.0, tau=0.1)
+    # potentials 1, 0.5, 0 on the finite blocks: q ∝ e^10, e^5, e^0
+    z = math.exp(10) + math.exp(5) + 1
+    assert p == pytest.approx([math.exp(10) / z, math.exp(5) / z, 1 / z, 0.0], rel=1e-5)
+    assert regret(1, d_agent, d_goal) == pytest.approx(1.0)
+    assert regret(0, d_agent, d_goal) == 0.0
+    assert math.isinf(regret(3, d_agent, d_goal))
+    assert detour_target(np.full(2, np.inf), np.zeros(2), 1.0) is None
+    with pytest.raises(ValueError, match="tau"):
+        detour_target(d_agent, d_goal, tau=0.0)
+
+
+def partial_map(size: int = 48) -> np.ndarray:
+    """A map with an explored room (rows 8..30, cols 6..40), walls round part of it and an
+    obstacle block: frontier on the open sides."""
+    grid = np.zeros((19, size, size), np.float32)
+    grid[EXPLORED, 8:31, 6:41] = 1.0
+    grid[OBSTACLE, 8, 6:41] = 1.0
+    grid[OBSTACLE, 8:31, 6] = 1.0
+    grid[OBSTACLE, 15:20, 20:26] = 1.0
+    grid[EXPLORED, 8, 6:41] = 1.0
+    return grid
+
+
+def test_block_cells_match_the_agent_rule_for_every_block():
+    grid = partial_map()
+    cfg = GoalConfig(goal_grid_size=6)
+    agent = (12.5 * RES, 24.5 * RES)
+    labels = np.zeros(grid.shape[1:], np.int32)
+    sel = poe_goal(grid, labels, np.zeros((0, 7)), np.full((15, 7), 0.5), 0, agent, RES, cfg)
+    cells = block_cells(grid, sel, agent, RES, cfg)
+    assert (cells[:, 0] >= 0).sum() == int(sel.selectable.sum()) > 4
+    for b in range(36):
+        want, _ = block_goal_cell(grid, sel, b, agent, RES, cfg)
+        assert (tuple(cells[b]) if cells[b, 0] >= 0 else None) == want
+
+
+def test_greedy_ties_go_to_the_block_nearest_the_agent():
+    edges = np.array([0, 10, 20, 30])
+    p = np.array([0.2, 0.0, 0.2, 0.0, 0.1, 0.0, 0.2, 0.1, 0.2])
+    assert greedy_block(p, edges, (29, 1)) == 6  # block (2, 0)
+    assert greedy_block(p, edges, (0, 29)) == 2
+    assert greedy_block(p, edges, (15, 15)) == 8  # centre (24.5, 24.5) is 9.5 cells away
+    assert greedy_block(np.full(9, 1 / 9), edges, (14, 14)) == 4  # the agent's own block
+
+
+# ---- decision sets ----------------------------------------------------------------------------
+
+
+def synthetic_rows(n: int, g: int = 4, k: int = 16, channels: int = 38, seed: int = 0,
+                   episodes: int = 2) -> list[dict]:
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i in range(n):
+        nodes = int(rng.integers(0, 4))
+        edges = np.array([[0, 1], [1, 0]]).T if nodes >= 2 else np.zeros((2, 0), np.int64)
+        rows.append({
+            "maps": (rng.random((channels, k, k)) < 0.1).astype(np.uint8) * 255,
+            "goal": int(rng.integers(6)), "pose": rng.random(4).astype(np.float32),
+            "cell": (int(rng.integers(480)), int(rng.integers(480))),
+            "selectable": rng.random(g * g) < 0.7,
+            "log_w": -rng.random(g * g) * 5, "d_agent": rng.random(g * g) * 5,
+            "d_goal": rng.random(g * g) * 8, "episode": i % episodes, "step": 25 * i,
+            "scene": f"scene{i % episodes}", "x": rng.random((nodes, 31)),
+            "edge_index": edges, "edge_attr": rng.random((edges.shape[1], 8)),
+        })
+    return rows
+
+
+def meta(**kw) -> str:
+    return json.dumps({"version": DATA_VERSION, "grid": 4, **kw})
+
+
+def test_decision_set_round_trip_and_refusals(tmp_path):
+    ds = DecisionSet.concat(synthetic_rows(5), meta=meta())
+    path = tmp_path / "set.npz"
+    ds.save(path)
+    back = DecisionSet.load(path, grid_size=4, map_shape=(38, 16, 16))
+    for name in ("maps", "goal", "selectable", "log_w", "d_agent", "x", "edge_index",
+                 "node_ptr", "scene"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(ds, name))
+    assert [s.tolist() for s in back.sequences()] == [[0, 2, 4], [1, 3]]
+    with pytest.raises(PretrainDataError, match=f"{path}.*goal grid 4, expected 6"):
+        DecisionSet.load(path, grid_size=6)
+    with pytest.raises(PretrainDataError, match=f"{path}.*maps"):
+        DecisionSet.load(path, map_shape=(19, 16, 16))
+    old = tmp_path / "old.npz"
+    DecisionSet.concat(synthetic_rows(2), meta=json.dumps({"version": DATA_VERSION + 1})
+                       ).save(old)
+    with pytest.raises(PretrainDataError, match=f"{old}.*another code version"):
+        DecisionSet.load(old)
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(PretrainDataError, match=f"{cut}.*truncated"):
+        DecisionSet.load(cut)
+    joined = DecisionSet.join([ds, back])
+    assert joined.size == 10 and joined.graph(7)["x"].shape == ds.graph(2)["x"].shape
+    np.testing.assert_array_equal(joined.graph(9)["edge_index"], ds.graph(4)["edge_index"])
+
+
+def test_cached_decision_set_resumes_and_regenerates_bad_chunks(tmp_path, monkeypatch):
+    from common.policy import pretrain_data
+
+    calls: list[int] = []
+
+    def fake_episode(env, agent, config, seed, k):
+        calls.append(k)
+        rows = synthetic_rows(2, g=24, k=120, seed=k, episodes=1)
+        for r in rows:
+            r["episode"] = k
+        return rows
+
+    monkeypatch.setattr(pretrain_data, "collect_episode", fake_episode)
+    monkeypatch.setattr(pretrain_data, "_make_runner",
+                        lambda config, weights: {"config": config, "env": None,
+                                                 "agent": type("A", (), {"seed": 0})()})
+    cfg = load_config(overrides=["policy.pretrain.chunk_episodes=2"])
+    ds = pretrain_data.cached_decision_set(cfg, 5, cache_dir=tmp_path, workers=1,
+                                           progress=False)
+    assert calls == [0, 1, 2, 3, 4] and ds.size == 10
+    files = sorted((tmp_path / "policy").glob("*.npz"))
+    assert len(files) == 3
+    files[1].write_bytes(b"not a zip")  # a damaged chunk (episodes 2-3)
+    calls.clear()
+    again = pretrain_data.cached_decision_set(cfg, 5, cache_dir=tmp_path, workers=1,
+                                              progress=False)
+    assert calls == [2, 3]  # only the damaged chunk is collected again
+    np.testing.assert_array_equal(again.maps, ds.maps)
+    assert sorted(set(again.episode.tolist())) == [0, 1, 2, 3, 4]
+
+
+# ---- training ---------------------------------------------------------------------------------
+
+
+def tiny_config(**pretrain):
+    over = ["goals.goal_grid_size=4", "policy.map_input_size=16", "policy.local_crop=16",
+            "policy.cnn_channels=[8,8]", "policy.hidden_size=16", "policy.cnn_features=16"]
+    over += [f"policy.pretrain.{k}={v}" for k, v in pretrain.items()]
+    return load_config(overrides=over)
+
+
+def test_pretrain_steps_lower_the_loss_on_a_fixed_batch():
+    from common.policy.network import PolicyNetwork
+    from common.policy.pretrain import sequence_loss, targets
+
+    torch.manual_seed(0)
+    cfg = tiny_config()
+    ds = DecisionSet.concat(synthetic_rows(12, episodes=3), meta=meta())
+    q, valid = targets(ds, cfg.policy.pretrain)
+    assert valid.all() and np.allclose(q.sum(1), 1.0) and not (q[~ds.selectable] > 0).any()
+    net = PolicyNetwork(cfg.policy, cfg.reasoning, 4)
+    net.eval()
+    seqs = ds.sequences()
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    first = float(sequence_loss(net, ds, seqs, q, valid, True, True).detach())
+    for _ in range(30):
+        loss = sequence_loss(net, ds, seqs, q, valid, True, True)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert float(sequence_loss(net, ds, seqs, q, valid, True, True)) < 0.8 * first
+
+
+def test_behaviour_loss_is_the_cross_entropy_of_the_poe_distribution():
+    from common.policy.network import PolicyNetwork
+    from common.policy.pretrain import log_priors, sequence_logits, sequence_loss, targets
+
+    cfg = tiny_config()
+    ds = DecisionSet.concat(synthetic_rows(4, episodes=1), meta=meta())
+    q, valid = targets(ds, cfg.policy.pretrain)
+    net = PolicyNetwork(cfg.policy, cfg.reasoning, 4).eval()
+    seqs = ds.sequences()
+    with torch.no_grad():
+        logits, flat = sequence_logits(net, ds, seqs)
+        for poe in (True, False):
+            p = torch.softmax(logits + log_priors(ds, flat, poe), 1).numpy().astype(np.float64)
+            want = -np.mean([(q[i] * np.log(np.where(q[i] > 0, p[r], 1.0))).sum()
+                             for r, i in enumerate(flat)])
+            got = float(sequence_loss(net, ds, seqs, q, valid, True, poe))
+            assert got == pytest.approx(want, rel=1e-4)
+    # the GRU runs along the episode: a state's logits depend on the states before it
+    with torch.no_grad():
+        alone, _ = sequence_logits(net, ds, [seqs[0][2:]])
+    assert not torch.allclose(alone[0], logits[2])
+
+
+def test_fit_keeps_the_best_epoch_and_reports_the_uniform_baseline():
+    from common.policy.network import PolicyNetwork
+    from common.policy.pretrain import fit
+
+    cfg = tiny_config(holdout=0.5, epochs=2, batch_episodes=2)
+    ds = DecisionSet.concat(synthetic_rows(16, episodes=4), meta=meta())
+    net = PolicyNetwork(cfg.policy, cfg.reasoning, 4)
+    hist = fit(net, ds, cfg, progress=False)
+    assert len(hist.epochs) == 2 and hist.best_epoch in (0, 1)
+    assert {"regret_m", "hit", "off_path", "states"} <= set(hist.baseline)
+    best = min(r["holdout_regret_m"] for r in hist.epochs)
+    assert hist.epochs[hist.best_epoch]["holdout_regret_m"] == best
+
+
+# ---- policy files -----------------------------------------------------------------------------
+
+
+def test_policy_files_of_another_version_or_grid_are_refused(tmp_path):
+    from common.policy.network import PolicyNetwork
+    from common.policy.ppo import load_policy, save_policy
+
+    cfg = tiny_config()
+    net = PolicyNetwork(cfg.policy, cfg.reasoning, 4)
+    path = tmp_path / "p.pt"
+    save_policy(path, net, half=True)
+    other = PolicyNetwork(cfg.policy, cfg.reasoning, 4)
+    load_policy(path, other)
+    for k, v in net.state_dict().items():
+        assert torch.allclose(other.state_dict()[k], v.half().float())
+        assert other.state_dict()[k].dtype == v.dtype
+    with pytest.raises(ValueError, match=f"{path}.*16 goal blocks, the model has 9"):
+        load_policy(path, PolicyNetwork(cfg.policy, cfg.reasoning, 3))
+    payload = torch.load(path, weights_only=True)
+    payload["format"] = "ssag.policy/0"
+    torch.save(payload, tmp_path / "old.pt")
+    with pytest.raises(ValueError, match="old.pt.*another code version"):
+        load_policy(tmp_path / "old.pt", other)
+    (tmp_path / "cut.pt").write_bytes(path.read_bytes()[:1000])
+    with pytest.raises(ValueError, match="cut.pt.*cannot load"):
+        load_policy(tmp_path / "cut.pt", other)
+
+
+@pytest.mark.parametrize("name", ["ssag-ppo", "semexp"])
+def test_packaged_policies_load_with_weights_only_and_fit_the_network(name):
+    from common.policy.defaults import default_policy
+    from common.policy.network import PolicyNetwork
+    from common.policy.ppo import POLICY_FORMAT, load_policy
+
+    path = default_policy(name)
+    payload = torch.load(path, map_location="cpu", weights_only=True)
+    assert payload["format"] == POLICY_FORMAT
+    assert path.stat().st_size < 4_000_000
+    cfg = load_config()
+    pol = cfg.policy.model_copy(update={"use_graph_stream": name == "ssag-ppo",
+                                        "use_poe": name == "ssag-ppo"})
+    net = PolicyNetwork(pol, cfg.reasoning, cfg.goals.goal_grid_size)
+    shapes = {k: tuple(v.shape) for k, v in net.state_dict().items()}
+    assert {k: tuple(v.shape) for k, v in payload["model"].items()} == shapes
+    load_policy(path, net)
+    metrics = json.loads(path.with_suffix(".metrics.json").read_text())
+    assert metrics["states"] > 0 and "command" in metrics
