@@ -371,6 +371,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-demo", action="store_true", help="plain defaults, no time limit")
     parser.add_argument("--config", type=Path, default=None)
     parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--init-from", default=None, help="start the learner from this policy "
+                        "file (ppo.init_from), e.g. common/policy/data/ssag-ppo.pt")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s %(message)s")
     over = [] if args.no_demo else list(DEMO_OVERRIDES)
@@ -378,7 +380,19 @@ def main(argv: list[str] | None = None) -> int:
     over.append(f"transport.run_id={run_id}")
     if args.envs is not None:
         over.append(f"services.envs_per_actor={args.envs}")
+    if args.init_from:
+        over.append(f"ppo.init_from={args.init_from}")
     config = load_config(args.config, over + list(args.overrides))
+    if config.ppo.init_from:  # wrong shapes or a bad file fail here, before any actor starts
+        from common.policy.network import PolicyNetwork
+        from common.policy.ppo import load_policy
+
+        try:
+            load_policy(config.ppo.init_from, PolicyNetwork(config.policy, config.reasoning,
+                                                            config.goals.goal_grid_size))
+        except ValueError as e:
+            print(f"error: --init-from: {e}", file=sys.stderr)
+            return 2
     duration = args.duration
     if duration is None and not args.no_demo and args.max_updates is None:
         duration = DEMO_DURATION_S

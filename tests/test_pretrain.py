@@ -332,3 +332,33 @@ def test_packaged_policies_load_with_weights_only_and_fit_the_network(name):
     load_policy(path, net)
     metrics = json.loads(path.with_suffix(".metrics.json").read_text())
     assert metrics["states"] > 0 and "command" in metrics
+
+
+def test_learner_starts_from_init_from_and_refuses_wrong_shapes(tmp_path):
+    from common.policy.network import PolicyNetwork
+    from common.policy.ppo import save_policy
+    from services.learner.learner import LearnerCore
+
+    cfg = tiny_config()
+    warm = PolicyNetwork(cfg.policy, cfg.reasoning, 4)
+    torch.nn.init.constant_(warm.actor.bias, 0.25)
+    path = tmp_path / "warm.pt"
+    save_policy(path, warm)
+    good = cfg.model_copy(update={"ppo": cfg.ppo.model_copy(update={"init_from": str(path)})})
+    core = LearnerCore(good, tmp_path / "run")
+    assert torch.allclose(core.model.actor.bias, torch.full((16,), 0.25))
+    wide = load_config(overrides=["policy.hidden_size=32", f"ppo.init_from={path}"])
+    with pytest.raises(ValueError, match=f"policy checkpoint {path}: trained for 16"):
+        LearnerCore(wide, tmp_path / "run2")
+
+
+def test_local_all_refuses_a_wrong_init_from_before_starting_anything(tmp_path, capsys):
+    from common.policy.network import PolicyNetwork
+    from common.policy.ppo import save_policy
+    from deploy.local_all import main
+
+    cfg = tiny_config()
+    path = tmp_path / "small.pt"
+    save_policy(path, PolicyNetwork(cfg.policy, cfg.reasoning, 4))
+    assert main(["--init-from", str(path), "--run-id", "x", "--no-evaluator"]) == 2
+    assert f"--init-from: policy checkpoint {path}" in capsys.readouterr().err

@@ -136,5 +136,8 @@ class PPOConfig(Strict):
     normalize_advantages: bool = Field(True, description="per-minibatch advantage norm.")
     target_kl: float | None = Field(None, gt=0, description="stop the epochs early above "
                                     "this approx. KL (None: never)")
+    init_from: str | None = Field(None, min_length=1, description="policy file (save_policy) "
+                                  "whose weights a fresh run starts from, e.g. the warm start "
+                                  "common/policy/data/ssag-ppo.pt (ignored when resuming)")
 
 

@@ -22,8 +22,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true", help="continue the newest checkpoint")
     parser.add_argument("--max-updates", type=int, default=None, help="stop after N updates")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    parser.add_argument("--init-from", default=None, help="start from this policy file "
+                        "(ppo.init_from), e.g. common/policy/data/ssag-ppo.pt")
     add_config_args(parser)
     args = parser.parse_args(argv)
+    if args.init_from:
+        args.overrides.append(f"ppo.init_from={args.init_from}")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s learner %(message)s")
     from common.config import ConfigError
     from services.runtime import set_torch_threads

@@ -31,7 +31,7 @@ from torch_geometric.data import Data
 from common.config import ConfigError, SSAGConfig
 from common.policy.network import PolicyNetwork
 from common.policy.observation import PolicyObservation
-from common.policy.ppo import PPOTrainer
+from common.policy.ppo import PPOTrainer, load_policy
 from common.policy.rollout import RolloutBuffer
 from common.transport.codec import Reason
 from common.transport.messages import CheckpointNotice, TrajectoryChunk, Weights
@@ -132,6 +132,8 @@ class LearnerCore:
             path = newest_checkpoint(self.run_dir)
             if path is not None:
                 self._restore(path)
+        if self.resumed_from is None and config.ppo.init_from:
+            load_policy(config.ppo.init_from, self.model)  # ValueError naming a bad file
 
     # ---- state -------------------------------------------------------------------------
 
