@@ -19,6 +19,7 @@ from common.policy.labels import (
     block_cells,
     block_distances,
     detour_target,
+    horizon_target,
     potential_target,
     regret,
 )
@@ -89,6 +90,11 @@ def test_targets_and_regret_by_hand():
     # potentials 1, 0.5, 0 on the finite blocks: q ∝ e^10, e^5, e^0
     z = math.exp(10) + math.exp(5) + 1
     assert p == pytest.approx([math.exp(10) / z, math.exp(5) / z, 1 / z, 0.0], rel=1e-5)
+    # horizon L = 1.5 m: D = d_goal + max(d_agent - L, 0) = 1, 1.5, 4, inf
+    h = horizon_target(d_agent, d_goal, horizon=1.5, tau=1.0)
+    z = 1 + math.exp(-0.5) + math.exp(-3)
+    assert h == pytest.approx([1 / z, math.exp(-0.5) / z, math.exp(-3) / z, 0.0], rel=1e-5)
+    assert regret(1, d_agent, d_goal, horizon=1.5) == pytest.approx(0.5)
     assert regret(1, d_agent, d_goal) == pytest.approx(1.0)
     assert regret(0, d_agent, d_goal) == 0.0
     assert math.isinf(regret(3, d_agent, d_goal))

@@ -13,7 +13,7 @@ from common.config.base import Strict
 # --------------------------------------------------------------------------------------------
 
 
-PretrainTarget = Literal["detour", "potential"]
+PretrainTarget = Literal["horizon", "detour", "potential"]
 PretrainObjective = Literal["behaviour", "policy"]
 
 
@@ -31,13 +31,19 @@ class PretrainConfig(Strict):
     chunk_episodes: int = Field(16, ge=1, le=10_000, description="episodes per cache file "
                                 "(the unit of resumption)")
     workers: int = Field(2, ge=1, le=64, description="spawned collector processes")
-    target: PretrainTarget = Field("detour", description="'detour': the oracle's block "
-                                   "(agent→block→goal path length), softened; 'potential': "
-                                   "PONI's object potential")
+    target: PretrainTarget = Field("horizon", description="'horizon': the block leaving the "
+                                   "agent nearest the goal after one decision interval "
+                                   "(receding-horizon oracle); 'detour': shortest path "
+                                   "through the block; 'potential': PONI's object potential "
+                                   "(common/policy/labels.py)")
+    # One decision per graph_interval (25) steps of 0.25 m, about a fifth of them turns.
+    interval_distance: float = Field(5.0, ge=0, le=100, description="m, L of the 'horizon' "
+                                     "target and of the regret that chooses the epoch")
     objective: PretrainObjective = Field("behaviour", description="'behaviour': cross-entropy "
                                          "of the distribution the agent samples (π_θ·PoE "
                                          "experts, Eq. 11); 'policy': of π_θ alone")
-    tau: float = Field(1.0, gt=0, le=100, description="m, temperature of the detour target")
+    tau: float = Field(1.0, gt=0, le=100, description="m, temperature of the horizon and "
+                       "detour targets")
     potential_horizon: float = Field(10.0, gt=0, description="m, H of PONI's object "
                                      "potential clamp((H − d)/H, 0, 1)")
     potential_tau: float = Field(0.1, gt=0, description="temperature of the potential target")

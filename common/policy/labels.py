@@ -14,16 +14,24 @@ A candidate cell of the estimated map may fall on a true cell that is not naviga
 the agent radius 0.18 m vs the map clearance 0.15 m): both fields are min-filtered over a disk
 of ``snap`` m first, so such a cell takes its nearest navigable neighbour's value.
 
-Two targets (distributions over the blocks with a candidate cell, 0 elsewhere):
+Targets (distributions over the blocks with a candidate cell, 0 elsewhere):
 
-* ``"detour"`` (:func:`detour_target`): the oracle's pick, softened. The path through block
-  ``b`` costs ``c_b = d_agent[b] + d_goal[b]``; its regret is ``c_b − min c``; the target is
-  ``q ∝ exp(−regret / τ)``. Blocks on a shortest path to the goal have regret 0.
+* ``"horizon"`` (:func:`horizon_target`, the default): the receding-horizon oracle. The agent
+  commits to a block for one decision interval, in which it travels about ``L`` m
+  (``PretrainConfig.interval_distance``); driving towards block ``b`` leaves it at most
+  ``D_b = d_goal[b] + max(d_agent[b] − L, 0)`` from the goal at the next decision (exactly
+  that on a shortest path to ``b``). The oracle minimises ``D_b``; the target is
+  ``q ∝ exp(−(D_b − min D) / τ)``. Blocks on a shortest path to the goal at least ``L`` away
+  are its optima (progress ``L``); a block next to the agent is not (progress ≤ its distance).
+* ``"detour"`` (:func:`detour_target`): the path through ``b`` costs ``c_b = d_agent[b] +
+  d_goal[b]``; ``q ∝ exp(−(c_b − min c) / τ)``. Every block on a shortest path ties, the
+  agent's own block included, so greedy ties (to the nearest block) make no progress.
 * ``"potential"`` (:func:`potential_target`): PONI's object potential per block,
   ``p_b = clamp((H − d_goal[b]) / H, 0, 1)`` (``H`` = 10 m), as ``q ∝ exp((p_b − max p) / τ_p)``
   — it rates where the goal is, not what it costs to get there.
 
-:func:`regret` scores a choice: ``c_choice − min c`` in metres (0 = an oracle's choice).
+:func:`regret` scores a choice: ``D_choice − min D`` in metres with a horizon ``L`` (0 = the
+oracle's choice), or ``c_choice − min c`` without.
 """
 
 from __future__ import annotations
@@ -43,9 +51,10 @@ from common.world.geodesic import GoalField, geodesic_distance
 from common.world.raster import disk
 
 __all__ = ["BIG_DISTANCE", "TargetKind", "block_cells", "block_distances", "detour_target",
-           "potential_target", "regret", "target_distribution"]
+           "horizon_target", "potential_target", "regret", "remaining_distance",
+           "target_distribution"]
 
-TargetKind = Literal["detour", "potential"]
+TargetKind = Literal["horizon", "detour", "potential"]
 
 #: Stand-in for ``inf`` inside the min filter (cv2 works on finite floats), metres.
 BIG_DISTANCE = 1e4
@@ -142,6 +151,24 @@ def detour_target(d_agent: np.ndarray, d_goal: np.ndarray, tau: float) -> np.nda
     return _softmax_over(-cost / tau, np.isfinite(cost))
 
 
+def remaining_distance(d_agent: np.ndarray, d_goal: np.ndarray, horizon: float) -> np.ndarray:
+    """``D_b = d_goal + max(d_agent − L, 0)`` (m, float64; module docstring)."""
+    if not horizon >= 0:
+        raise ValueError(f"horizon: must be >= 0 m, got {horizon}")
+    da = np.asarray(d_agent, np.float64)
+    return np.asarray(d_goal, np.float64) + np.maximum(da - horizon, 0.0)
+
+
+def horizon_target(d_agent: np.ndarray, d_goal: np.ndarray, horizon: float,
+                   tau: float) -> np.ndarray | None:
+    """``q ∝ exp(−(D − min D) / τ)`` (module docstring); None when no block has a finite
+    cost."""
+    if not tau > 0:
+        raise ValueError(f"tau: must be > 0 m, got {tau}")
+    rem = remaining_distance(d_agent, d_goal, horizon)
+    return _softmax_over(-rem / tau, np.isfinite(rem))
+
+
 def potential_target(d_agent: np.ndarray, d_goal: np.ndarray, horizon: float,
                      tau: float) -> np.ndarray | None:
     """PONI's object potential ``clamp((H − d_goal)/H, 0, 1)`` as ``q ∝ exp(p / τ)`` over blocks
@@ -155,19 +182,26 @@ def potential_target(d_agent: np.ndarray, d_goal: np.ndarray, horizon: float,
 
 
 def target_distribution(kind: TargetKind, d_agent: np.ndarray, d_goal: np.ndarray, tau: float,
-                        horizon: float, potential_tau: float) -> np.ndarray | None:
-    """The target ``kind`` (``"detour"`` or ``"potential"``) for one state."""
+                        horizon: float, potential_tau: float,
+                        interval: float = 0.0) -> np.ndarray | None:
+    """The target ``kind`` for one state (``horizon`` = PONI's H, ``interval`` = the
+    receding-horizon ``L``)."""
+    if kind == "horizon":
+        return horizon_target(d_agent, d_goal, interval, tau)
     if kind == "detour":
         return detour_target(d_agent, d_goal, tau)
     if kind == "potential":
         return potential_target(d_agent, d_goal, horizon, potential_tau)
-    raise ValueError(f"target: unknown {kind!r}; expected 'detour' or 'potential'")
+    raise ValueError(f"target: unknown {kind!r}; expected 'horizon', 'detour' or "
+                     "'potential'")
 
 
-def regret(choice: int, d_agent: np.ndarray, d_goal: np.ndarray) -> float:
-    """``c_choice − min c`` in metres (module docstring); nan when no block has a finite cost,
-    inf when the choice has none."""
-    cost = np.asarray(d_agent, np.float64) + np.asarray(d_goal, np.float64)
+def regret(choice: int, d_agent: np.ndarray, d_goal: np.ndarray,
+           horizon: float | None = None) -> float:
+    """``D_choice − min D`` with ``horizon`` = L, else ``c_choice − min c``, in metres (module
+    docstring); nan when no block has a finite cost, inf when the choice has none."""
+    cost = (np.asarray(d_agent, np.float64) + np.asarray(d_goal, np.float64)
+            if horizon is None else remaining_distance(d_agent, d_goal, horizon))
     finite = np.isfinite(cost)
     if not finite.any():
         return math.nan

@@ -15,7 +15,9 @@ against
 * ``objective = "policy"``: π_θ alone (masked), later multiplied with the experts when acting.
 
 Model choice (:func:`evaluate`): on the states of held-out TRAIN scenes (``holdout``), the
-regret (m, :func:`common.policy.labels.regret`) of the block the greedy agent would take
+receding-horizon regret (m, :func:`common.policy.labels.regret` with ``interval_distance``:
+how much farther from the goal than an oracle's choice the agent is after one interval)
+of the block the greedy agent would take
 (argmax of the behaviour distribution, ties to the block nearest the agent, as ``ssag-ppo``
 acts), its mean and the share within 0.5 m of an oracle's choice; the epoch with the lowest
 mean regret is kept. The uniform π_θ (the ``ssag`` agent's PoE choice) is the baseline.
@@ -87,7 +89,8 @@ def targets(ds: DecisionSet, cfg: PretrainConfig) -> tuple[np.ndarray, np.ndarra
     da, dg = ds.d_agent.astype(np.float32), ds.d_goal.astype(np.float32)
     for i in range(n):
         t = target_distribution(cfg.target, np.where(ds.selectable[i], da[i], np.inf), dg[i],
-                                cfg.tau, cfg.potential_horizon, cfg.potential_tau)
+                                cfg.tau, cfg.potential_horizon, cfg.potential_tau,
+                                cfg.interval_distance)
         if t is not None:
             q[i], valid[i] = t, True
     return q, valid
@@ -138,7 +141,7 @@ def sequence_loss(net: PolicyNetwork, ds: DecisionSet, seqs: list[np.ndarray], q
 
 
 def _greedy_regrets(ds: DecisionSet, flat: np.ndarray, logits: Tensor | None,
-                    use_poe: bool, map_size: int) -> list[float]:
+                    use_poe: bool, map_size: int, interval: float) -> list[tuple[float, float]]:
     prior = log_priors(ds, flat, use_poe)
     scores = prior if logits is None else logits + prior
     probs = torch.softmax(scores, dim=1).numpy()
@@ -146,38 +149,44 @@ def _greedy_regrets(ds: DecisionSet, flat: np.ndarray, logits: Tensor | None,
     da, dg = ds.d_agent.astype(np.float32), ds.d_goal.astype(np.float32)
     out = []
     for row, i in enumerate(flat):
-        r = regret(greedy_block(probs[row], edges, tuple(ds.cell[i])), da[i], dg[i])
+        b = greedy_block(probs[row], edges, tuple(ds.cell[i]))
+        r = regret(b, da[i], dg[i], interval)
         if not math.isnan(r):
-            out.append(r)
+            out.append((r, regret(b, da[i], dg[i])))
     return out
 
 
-def _summary(regrets: list[float]) -> dict[str, float]:
-    r = np.asarray(regrets, dtype=np.float64)
+def _summary(pairs: list[tuple[float, float]]) -> dict[str, float]:
+    if not pairs:
+        return {"regret_m": math.nan, "states": 0}
+    r, detour = np.asarray(pairs, dtype=np.float64).T
     finite = np.isfinite(r)
-    return {"regret_m": float(np.mean(np.where(finite, r, UNREACHABLE_REGRET)))
-            if len(r) else math.nan,
-            "off_path": float(np.mean(~finite)) if len(r) else math.nan,
-            "regret_median_m": float(np.median(r)) if len(r) else math.nan,
-            "hit": float(np.mean(r <= HIT_METRES)) if len(r) else math.nan,
+    return {"regret_m": float(np.mean(np.where(finite, r, UNREACHABLE_REGRET))),
+            "off_path": float(np.mean(~finite)),
+            "regret_median_m": float(np.median(r)),
+            "hit": float(np.mean(r <= HIT_METRES)),
+            "detour_regret_m": float(np.mean(np.where(finite, detour, UNREACHABLE_REGRET))),
             "states": int(len(r))}
 
 
 @torch.no_grad()
 def evaluate(net: PolicyNetwork | None, ds: DecisionSet, seqs: list[np.ndarray],
-             use_poe: bool, map_size: int, batch: int = 16) -> dict[str, float]:
-    """Greedy regret of ``net`` (None: a uniform π_θ) on ``seqs`` (module docstring); an
-    infinite regret (a block off every true path, share ``off_path``) counts as
-    :data:`UNREACHABLE_REGRET` in the mean."""
-    regrets: list[float] = []
+             use_poe: bool, map_size: int, interval: float,
+             batch: int = 16) -> dict[str, float]:
+    """Greedy regret of ``net`` (None: a uniform π_θ) on ``seqs`` (module docstring):
+    ``regret_m`` with the horizon ``interval`` (the one that chooses the epoch),
+    ``detour_regret_m`` without; an infinite regret (a block off every true path, share
+    ``off_path``) counts as :data:`UNREACHABLE_REGRET` in the means."""
+    pairs: list[tuple[float, float]] = []
     for k in range(0, len(seqs), batch):
         part = seqs[k:k + batch]
         if net is None:
-            regrets += _greedy_regrets(ds, np.concatenate(part), None, use_poe, map_size)
+            pairs += _greedy_regrets(ds, np.concatenate(part), None, use_poe, map_size,
+                                     interval)
         else:
             logits, flat = sequence_logits(net, ds, part)
-            regrets += _greedy_regrets(ds, flat, logits, use_poe, map_size)
-    return _summary(regrets)
+            pairs += _greedy_regrets(ds, flat, logits, use_poe, map_size, interval)
+    return _summary(pairs)
 
 
 @dataclass
@@ -209,7 +218,7 @@ def fit(net: PolicyNetwork, ds: DecisionSet, config: SSAGConfig, epochs: int | N
     torch.manual_seed(pcfg.seed)
     hist = PretrainHistory()
     eval_seqs = held or train
-    hist.baseline = evaluate(None, ds, eval_seqs, use_poe, map_size)
+    hist.baseline = evaluate(None, ds, eval_seqs, use_poe, map_size, pcfg.interval_distance)
     best = (math.inf, None)
     net.eval()  # no dropout: the function that acts
     for epoch in range(epochs or pcfg.epochs):
@@ -230,7 +239,8 @@ def fit(net: PolicyNetwork, ds: DecisionSet, config: SSAGConfig, epochs: int | N
         row = {"epoch": epoch, "train_loss": float(np.mean(losses)),
                "seconds": time.perf_counter() - t0}
         row.update({f"holdout_{k}": v for k, v in
-                    evaluate(net, ds, eval_seqs, use_poe, map_size).items()})
+                    evaluate(net, ds, eval_seqs, use_poe, map_size,
+                             pcfg.interval_distance).items()})
         hist.epochs.append(row)
         tqdm.write(json.dumps(row))
         if row["holdout_regret_m"] < best[0]:
