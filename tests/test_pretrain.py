@@ -368,3 +368,22 @@ def test_local_all_refuses_a_wrong_init_from_before_starting_anything(tmp_path, 
     save_policy(path, PolicyNetwork(cfg.policy, cfg.reasoning, 4))
     assert main(["--init-from", str(path), "--run-id", "x", "--no-evaluator"]) == 2
     assert f"--init-from: policy checkpoint {path}" in capsys.readouterr().err
+
+
+def test_dihedral_augmentation_moves_map_pose_and_grid_together():
+    from common.policy.pretrain import dihedral, dihedral_pose
+
+    k = 8
+    agent, ahead = (1, 2), (1, 3)  # facing +x (yaw 0): the cell ahead is one column east
+    maps = torch.zeros(1, 2, k, k)
+    maps[0, 0][agent] = 1
+    maps[0, 1][ahead] = 1
+    pose = torch.tensor([[(agent[1] + 0.5) / k, (agent[0] + 0.5) / k, 0.0, 1.0]])
+    for code in range(8):
+        tf = (bool(code & 1), bool(code & 2), bool(code & 4))
+        m = dihedral(maps, tf)
+        x, y, s, c = dihedral_pose(pose, tf)[0].tolist()
+        rc = tuple(int(v) for v in torch.nonzero(m[0, 0])[0])
+        assert rc == (math.floor(y * k), math.floor(x * k))
+        a = tuple(int(v) for v in torch.nonzero(m[0, 1])[0])
+        assert (a[0] - rc[0], a[1] - rc[1]) == (round(s), round(c))  # heading (sin, cos)

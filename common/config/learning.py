@@ -56,6 +56,8 @@ class PretrainConfig(Strict):
     lr: float = Field(1e-3, gt=0, lt=1, description="Adam learning rate (PONI: 1e-3)")
     weight_decay: float = Field(0.0, ge=0, lt=1)
     seed: int = Field(0, ge=0, description="collection and shuffling seed")
+    augment: bool = Field(True, description="train each batch under a random symmetry of "
+                          "the square (maps, pose, priors, targets)")
     freeze_gat: bool = Field(True, description="keep the graph stream at the packaged "
                              "reasoner's weights (it also drives the PoE semantic expert)")
 

@@ -14,6 +14,10 @@ against
   log w)`` with the PoE experts of Eq. (11) (``use_poe``), unselectable blocks masked;
 * ``objective = "policy"``: π_θ alone (masked), later multiplied with the experts when acting.
 
+Augmentation (``augment``): each batch is seen under one of the 8 symmetries of the square
+(:func:`dihedral`): maps, pose, PoE log weights and targets alike (the map and the goal grid
+share the 480-cell frame, 20 cells per block); room-graph features are left as they are.
+
 Model choice (:func:`evaluate`): on the states of held-out TRAIN scenes (``holdout``), the
 receding-horizon regret (m, :func:`common.policy.labels.regret` with ``interval_distance``:
 how much farther from the goal than an oracle's choice the agent is after one interval)
@@ -47,7 +51,8 @@ from common.policy.network import PolicyNetwork
 from common.policy.observation import PolicyBatch
 from common.policy.pretrain_data import DecisionSet
 
-__all__ = ["HIT_METRES", "PretrainHistory", "evaluate", "fit", "holdout_split", "log_priors",
+__all__ = ["HIT_METRES", "PretrainHistory", "dihedral", "dihedral_pose", "evaluate", "fit",
+           "holdout_split", "log_priors",
            "sequence_logits", "sequence_loss", "state_batch", "targets"]
 
 #: A greedy pick within this many metres of an oracle's counts as a hit.
@@ -107,12 +112,55 @@ def holdout_split(ds: DecisionSet, share: float) -> tuple[list[np.ndarray], list
     return train, held
 
 
-def sequence_logits(net: PolicyNetwork, ds: DecisionSet,
-                    seqs: list[np.ndarray]) -> tuple[Tensor, np.ndarray]:
+def dihedral(t: Tensor, transform: tuple[bool, bool, bool]) -> Tensor:
+    """One of the 8 symmetries of the square on the last two axes of ``t``: transpose
+    (rows ↔ columns), then flip the rows, then the columns, each when its flag is set."""
+    transpose, flip_rows, flip_cols = transform
+    if transpose:
+        t = t.transpose(-1, -2)
+    if flip_rows:
+        t = t.flip(-2)
+    if flip_cols:
+        t = t.flip(-1)
+    return t
+
+
+def dihedral_pose(pose: Tensor, transform: tuple[bool, bool, bool]) -> Tensor:
+    """The pose vector ``(x, y, sin yaw, cos yaw)`` (x = column, y = row, normalised to the
+    map side) under :func:`dihedral`'s map symmetry."""
+    x, y, s, c = pose.unbind(1)
+    transpose, flip_rows, flip_cols = transform
+    if transpose:
+        x, y, s, c = y, x, c, s
+    if flip_rows:
+        y, s = 1.0 - y, -s
+    if flip_cols:
+        x, c = 1.0 - x, -c
+    return torch.stack([x, y, s, c], dim=1)
+
+
+def _augmented(batch: PolicyBatch, transform: tuple[bool, bool, bool] | None) -> PolicyBatch:
+    if transform is None or not any(transform):
+        return batch
+    return PolicyBatch(dihedral(batch.maps, transform).contiguous(), batch.goal,
+                       dihedral_pose(batch.pose, transform), batch.graph)
+
+
+def _grid_rows(a: Tensor, g: int, transform: tuple[bool, bool, bool] | None) -> Tensor:
+    if transform is None or not any(transform):
+        return a
+    return dihedral(a.reshape(-1, g, g), transform).reshape(-1, g * g)
+
+
+def sequence_logits(net: PolicyNetwork, ds: DecisionSet, seqs: list[np.ndarray],
+                    transform: tuple[bool, bool, bool] | None = None
+                    ) -> tuple[Tensor, np.ndarray]:
     """Actor logits (n, G²) of every state of ``seqs`` (concatenated in order) with the GRU
-    run along each sequence from zero; returns them and the state indices."""
+    run along each sequence from zero; returns them and the state indices. ``transform``:
+    the states' maps and poses under that :func:`dihedral` symmetry (logits then refer to the
+    transformed grid)."""
     flat = np.concatenate(seqs)
-    x, _ = net.encode(state_batch(ds, flat))
+    x, _ = net.encode(_augmented(state_batch(ds, flat), transform))
     t_max, b = max(len(s) for s in seqs), len(seqs)
     grid = x.new_zeros(t_max, b, x.shape[1])
     pos = [(t, k) for k, s in enumerate(seqs) for t in range(len(s))]
@@ -129,12 +177,15 @@ def sequence_logits(net: PolicyNetwork, ds: DecisionSet,
 
 
 def sequence_loss(net: PolicyNetwork, ds: DecisionSet, seqs: list[np.ndarray], q: np.ndarray,
-                  valid: np.ndarray, behaviour: bool, use_poe: bool) -> Tensor:
-    """Mean cross-entropy over the valid states of ``seqs`` (module docstring)."""
-    logits, flat = sequence_logits(net, ds, seqs)
-    prior = log_priors(ds, flat, use_poe and behaviour)
+                  valid: np.ndarray, behaviour: bool, use_poe: bool,
+                  transform: tuple[bool, bool, bool] | None = None) -> Tensor:
+    """Mean cross-entropy over the valid states of ``seqs`` (module docstring), with maps,
+    poses, priors and targets under the symmetry ``transform`` (data augmentation)."""
+    logits, flat = sequence_logits(net, ds, seqs, transform)
+    g = ds.grid_size
+    prior = _grid_rows(log_priors(ds, flat, use_poe and behaviour), g, transform)
     logp = torch.log_softmax(logits + prior, dim=1)
-    qt = torch.from_numpy(q[flat])
+    qt = _grid_rows(torch.from_numpy(q[flat]), g, transform)
     ce = -(qt * torch.where(qt > 0, logp, torch.zeros_like(logp))).sum(dim=1)
     v = torch.from_numpy(valid[flat])
     return ce[v].mean() if bool(v.any()) else ce.sum() * 0.0
@@ -229,7 +280,9 @@ def fit(net: PolicyNetwork, ds: DecisionSet, config: SSAGConfig, epochs: int | N
                    unit="batch", disable=not progress, leave=False)
         for k in bar:
             seqs = [train[i] for i in order[k:k + pcfg.batch_episodes]]
-            loss = sequence_loss(net, ds, seqs, q, valid, behaviour, use_poe)
+            transform = tuple(bool(b) for b in gen.integers(0, 2, 3)) if pcfg.augment \
+                else None
+            loss = sequence_loss(net, ds, seqs, q, valid, behaviour, use_poe, transform)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(params, 1.0)
