@@ -482,7 +482,7 @@ def test_state_dict_round_trip_weights_only(tmp_path) -> None:
     path = tmp_path / "policy.pt"
     save_policy(path, model, opt, {"updates": 7, "env_steps": 1234})
     raw = torch.load(path, weights_only=True)
-    assert set(raw) == {"model", "optimizer", "counters"}
+    assert set(raw) == {"format", "model", "optimizer", "counters"}
     other = net(seed=1)
     opt2 = torch.optim.Adam(other.parameters(), lr=1e-3)
     counters = load_policy(path, other, opt2)

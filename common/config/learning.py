@@ -52,7 +52,8 @@ class PretrainConfig(Strict):
     holdout: float = Field(0.15, ge=0, lt=1, description="share of the train scenes held out "
                            "to choose the epoch (never val/test)")
     epochs: int = Field(12, ge=1, le=10_000)
-    batch_episodes: int = Field(8, ge=1, le=1024, description="episode sequences per batch")
+    batch_episodes: int = Field(2, ge=1, le=1024, description="episode sequences per batch "
+                                "(2: ~10 states, many small steps on a small set)")
     lr: float = Field(1e-3, gt=0, lt=1, description="Adam learning rate (PONI: 1e-3)")
     weight_decay: float = Field(0.0, ge=0, lt=1)
     seed: int = Field(0, ge=0, description="collection and shuffling seed")
@@ -83,6 +84,9 @@ class PolicyConfig(Strict):
     pose_embedding: int = Field(32, ge=1, le=1024, description="pose embedding (ours)")
     use_graph_stream: bool = Field(True, description="GAT stream over the SSAG (§3.4); False = "
                                    "the 'semexp'-style baseline without it")
+    block_head: bool = Field(True, description="add per-block logits of a small conv head "
+                             "over the map pooled to the goal grid (ours, PONI-style)")
+    block_head_channels: int = Field(32, ge=1, le=1024, description="width of the block head")
     use_poe: bool = Field(True, description="refine π_θ by the PoE of Eq. (11); False = "
                                             "Table 2 'w/o PoE' (π_θ's cell directly)")
     mask_unselectable: bool = Field(True, description="give 0 probability to goal blocks "

@@ -85,14 +85,19 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     progress = not args.no_progress
     extra = {"command": " ".join(["python -m common.policy"] + sys.argv[1:])}
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    unknown = set(variants) - {"ssag-ppo", "semexp"}
+    if unknown or not variants:
+        raise ValueError(f"--variants: expected ssag-ppo and/or semexp, got {args.variants!r}")
     t0 = time.perf_counter()
     full = _variant(cfg, "ssag-ppo")
     sets = [cached_decision_set(full, pcfg.episodes, pcfg.seed, 0, None, args.cache_dir,
                                 progress=progress)]
-    net = _network(full)
     extra["collect_seconds"] = [time.perf_counter() - t0]
-    path = _train(full, "ssag-ppo", sets[0], out, net, extra, progress)
-    for r in range(1, pcfg.rounds):
+    if "ssag-ppo" in variants:
+        net = _network(full)
+        path = _train(full, "ssag-ppo", sets[0], out, net, extra, progress)
+    for r in range(1, pcfg.rounds if "ssag-ppo" in variants else 1):
         driver = out / f"ssag-ppo.round{r - 1}.pt"
         driver.write_bytes(path.read_bytes())
         t1 = time.perf_counter()
@@ -100,7 +105,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
                                         args.cache_dir, progress=progress))
         extra["collect_seconds"].append(time.perf_counter() - t1)
         path = _train(full, "ssag-ppo", DecisionSet.join(sets), out, net, extra, progress)
-    if not args.skip_semexp:
+    if "semexp" in variants:
         semexp = _variant(cfg, "semexp")
         data = sets[0] if len(sets) == 1 else DecisionSet.join(sets)
         _train(semexp, "semexp", data, out, _network(semexp), extra, progress)
@@ -121,7 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=None, help="policy.pretrain.workers")
     p.add_argument("--target", choices=("detour", "potential"), default=None)
     p.add_argument("--objective", choices=("behaviour", "policy"), default=None)
-    p.add_argument("--skip-semexp", action="store_true", help="train ssag-ppo only")
+    p.add_argument("--variants", default="ssag-ppo,semexp", help="which networks to train "
+                   "(ssag-ppo: graph stream + PoE; semexp: neither)")
     p.add_argument("--cache-dir", default=None, help="decision-set cache (default: world "
                    "cache)")
     p.add_argument("--threads", type=int, default=2, help="torch threads for training")

@@ -12,7 +12,12 @@
   (``Linear(4, pose_embedding) → ReLU``);
 * concatenation → ``GRUCell`` (hidden ``PolicyConfig.hidden_size`` = 256, §4.2);
 * actor head ``Linear(H, G²)``: logits of π_θ(g | s_t) over the G×G goal grid, row-major
-  (index ``i·G + j`` = block ``(i, j)``); critic head ``Linear(H, 1)``: V(s_t).
+  (index ``i·G + j`` = block ``(i, j)``); critic head ``Linear(H, 1)``: V(s_t);
+* with ``PolicyConfig.block_head`` (ours, after PONI's fully convolutional potentials) a
+  block head adds per-block logits computed locally: the global view (19 channels) max-pooled
+  onto the G×G grid plus the goal category's channel → Conv 3×3 → ReLU → Conv 3×3 → ReLU →
+  Conv 1×1 (last layer zero at init). A linear head from one 256-d state must learn every
+  block's evidence separately; the convolution shares it across blocks (and symmetries).
 
 Recurrence follows cleanrl's recurrent PPO: ``starts[t, b] = 1`` when observation ``t`` of env
 ``b`` is the first of an episode; the hidden state is zeroed before that step.
@@ -28,10 +33,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from common.categories import NUM_GOAL_CLASSES
 from common.config import PolicyConfig, ReasoningConfig
+from common.mapping.channels import NUM_CHANNELS, SEMANTIC_START
 from common.policy.observation import POSE_DIM, PolicyBatch, map_channels
 from common.reasoning.model import RoomTypeGAT
 
@@ -117,6 +124,14 @@ class PolicyNetwork(nn.Module):
                 nn.init.orthogonal_(p, 1.0)
         # cleanrl's heads: a small actor init keeps π_θ near uniform at the start.
         self.actor = _layer_init(nn.Linear(config.hidden_size, self.num_actions), 0.01)
+        self.block_head: nn.Sequential | None = None
+        if config.block_head:
+            w = config.block_head_channels
+            self.block_head = nn.Sequential(
+                nn.Conv2d(NUM_CHANNELS + 1, w, 3, padding=1), nn.ReLU(),
+                nn.Conv2d(w, w, 3, padding=1), nn.ReLU(), nn.Conv2d(w, 1, 1))
+            nn.init.zeros_(self.block_head[-1].weight)  # starts at 0: π_θ near uniform
+            nn.init.zeros_(self.block_head[-1].bias)
         self.critic = _layer_init(nn.Linear(config.hidden_size, 1), 1.0)
         self.input_size = width
 
@@ -149,6 +164,17 @@ class PolicyNetwork(nn.Module):
             room_logits = out.logits
         return torch.cat(parts, dim=1), room_logits
 
+    def block_logits(self, batch: PolicyBatch) -> Tensor | None:
+        """The block head's logits (B, G²) (None without it): the global view max-pooled onto
+        the G×G goal grid plus the goal category's semantic channel, through the convolutions
+        (module docstring)."""
+        if self.block_head is None:
+            return None
+        g = self.goal_grid_size
+        view = F.adaptive_max_pool2d(batch.maps[:, :NUM_CHANNELS].float() / 255.0, g)
+        goal = view[torch.arange(view.shape[0]), SEMANTIC_START + batch.goal].unsqueeze(1)
+        return self.block_head(torch.cat([view, goal], dim=1)).reshape(-1, g * g)
+
     def forward(self, batch: PolicyBatch, hidden: Tensor, starts: Tensor) -> PolicyOutput:
         """One global step for B envs: ``hidden`` (B, H) from the previous step, ``starts``
         (B,) 1 where this observation begins an episode (hidden zeroed first)."""
@@ -176,7 +202,11 @@ class PolicyNetwork(nn.Module):
             h = self.gru(x[t], h * keep[t].unsqueeze(1))
             outs.append(h)
         seq = torch.cat(outs, dim=0)
-        return PolicyOutput(self.actor(seq), self.critic(seq).squeeze(1), h, room_logits)
+        logits = self.actor(seq)
+        block = self.block_logits(batch)
+        if block is not None:
+            logits = logits + block
+        return PolicyOutput(logits, self.critic(seq).squeeze(1), h, room_logits)
 
     def goal_grid(self, logits: Tensor) -> Tensor:
         """π_θ(g | s) as (B, G, G) probabilities (the PoE's policy expert)."""

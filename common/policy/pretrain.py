@@ -160,7 +160,8 @@ def sequence_logits(net: PolicyNetwork, ds: DecisionSet, seqs: list[np.ndarray],
     the states' maps and poses under that :func:`dihedral` symmetry (logits then refer to the
     transformed grid)."""
     flat = np.concatenate(seqs)
-    x, _ = net.encode(_augmented(state_batch(ds, flat), transform))
+    batch = _augmented(state_batch(ds, flat), transform)
+    x, _ = net.encode(batch)
     t_max, b = max(len(s) for s in seqs), len(seqs)
     grid = x.new_zeros(t_max, b, x.shape[1])
     pos = [(t, k) for k, s in enumerate(seqs) for t in range(len(s))]
@@ -173,7 +174,9 @@ def sequence_logits(net: PolicyNetwork, ds: DecisionSet, seqs: list[np.ndarray],
         h = net.gru(grid[t], h)
         outs.append(h)
     hidden = torch.stack(outs)[tt, kk]
-    return net.actor(hidden), flat
+    logits = net.actor(hidden)
+    block = net.block_logits(batch)
+    return (logits if block is None else logits + block), flat
 
 
 def sequence_loss(net: PolicyNetwork, ds: DecisionSet, seqs: list[np.ndarray], q: np.ndarray,
