@@ -348,8 +348,10 @@ def data_key(config: SSAGConfig, seed: int, weights: str | None) -> str:
     from common.reasoning.checkpoint import DEFAULT_CHECKPOINT
 
     h = hashlib.sha256()
-    pol = config.policy.model_dump_json(exclude={"pretrain", "checkpoint", "use_poe",
-                                                 "use_graph_stream"})
+    # what the policy input and decision schedule are made of (the driving network itself is
+    # the packaged reasoner + a uniform actor, or the weights file hashed below)
+    pol = config.policy.model_dump_json(include={"map_input_size", "local_view", "local_crop",
+                                                 "mask_unselectable", "decide_at_interval"})
     for part in (str(DATA_VERSION), str(seed), config.world.model_dump_json(),
                  config.env.model_dump_json(), config.perception.model_dump_json(),
                  config.goals.model_dump_json(), config.planning.model_dump_json(),
