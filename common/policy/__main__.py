@@ -59,14 +59,19 @@ def _train(cfg, name: str, ds, out: Path, net, extra: dict, progress: bool) -> P
     from common.policy.pretrain import fit, history_json, plot_history
 
     t0 = time.perf_counter()
-    hist = fit(net, ds, cfg, progress=progress)
     path = out / f"{name}.pt"
-    save_policy(path, net, counters={"pretrain_best_epoch": hist.best_epoch,
-                                     "pretrain_states": ds.size,
-                                     "goal_grid_size": cfg.goals.goal_grid_size}, half=True)
-    info = dict(extra, train_seconds=time.perf_counter() - t0, states=ds.size,
-                episodes=len(ds.sequences()), pretrain=cfg.policy.pretrain.model_dump())
-    (out / f"{name}.metrics.json").write_text(history_json(hist, info) + "\n")
+
+    def write(model, hist) -> None:  # at every new best: an interrupted run keeps its best
+        save_policy(path, model, counters={"pretrain_best_epoch": hist.best_epoch,
+                                           "pretrain_states": ds.size,
+                                           "goal_grid_size": cfg.goals.goal_grid_size},
+                    half=True)
+        info = dict(extra, train_seconds=time.perf_counter() - t0, states=ds.size,
+                    episodes=len(ds.sequences()), pretrain=cfg.policy.pretrain.model_dump())
+        (out / f"{name}.metrics.json").write_text(history_json(hist, info) + "\n")
+
+    hist = fit(net, ds, cfg, progress=progress, on_best=write)
+    write(net, hist)
     plot_history(hist, out / f"{name}.curve.png", f"{name} warm start ({ds.size} states)")
     best = hist.epochs[hist.best_epoch] if hist.best_epoch >= 0 else {}
     print(json.dumps({"variant": name, "baseline": hist.baseline, "best": best}), flush=True)

@@ -33,6 +33,7 @@ import hashlib
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -253,8 +254,11 @@ class PretrainHistory:
 
 
 def fit(net: PolicyNetwork, ds: DecisionSet, config: SSAGConfig, epochs: int | None = None,
-        progress: bool = True) -> PretrainHistory:
-    """Train ``net`` in place on ``ds`` (module docstring); keeps the best epoch's weights."""
+        progress: bool = True,
+        on_best: Callable[[PolicyNetwork, PretrainHistory], None] | None = None
+        ) -> PretrainHistory:
+    """Train ``net`` in place on ``ds`` (module docstring); keeps the best epoch's weights
+    (``on_best`` is called with them at every new best, e.g. to write them)."""
     pcfg = config.policy.pretrain
     use_poe = config.policy.use_poe
     behaviour = pcfg.objective == "behaviour"
@@ -303,6 +307,8 @@ def fit(net: PolicyNetwork, ds: DecisionSet, config: SSAGConfig, epochs: int | N
             best = (row["holdout_regret_m"],
                     {k: v.detach().clone() for k, v in net.state_dict().items()})
             hist.best_epoch = epoch
+            if on_best is not None:
+                on_best(net, hist)
     if best[1] is not None:
         net.load_state_dict(best[1])
     return hist
