@@ -166,6 +166,7 @@ def save_policy(path: str | os.PathLike[str], model: nn.Module,
     os.close(fd)
     try:
         torch.save(payload, tmp)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600
         os.replace(tmp, p)
     finally:
         if os.path.exists(tmp):
