@@ -251,7 +251,7 @@ def test_pretrain_steps_lower_the_loss_on_a_fixed_batch():
         opt.zero_grad()
         loss.backward()
         opt.step()
-    assert float(sequence_loss(net, ds, seqs, q, valid, True, True)) < 0.8 * first
+    assert float(sequence_loss(net, ds, seqs, q, valid, True, True).detach()) < 0.8 * first
 
 
 def test_behaviour_loss_is_the_cross_entropy_of_the_poe_distribution():
