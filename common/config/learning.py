@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from common.config.base import Strict
@@ -9,6 +11,56 @@ from common.config.base import Strict
 # --------------------------------------------------------------------------------------------
 # Policy and learning: the §3.4 network, the Eq. (9-10) reward and PPO (§4.2)
 # --------------------------------------------------------------------------------------------
+
+
+PretrainTarget = Literal["horizon", "detour", "potential"]
+PretrainObjective = Literal["behaviour", "policy"]
+
+
+class PretrainConfig(Strict):
+    """The supervised warm start of π_θ (``python -m common.policy pretrain``,
+    :mod:`common.policy.pretrain`): decision states of TRAIN-split episodes driven by the
+    agent itself, labelled from privileged truth (:mod:`common.policy.labels`), cross-entropy
+    to the target over the G×G blocks. Not in the paper (§4.2 trains PPO from scratch); the
+    warm start follows PONI (object potentials from training maps) and PIRLNav (a supervised
+    start before RL), NOTES.md."""
+
+    episodes: int = Field(240, ge=1, le=100_000, description="train-split episodes per round")
+    rounds: int = Field(1, ge=1, le=10, description="DAgger rounds: round r > 0 is driven by "
+                        "the policy trained on rounds < r")
+    chunk_episodes: int = Field(16, ge=1, le=10_000, description="episodes per cache file "
+                                "(the unit of resumption)")
+    workers: int = Field(2, ge=1, le=64, description="spawned collector processes")
+    target: PretrainTarget = Field("horizon", description="'horizon': the block leaving the "
+                                   "agent nearest the goal after one decision interval "
+                                   "(receding-horizon oracle); 'detour': shortest path "
+                                   "through the block; 'potential': PONI's object potential "
+                                   "(common/policy/labels.py)")
+    # One decision per graph_interval (25) steps of 0.25 m, about a fifth of them turns.
+    interval_distance: float = Field(5.0, ge=0, le=100, description="m, L of the 'horizon' "
+                                     "target and of the regret that chooses the epoch")
+    objective: PretrainObjective = Field("behaviour", description="'behaviour': cross-entropy "
+                                         "of the distribution the agent samples (π_θ·PoE "
+                                         "experts, Eq. 11); 'policy': of π_θ alone")
+    tau: float = Field(1.0, gt=0, le=100, description="m, temperature of the horizon and "
+                       "detour targets")
+    potential_horizon: float = Field(10.0, gt=0, description="m, H of PONI's object "
+                                     "potential clamp((H − d)/H, 0, 1)")
+    potential_tau: float = Field(0.1, gt=0, description="temperature of the potential target")
+    snap: float = Field(0.25, ge=0, le=2, description="m, a candidate cell takes the best "
+                        "true distance within this radius (pose drift, agent radius)")
+    holdout: float = Field(0.15, ge=0, lt=1, description="share of the train scenes held out "
+                           "to choose the epoch (never val/test)")
+    epochs: int = Field(12, ge=1, le=10_000)
+    batch_episodes: int = Field(2, ge=1, le=1024, description="episode sequences per batch "
+                                "(2: ~10 states, many small steps on a small set)")
+    lr: float = Field(1e-3, gt=0, lt=1, description="Adam learning rate (PONI: 1e-3)")
+    weight_decay: float = Field(0.0, ge=0, lt=1)
+    seed: int = Field(0, ge=0, description="collection and shuffling seed")
+    augment: bool = Field(True, description="train each batch under a random symmetry of "
+                          "the square (maps, pose, priors, targets)")
+    freeze_gat: bool = Field(True, description="keep the graph stream at the packaged "
+                             "reasoner's weights (it also drives the PoE semantic expert)")
 
 
 class PolicyConfig(Strict):
@@ -32,6 +84,9 @@ class PolicyConfig(Strict):
     pose_embedding: int = Field(32, ge=1, le=1024, description="pose embedding (ours)")
     use_graph_stream: bool = Field(True, description="GAT stream over the SSAG (§3.4); False = "
                                    "the 'semexp'-style baseline without it")
+    block_head: bool = Field(True, description="add per-block logits of a small conv head "
+                             "over the map pooled to the goal grid (ours, PONI-style)")
+    block_head_channels: int = Field(32, ge=1, le=1024, description="width of the block head")
     use_poe: bool = Field(True, description="refine π_θ by the PoE of Eq. (11); False = "
                                             "Table 2 'w/o PoE' (π_θ's cell directly)")
     mask_unselectable: bool = Field(True, description="give 0 probability to goal blocks "
@@ -42,7 +97,9 @@ class PolicyConfig(Strict):
     # policy decision). False: decide at every goal change (many more, shorter decisions).
     decide_at_interval: bool = Field(True, description="policy decisions only at the interval")
     checkpoint: str | None = Field(None, min_length=1, description="policy checkpoint file "
-                                   "(save_policy) to load; None = fresh weights (§4.2)")
+                                   "(save_policy) to load; None = the packaged warm "
+                                   "start for ssag-ppo / semexp, fresh weights elsewhere")
+    pretrain: PretrainConfig = PretrainConfig()
 
     @model_validator(mode="after")
     def _crop(self) -> PolicyConfig:
@@ -91,5 +148,8 @@ class PPOConfig(Strict):
     normalize_advantages: bool = Field(True, description="per-minibatch advantage norm.")
     target_kl: float | None = Field(None, gt=0, description="stop the epochs early above "
                                     "this approx. KL (None: never)")
+    init_from: str | None = Field(None, min_length=1, description="policy file (save_policy) "
+                                  "whose weights a fresh run starts from, e.g. the warm start "
+                                  "common/policy/data/ssag-ppo.pt (ignored when resuming)")
 
 

@@ -33,7 +33,7 @@ from torch_geometric.data import Data
 from common.config import ConfigError, SSAGConfig
 from common.policy.network import PolicyNetwork
 from common.policy.observation import PolicyObservation
-from common.policy.ppo import PPOTrainer
+from common.policy.ppo import PPOTrainer, load_policy
 from common.policy.rollout import RolloutBuffer
 from common.transport.accounting import Ledger
 from common.transport.codec import MessageError, Reason
@@ -185,6 +185,8 @@ class LearnerCore:
             raise ResumeError(f"{checkpoint_dir(self.run_dir)} holds checkpoints (newest "
                               f"v{found[-1][0]}): continue them with --resume, or start in "
                               "another run folder (transport.run_id); nothing was changed")
+        if self.resumed_from is None and config.ppo.init_from:
+            load_policy(config.ppo.init_from, self.model)  # ValueError naming a bad file
         #: this learner's incarnation: higher than every earlier start in this run folder
         self.incarnation = next_incarnation(self.run_dir, inherited)
         self.filter.set_lineage(self.incarnation, self.forks)
