@@ -148,6 +148,11 @@ def test_multi_host_rehearsal_on_loopback(tmp_path):
         latest = json.loads(out.stdout)
         assert latest["version"] >= 1
         assert latest["checkpoint"]["path"] == f"ssag/exp1/ckpt/{latest['version']}"
+        # both actors re-synced with the resumed learner: chunks of each arrived since (under
+        # load this takes a while; the status after the resume may still show only the
+        # counters restored from the checkpoint)
+        assert _wait(lambda: {k.split("@")[0] for k in _status(status).get("streams", {})}
+                     == {"a0", "a1"}, 300, procs.values()), tail()
         procs["learner"].send_signal(signal.SIGTERM)  # a clean stop: last checkpoint
         assert procs["learner"].wait(120) == 0, tail()
         final = _status(status)
