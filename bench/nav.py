@@ -164,6 +164,14 @@ def _open_progress(out: Path, settings: dict[str, Any], resume: bool
         head, done = _read_progress(path, settings)
     if resume and not path.exists():
         print(f"note: --resume: no {path} yet, starting a new run")
+    if not resume and path.exists():  # a new run never overwrites an old one's results
+        stamp, k = time.strftime("%Y%m%d-%H%M%S"), 0
+        kept = path.with_name(f"progress.{stamp}.jsonl")
+        while kept.exists():
+            k += 1
+            kept = path.with_name(f"progress.{stamp}-{k}.jsonl")
+        path.replace(kept)
+        print(f"note: the previous run's results in {path} were moved to {kept}")
     if done:
         text = "\n".join([json.dumps(head)]
                          + [r.to_json() for r in done]) + "\n"

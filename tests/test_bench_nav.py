@@ -79,3 +79,15 @@ def test_an_episode_file_of_another_schema_is_refused_naming_it(tmp_path: Path,
     old.write_text(json.dumps({"schema": "ssag.episodes/1", "episodes": []}))
     with pytest.raises(SystemExit, match=r"old.json: field 'schema'"):
         _nav(capsys, "--episodes-file", str(old), "--agents", "random-actions")
+
+
+@needs_data
+def test_a_new_run_moves_the_old_results_aside(tmp_path: Path, capsys) -> None:
+    args = ["--agents", "random-actions", "--episodes-file", str(VAL_STD), "--episodes", "1",
+            "--out", str(tmp_path)]
+    _nav(capsys, *args)
+    first = (tmp_path / "progress.jsonl").read_text()
+    _nav(capsys, *args)  # no --resume: a new run
+    kept = list(tmp_path.glob("progress.*.jsonl"))
+    assert len(kept) == 1 and kept[0].read_text() == first
+    assert (tmp_path / "progress.jsonl").exists()
