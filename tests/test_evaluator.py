@@ -24,6 +24,7 @@ from common.transport.messages import CheckpointNotice, parse_metrics
 from services.evaluator import store as store_mod
 from services.evaluator.evaluator import Evaluator, key_matches
 from services.evaluator.store import EvalStore, atomic_write_json
+from tests.polling import wait_until
 
 LIMIT = 1 << 24
 RUN = "t-eval"
@@ -36,12 +37,7 @@ SOURCES = ("generated",)
 
 
 def _wait(cond, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
+    return wait_until(cond, timeout, step=0.01)
 
 
 def _answered(client, key: str, timeout: float = 10.0) -> tuple[list, list[str]]:

@@ -16,12 +16,12 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from services.runtime import free_loopback_port
+from tests.polling import wait_until
 from tests.test_security import _certificates
 from tests.test_services import TINY
 
@@ -56,12 +56,7 @@ def _start(folder: Path, args: list[str], log: Path) -> subprocess.Popen:
 
 
 def _wait(cond, timeout: float, procs=()) -> bool:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline or any(p.poll() not in (None, 0) for p in procs):
-            return False
-        time.sleep(0.25)
-    return True
+    return wait_until(cond, timeout, step=0.25, procs=procs)
 
 
 def _status(path: Path) -> dict:

@@ -9,7 +9,6 @@ import os
 import shutil
 import subprocess
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +18,7 @@ from common.config import ConfigError, TLSConfig, TransportConfig
 from common.transport.auth import SCHEME, SecretError, Signer, load_secret, write_secret
 from common.transport.keys import RunKeys
 from common.transport.messages import CheckpointNotice, Weights, metrics_json
+from tests.polling import wait_until
 from tests.test_services import house_envs, synthetic_chunk, tiny
 
 SECRET = b"0123456789abcdef0123456789abcdef"
@@ -101,12 +101,7 @@ def _certificates(folder: Path, ip: str = "127.0.0.1") -> dict[str, Path]:
 
 
 def _wait(cond, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True
+    return wait_until(cond, timeout, step=0.05)
 
 
 @pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl for test certs")

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import threading
-import time
 
 import msgpack
 import numpy as np
@@ -29,6 +28,7 @@ from services.learner.checkpoints import list_checkpoints, read_checkpoint
 from services.learner.learner import LearnerCore, chunk_observations, rollout_from_chunks
 from services.learner.service import LearnerService
 from services.runtime import read_jsonl
+from tests.polling import wait_until
 from tests.scenes import two_room_house
 
 TINY = [
@@ -86,12 +86,7 @@ def synthetic_chunk(config, version: int, steps: int | None = None, seq: int = 0
 
 
 def _wait(cond, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.02)
-    return True
+    return wait_until(cond, timeout, step=0.02)
 
 
 # --------------------------------------------------------------------------------------------

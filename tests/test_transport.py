@@ -49,6 +49,7 @@ from common.transport import (
     validate_id,
 )
 from common.transport.codec import decode_message, encode_array, encode_message
+from tests.polling import wait_until
 
 LIMIT = 1 << 24
 FAST = settings(max_examples=60, deadline=None,
@@ -613,12 +614,7 @@ def test_zenoh_config_is_loopback_without_multicast():
 
 
 def _wait(cond, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
+    return wait_until(cond, timeout, step=0.01)
 
 
 PROBE = b"\x93probe"

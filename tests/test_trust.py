@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import threading
-import time
 
 import msgpack
 import numpy as np
@@ -17,6 +16,7 @@ from common.transport.messages import Weights, state_hash
 from services.actor.actor import ActorLoop
 from services.learner.learner import LearnerCore
 from services.runtime import read_jsonl
+from tests.polling import wait_until
 from tests.test_services import house_envs, synthetic_chunk, tiny
 
 LIMIT = 1 << 26
@@ -157,12 +157,7 @@ def test_every_reason_is_a_reject_reason(reason):
 
 
 def _wait(cond, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True
+    return wait_until(cond, timeout, step=0.05)
 
 
 @pytest.mark.timeout(180)
