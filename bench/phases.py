@@ -1,0 +1,193 @@
+"""``bench phases``: where in an episode room reasoning can act at all (issue 9's "why").
+
+Room reasoning (the graph, its room types, the semantic heatmap of Eq. 12) can change the
+agent's choice only while it searches for a goal it has not seen yet AND knows part of a room
+that holds the goal; before that no explored room is a goal room, after it the agent plans to
+the goal blob and no long-term goal is chosen. So every step of every episode falls in one
+PHASE, from the world's truth on the agent's own map:
+
+* ``room-unknown``: no goal room (a true room holding a goal-class instance) has
+  ``segmentation.min_room_area`` m² explored on the agent's map (the node threshold of
+  ``oracle-graph``): a perfect graph has no goal-room node;
+* ``room-known``: some goal room has, but the agent has not seen the goal yet (its first
+  accepted goal blob, ``goal_seen_at``): the only phase in which a perfect graph can point at
+  the goal's room;
+* ``goal-seen``: from the agent's first accepted goal blob to the end (approach, look before
+  STOP, and the search again after a rejected false blob).
+
+Per agent (``--agents``, same episodes for all: paired), ``bench phases`` reports the mean steps
+in each phase over episodes, the share of the search (the first two phases) that is
+``room-known``, the share of episodes whose start lies in a goal room, the steps from the goal
+room being known to the goal being seen, and SR/SPL. Per source too. If ``room-known`` is a
+small part of the search for every agent, even a perfect room graph has little to act on: the
+lever is then what lies beyond the explored map (the policy's job, §3.4), not room types.
+
+The map drifts with pose noise while the true rooms are placed by the true start pose (as for
+``oracle-graph``): goal-room cells are counted where the TRUE rooms land on the agent's map.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import multiprocessing
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm import tqdm
+
+from common.cli import add_scene_args, config_from_args, sources_from_args
+
+PHASES = ("room-unknown", "room-known", "goal-seen")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_scene_args(p, default_split="val")
+    p.add_argument("--agents", default="frontier,ssag-prior,ssag,oracle-graph")
+    p.add_argument("--episodes-file", default="bench/episodes/val_std.json")
+    p.add_argument("--episodes", type=int, default=60, help="the first N of the file")
+    p.add_argument("--min-start-distance", type=float, default=0.0,
+                   help="m: only episodes of the file starting at least this far")
+    p.add_argument("--workers", type=int, default=2)
+
+
+@dataclass
+class EpisodePhases:
+    """Steps per phase of one episode, and what happened at the phase changes."""
+
+    agent: str
+    source: str
+    steps: dict[str, int] = field(default_factory=lambda: dict.fromkeys(PHASES, 0))
+    start_in_goal_room: bool = False
+    known_at: int | None = None  # first step of room-known (or of goal-seen if it came first)
+    seen_at: int | None = None
+    success: float = 0.0
+    spl: float = 0.0
+
+
+def goal_room_mask(scene, goal: int, frame) -> np.ndarray:
+    """bool (S, S): map cells whose centre lies in a true room holding a goal-class object."""
+    from common.reasoning.labels import true_room_labels
+
+    rooms = {o.room for o in scene.objects if o.category == goal and o.room >= 0}
+    every = np.ones((frame.map_size, frame.map_size), dtype=bool)
+    labels = true_room_labels(scene, frame, every).labels
+    return np.isin(labels, [r + 1 for r in rooms]) if rooms else np.zeros_like(every)
+
+
+def play(env, agent, episode, min_cells: int) -> EpisodePhases:
+    """One episode through the harness's loop, classifying every step (module docstring)."""
+    from common.agents.harness import EpisodeRun
+    from common.mapping.channels import EXPLORED
+    from common.mapping.frames import map_from_world
+    from common.world.noise import Pose
+
+    run = EpisodeRun(env, agent, episode, keep_trajectory=False)
+    m = agent.perception.map
+    frame = map_from_world(Pose(*run.info["pose"]), m.size, m.resolution)
+    mask = goal_room_mask(env.scene, episode.goal, frame)
+    rooms = env.scene.room_map
+    res = env.scene.resolution
+    x, y = run.info["pose"][:2]
+    r, c = int(y / res), int(x / res)
+    in_room = 0 <= r < rooms.shape[0] and 0 <= c < rooms.shape[1] and rooms[r, c] >= 0
+    goal_rooms = {o.room for o in env.scene.objects if o.category == episode.goal}
+    out = EpisodePhases(agent.name, episode.source,
+                        start_in_goal_room=bool(in_room and int(rooms[r, c]) in goal_rooms))
+    while True:
+        done = run.step()
+        k = run.steps
+        seen = agent.goal_seen_at is not None
+        if seen:
+            phase = "goal-seen"
+            out.seen_at = agent.goal_seen_at if out.seen_at is None else out.seen_at
+        elif np.count_nonzero(mask & (m.grid[EXPLORED] > 0.5)) >= min_cells:
+            phase = "room-known"
+        else:
+            phase = "room-unknown"
+        if phase != "room-unknown" and out.known_at is None:
+            out.known_at = k
+        out.steps[phase] += 1
+        if done:
+            break
+    metrics = run.info["metrics"]
+    out.success, out.spl = float(metrics["success"]), float(metrics["spl"])
+    return out
+
+
+def _mean(v) -> float | None:
+    v = [x for x in v if x is not None]
+    return round(float(np.mean(v)), 3) if v else None
+
+
+def summarise(rows: list[EpisodePhases]) -> dict:
+    """Mean steps per phase, the room-known share of the search, and the phase changes."""
+    steps = {p: _mean([r.steps[p] for r in rows]) for p in PHASES}
+    search = sum(r.steps["room-unknown"] + r.steps["room-known"] for r in rows)
+    known = sum(r.steps["room-known"] for r in rows)
+    lead = [r.seen_at - r.known_at for r in rows
+            if r.seen_at is not None and r.known_at is not None]
+    return {
+        "episodes": len(rows),
+        "sr": _mean([r.success for r in rows]),
+        "spl": _mean([r.spl for r in rows]),
+        "steps": steps,
+        "room_known_share_of_search": round(known / search, 3) if search else None,
+        "start_in_goal_room": _mean([float(r.start_in_goal_room) for r in rows]),
+        "room_known_before_seen": _mean([float(r.known_at is not None and (
+            r.seen_at is None or r.known_at < r.seen_at)) for r in rows]),
+        "known_to_seen_steps_median": float(np.median(lead)) if lead else None,
+        "known_to_seen_steps_mean": _mean(lead),
+    }
+
+
+def _init_worker(threads: int) -> None:
+    from common.agents.harness import _init_worker as init
+
+    init(threads)
+
+
+def _job(job) -> EpisodePhases:
+    from common.agents.harness import _worker_scene
+    from common.agents.registry import make_agent
+    from common.config import SSAGConfig
+    from common.world.env import ObjectNavEnv
+
+    cfg_json, sources, ep, name, min_cells = job
+    cfg = SSAGConfig.model_validate_json(cfg_json)
+    env = ObjectNavEnv(cfg, scenes=[_worker_scene(cfg, sources, ep.scene)], episodes=[ep])
+    return play(env, make_agent(name, cfg, seed=ep.seed), ep, min_cells)
+
+
+def run(args: argparse.Namespace) -> dict:
+    from common.world.episodes import load_episode_file
+
+    cfg = config_from_args(args)
+    episodes, _ = load_episode_file(args.episodes_file)
+    episodes = [e for e in episodes if e.start_distance >= args.min_start_distance]
+    episodes = episodes[: args.episodes]
+    if not episodes:
+        raise SystemExit("error: no episodes (check --episodes-file and --min-start-distance)")
+    agents = [a.strip() for a in args.agents.split(",") if a.strip()]
+    res = cfg.perception.mapping.resolution
+    min_cells = int(math.ceil(cfg.perception.segmentation.min_room_area / (res * res) - 1e-9))
+    jobs = [(cfg.model_dump_json(), list(sources_from_args(args)), ep, name, min_cells)
+            for ep in episodes for name in agents]
+    rows: dict[str, list[EpisodePhases]] = defaultdict(list)
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(max(1, args.workers), initializer=_init_worker, initargs=(1,)) as pool:
+        for r in tqdm(pool.imap(_job, jobs), total=len(jobs), desc="phases", unit="ep"):
+            rows[r.agent].append(r)
+    out: dict = {"episodes_file": args.episodes_file, "episodes": len(episodes),
+                 "min_start_distance": args.min_start_distance, "agents": {}}
+    for name, rs in rows.items():
+        per_source = {s: summarise([r for r in rs if r.source == s])
+                      for s in sorted({r.source for r in rs})}
+        out["agents"][name] = {"all": summarise(rs), "by_source": per_source}
+    for name, a in out["agents"].items():
+        s = a["all"]
+        print(f"{name:14s} SR {s['sr']} SPL {s['spl']}  steps {s['steps']}  room-known share "
+              f"of search {s['room_known_share_of_search']}  start in goal room "
+              f"{s['start_in_goal_room']}  known→seen median {s['known_to_seen_steps_median']}")
+    return out

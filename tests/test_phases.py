@@ -1,0 +1,62 @@
+"""``bench phases``: the goal-room mask against the two-room house's known geometry, the phase
+of every step on a hand-checked episode, and the summary's shares by hand."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bench.phases import PHASES, EpisodePhases, goal_room_mask, play, summarise
+from common.agents.registry import make_agent
+from common.config import load_config
+from common.mapping.frames import map_from_world
+from common.world.noise import Pose
+from tests.test_env import QUIET, episode, make
+
+
+def test_goal_room_mask_is_the_bedroom_in_the_map_frame():
+    env = make(QUIET)
+    ep = episode(env, 2.0, 2.5, 0.0, goal="bed")
+    env.reset(seed=0, options={"episode": ep})
+    scene = env.scene
+    frame = map_from_world(Pose(2.0, 2.5, 0.0), 480, 0.05)
+    mask = goal_room_mask(scene, ep.goal, frame)
+    # start at the map centre heading +x (yaw 0): world (x, y) = map (x, y) - centre + start
+    rr, cc = np.nonzero(mask)
+    xw, yw = frame.map_to_world((cc + 0.5) * 0.05, (rr + 0.5) * 0.05)
+    assert np.all((xw >= 5.65 - 1e-6) & (xw < 9.5 + 1e-6) & (yw >= 0.5 - 1e-6)
+                  & (yw < 4.5 + 1e-6))
+    assert mask.sum() == 80 * 77  # the bedroom's cells, one map cell per world cell
+
+
+def test_phases_of_an_episode_that_sees_the_bedroom_then_the_bed():
+    """Start in the living room facing the open door: the bedroom (with the bed) is in view
+    from the first frame, so no step is room-unknown; the phases add up to the steps."""
+    cfg = load_config(overrides=QUIET)
+    env = make(QUIET)
+    ep = episode(env, 2.0, 2.5, 0.0, goal="bed")
+    res = cfg.perception.mapping.resolution
+    min_cells = math.ceil(cfg.perception.segmentation.min_room_area / res ** 2)
+    out = play(env, make_agent("frontier", cfg, seed=0), ep, min_cells)
+    assert out.success == 1.0
+    assert sum(out.steps.values()) == int(env._steps)
+    assert out.steps["room-unknown"] == 0 and out.known_at == 1
+    assert out.seen_at is not None and out.seen_at > 1
+    assert out.steps["goal-seen"] == env._steps - out.seen_at + 1
+    assert out.steps["room-known"] == out.seen_at - 1
+    assert not out.start_in_goal_room
+
+
+def test_summary_shares_by_hand():
+    a = EpisodePhases("x", "r2v", {"room-unknown": 10, "room-known": 30, "goal-seen": 20},
+                      False, known_at=11, seen_at=41, success=1.0, spl=0.5)
+    b = EpisodePhases("x", "r2v", {"room-unknown": 50, "room-known": 10, "goal-seen": 0},
+                      True, known_at=51, seen_at=None, success=0.0, spl=0.0)
+    s = summarise([a, b])
+    assert set(s["steps"]) == set(PHASES)
+    assert s["steps"] == {"room-unknown": 30.0, "room-known": 20.0, "goal-seen": 10.0}
+    assert s["room_known_share_of_search"] == round(40 / 100, 3)
+    assert s["start_in_goal_room"] == 0.5 and s["sr"] == 0.5 and s["spl"] == 0.25
+    assert s["known_to_seen_steps_median"] == 30.0
+    assert s["room_known_before_seen"] == 1.0
