@@ -583,3 +583,61 @@ def test_config_fields_fail_naming_the_field() -> None:
         load_config(overrides=["goals.goal_grid_size=0"])
     cfg = load_config(overrides=["goals.selection=sample", "goals.goal_grid_size=12"]).goals
     assert cfg.selection == "sample" and cfg.goal_grid_size == 12
+
+
+# ---- the distance expert (ours, GoalConfig.distance_scale) -----------------------------------
+
+
+def test_block_distances_on_the_house_by_hand() -> None:
+    """Agent at cell (20, 10) in room 1. Room 1's frontier (row 28) is 8 cells straight down:
+    block (2,1)'s nearest candidate (28, 10) at 0.40 m. Room 2's frontier (col 34) is reached
+    through the door (rows 16..23 passable at a one-cell clearance) along row 20: block
+    (2,3)'s nearest candidate (20, 34) at 24 cells = 1.20 m. A block with no frontier takes its
+    traversable cells: (1,0)'s nearest is (19, 9), one diagonal = 0.0707 m. Closing the door
+    makes room 2 unreachable: inf."""
+    from common.goals.poe import block_distances
+
+    g, _ = house()
+    _, blocked, traversable = cell_classes(g, RES, CFG.clearance)
+    frontier = frontier_mask(g, RES, min_length=0.0, clearance=RES)
+    d = block_distances(blocked, traversable, frontier, (20, 10), RES, 4)
+    assert d[2, 1] == pytest.approx(0.40, abs=0.005)
+    assert d[2, 3] == pytest.approx(1.20, abs=0.01)
+    assert d[1, 0] == pytest.approx(RES * math.sqrt(2), abs=0.02)  # FMM next to a point source
+    assert np.isinf(d[0, 0]) and np.isinf(d[3, 3])  # no candidate cell at all
+    g[OBSTACLE, 15:25, 20] = 1  # close the door
+    _, blocked, traversable = cell_classes(g, RES, CFG.clearance)
+    d = block_distances(blocked, traversable, frontier, (20, 10), RES, 4)
+    assert np.isinf(d[2, 3]) and np.isinf(d[1, 3]) and d[2, 1] == pytest.approx(0.40, abs=0.005)
+
+
+def test_distance_expert_turns_the_choice_to_the_near_room_when_lambda_is_small() -> None:
+    """Room 2 (the bedroom, P(bed) 0.9) against room 1 (0.05): semantic ratio 1/18. The
+    distance expert is exp(-d_b/λ) of block_distances, so it multiplies (2,1) by
+    exp((d(2,3) - d(2,1))/λ) ≈ exp(0.78/λ) relative to (2,3): ≈ e^3.9 at λ = 0.2 outweighs
+    18×, e^0.78 at λ = 1 does not (ε = 1e-4 so that no floor binds). λ = 0 (the default) is
+    the paper's Eq. (11): no distance expert."""
+    from common.goals.poe import block_distances
+
+    g, lab = house()
+    table = table_with_bed_row([0.9, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1])
+    probs = np.stack([one_hot(BATHROOM), one_hot(BEDROOM)])
+    cfg = CFG.model_copy(update={"eps": 1e-4})
+    paper = poe_goal(g, lab, probs, table, BED, AGENT, RES, cfg)
+    assert "distance" not in paper.experts and paper.block == (2, 3)
+    far = poe_goal(g, lab, probs, table, BED, AGENT, RES,
+                   cfg.model_copy(update={"distance_scale": 1.0}))
+    assert far.block == (2, 3)
+    near = poe_goal(g, lab, probs, table, BED, AGENT, RES,
+                    cfg.model_copy(update={"distance_scale": 0.2}))
+    assert near.block == (2, 1) and near.source == "frontier"
+    _, blocked, traversable = cell_classes(g, RES, cfg.clearance)
+    d = block_distances(blocked, traversable, near.frontier, (20, 10), RES, 4)
+    e = near.experts["distance"]
+    np.testing.assert_allclose(e, np.where(np.isfinite(d), np.exp(-d / 0.2), 0.0), rtol=1e-12)
+    expect = near.experts["semantic"] / near.experts["semantic"].max()
+    expect = np.maximum(expect, cfg.eps) * np.maximum(near.experts["geometric"], cfg.eps) \
+        * np.maximum(e / e.max(), cfg.eps)
+    np.testing.assert_allclose(near.distribution, expect / expect.sum(), rtol=1e-9)
+    with pytest.raises(ConfigError, match="distance_scale"):
+        load_config(overrides=["goals.distance_scale=-1"])

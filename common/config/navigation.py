@@ -38,6 +38,13 @@ class GoalConfig(Strict):
     # distribution; "eps" = ε.
     outside_room: OutsideRoomValue = Field("marginal", description="Eq. (12) outside rooms")
     selection: GoalSelectionMode = Field("argmax", description="argmax or sample of Eq. (11)")
+    # A fourth expert in the product of Eq. (11) (ours, not the paper's): exp(-d/λ) of the
+    # geodesic distance d from the agent to the block's nearest candidate cell, so that
+    # between equally promising blocks the near one wins (`bench phases`: with the paper's
+    # three experts the PoE agents explore worse than the nearest frontier until a goal room is
+    # seen). λ in m; 0 = off, the paper's Eq. (11).
+    distance_scale: float = Field(0.0, ge=0, le=100.0,
+                                  description="m, λ of the distance expert (0 = off)")
     seed: int = Field(0, ge=0, description="seed of 'sample' when no generator is passed")
     # Frontier components (8-connected) shorter than this are noise (ours: 0.25 m = 5 cells).
     frontier_min_length: float = Field(0.25, ge=0, description="m, F_frt filter (Eq. 13)")

@@ -11,7 +11,10 @@
    ``edges[i]:edges[i+1]``, ``edges = round(linspace(0, S, G+1))``), ``pooling`` = ``"max"``
    or ``"mean"`` over the block's cells. The semantic expert, with ``heatmap_rooms_only``,
    pools over the block's ROOM cells only; a block without any takes the outside value. The
-   policy expert ``π_θ(g|s)`` is given on the G×G grid (uniform when ``None``).
+   policy expert ``π_θ(g|s)`` is given on the G×G grid (uniform when ``None``). With
+   ``distance_scale`` λ > 0, a fourth expert (ours, not the paper's): ``exp(-d_b/λ)`` of the
+   geodesic distance from the agent to the block's nearest candidate cell
+   (:func:`distance_expert`).
 4. Eq. (11) (:func:`product_of_experts`): each pooled expert is divided by its maximum (so it
    is scale-free and its best block is 1; an all-zero expert becomes uniform), lower-bounded
    by ``ε`` (§3.4), multiplied, and normalised by ``Z``.
@@ -25,10 +28,12 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
+import cv2
 import numpy as np
 
 from common.config import GoalConfig, PoolingMode
@@ -41,6 +46,7 @@ from common.goals.frontier import (
     reachable_mask,
 )
 from common.goals.heatmap import outside_value, semantic_heatmap
+from common.world.geodesic import geodesic_distance
 
 #: ``π_θ`` must sum to 1 within this.
 POLICY_SUM_TOL = 1e-4
@@ -114,6 +120,53 @@ def product_of_experts(experts: Sequence[np.ndarray], eps: float) -> np.ndarray:
     return prod / prod.sum()
 
 
+def block_distances(blocked: np.ndarray, traversable: np.ndarray, frontier: np.ndarray,
+                    cell: tuple[int, int], resolution: float, g: int) -> np.ndarray:
+    """Geodesic distance (m, float64 (G, G)) from the agent's ``cell`` to each block's nearest
+    candidate cell: its frontier cells where it has some, else its traversable cells
+    (the cells :func:`poe_goal` takes its goal from); ``inf`` for a block with none or none
+    reached. The march runs through non-``blocked`` cells (unknown ones included, as the
+    planner plans optimistically) within the bounding box of the traversable cells and the
+    agent, grown by one cell."""
+    size = blocked.shape[0]
+    b = _block_index(size, g)
+    has_frontier = _block_reduce(frontier, g, "max")[b[:, None], b[None, :]]  # per cell
+    cand = np.where(has_frontier, frontier, traversable)
+    if not cand.any():
+        return np.full((g, g), np.inf)
+    x, y, w, h = cv2.boundingRect((traversable | _one_cell(size, cell)).view(np.uint8))
+    r0, r1 = max(y - 1, 0), min(y + h + 1, size)
+    c0, c1 = max(x - 1, 0), min(x + w + 1, size)
+    src = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+    src[cell[0] - r0, cell[1] - c0] = True
+    d = np.full((size, size), np.inf, dtype=np.float32)
+    d[r0:r1, c0:c1] = geodesic_distance(~blocked[r0:r1, c0:c1], src, resolution)
+    d = np.where(cand, d, np.inf)
+    return -_block_reduce(-d, g, "max").astype(np.float64)
+
+
+def _block_index(size: int, g: int) -> np.ndarray:
+    """int (S,): the block row (or column) of every cell row (or column)."""
+    return np.searchsorted(block_edges(size, g), np.arange(size), side="right") - 1
+
+
+def _one_cell(size: int, cell: tuple[int, int]) -> np.ndarray:
+    m = np.zeros((size, size), dtype=bool)
+    m[cell] = True
+    return m
+
+
+def distance_expert(blocked: np.ndarray, traversable: np.ndarray, frontier: np.ndarray,
+                    cell: tuple[int, int], resolution: float, g: int, scale: float
+                    ) -> np.ndarray:
+    """The distance expert (ours, ``GoalConfig.distance_scale``): ``exp(-d_b / λ)`` of
+    :func:`block_distances` (0 where unreached), (G, G) float64."""
+    if not (math.isfinite(scale) and scale > 0):
+        raise ValueError(f"distance_scale: must be a finite number of m > 0, got {scale}")
+    d = block_distances(blocked, traversable, frontier, cell, resolution, g)
+    return np.where(np.isfinite(d), np.exp(-np.where(np.isfinite(d), d, 0.0) / scale), 0.0)
+
+
 def check_policy(policy: np.ndarray | None, g: int) -> np.ndarray:
     """``π_θ(g|s)`` (G, G), a distribution; uniform when ``None``. float64."""
     if policy is None:
@@ -141,8 +194,8 @@ class GoalSelection:
     source: Literal["frontier", "traversable", "none"]  #: which cells the goal came from
     edges: np.ndarray  #: int (G+1,) block boundaries in cells (:func:`block_edges`)
     experts: dict[str, np.ndarray] = field(default_factory=dict)
-    """Pooled (G, G) experts ``policy``, ``semantic``, ``geometric``, before the
-    max-normalisation and ε floor of :func:`product_of_experts`."""
+    """Pooled (G, G) experts ``policy``, ``semantic``, ``geometric`` (and ``distance``),
+    before the max-normalisation and ε floor of :func:`product_of_experts`."""
     cell_experts: dict[str, np.ndarray] = field(default_factory=dict)
     """(S, S) cell experts: ``semantic`` (Eq. 12), ``geometric`` (Eq. 13), for PNGs."""
     frontier: np.ndarray | None = None  #: bool (S, S), F_frt as used (reachable part)
@@ -226,8 +279,11 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
         "semantic": pool_to_grid(heat_cells, g, config.pooling, room_cells, fill),
         "geometric": pool_to_grid(geo_cells, g, config.pooling),
     }
-    dist = product_of_experts(list(experts.values()), config.eps)
     selectable = _block_reduce(traversable, g, "max")
+    if config.distance_scale > 0:
+        experts["distance"] = distance_expert(blocked, traversable, frontier, cell, res, g,
+                                              config.distance_scale)
+    dist = product_of_experts(list(experts.values()), config.eps)
     common = dict(distribution=dist, edges=edges, experts=experts,
                   cell_experts={"semantic": heat_cells, "geometric": geo_cells},
                   frontier=frontier, selectable=selectable)
