@@ -29,10 +29,12 @@ The map drifts with pose noise while the true rooms are placed by the true start
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import multiprocessing
 from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -50,6 +52,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--min-start-distance", type=float, default=0.0,
                    help="m: only episodes of the file starting at least this far")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--out", default="out/bench_phases",
+                   help="folder of phases.jsonl: one line per (agent, episode)")
 
 
 @dataclass
@@ -58,6 +62,7 @@ class EpisodePhases:
 
     agent: str
     source: str
+    episode_id: str = ""
     steps: dict[str, int] = field(default_factory=lambda: dict.fromkeys(PHASES, 0))
     start_in_goal_room: bool = False
     known_at: int | None = None  # first step of room-known (or of goal-seen if it came first)
@@ -93,7 +98,7 @@ def play(env, agent, episode, min_cells: int) -> EpisodePhases:
     r, c = int(y / res), int(x / res)
     in_room = 0 <= r < rooms.shape[0] and 0 <= c < rooms.shape[1] and rooms[r, c] >= 0
     goal_rooms = {o.room for o in env.scene.objects if o.category == episode.goal}
-    out = EpisodePhases(agent.name, episode.source,
+    out = EpisodePhases(agent.name, episode.source, episode.episode_id,
                         start_in_goal_room=bool(in_room and int(rooms[r, c]) in goal_rooms))
     while True:
         done = run.step()
@@ -179,8 +184,14 @@ def run(args: argparse.Namespace) -> dict:
     with ctx.Pool(max(1, args.workers), initializer=_init_worker, initargs=(1,)) as pool:
         for r in tqdm(pool.imap(_job, jobs), total=len(jobs), desc="phases", unit="ep"):
             rows[r.agent].append(r)
-    out: dict = {"episodes_file": args.episodes_file, "episodes": len(episodes),
-                 "min_start_distance": args.min_start_distance, "agents": {}}
+    folder = Path(args.out)
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / "phases.jsonl", "w", encoding="utf-8") as f:
+        for rs in rows.values():
+            f.writelines(json.dumps(asdict(r)) + "\n" for r in rs)
+    out: dict = {"episodes_file": args.episodes_file, "rows": str(folder / "phases.jsonl"),
+                 "episodes": len(episodes), "min_start_distance": args.min_start_distance,
+                 "agents": {}}
     for name, rs in rows.items():
         per_source = {s: summarise([r for r in rs if r.source == s])
                       for s in sorted({r.source for r in rs})}

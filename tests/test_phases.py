@@ -49,9 +49,9 @@ def test_phases_of_an_episode_that_sees_the_bedroom_then_the_bed():
 
 
 def test_summary_shares_by_hand():
-    a = EpisodePhases("x", "r2v", {"room-unknown": 10, "room-known": 30, "goal-seen": 20},
+    a = EpisodePhases("x", "r2v", "e1", {"room-unknown": 10, "room-known": 30, "goal-seen": 20},
                       False, known_at=11, seen_at=41, success=1.0, spl=0.5)
-    b = EpisodePhases("x", "r2v", {"room-unknown": 50, "room-known": 10, "goal-seen": 0},
+    b = EpisodePhases("x", "r2v", "e2", {"room-unknown": 50, "room-known": 10, "goal-seen": 0},
                       True, known_at=51, seen_at=None, success=0.0, spl=0.0)
     s = summarise([a, b])
     assert set(s["steps"]) == set(PHASES)
