@@ -42,7 +42,9 @@ class GoalConfig(Strict):
     # geodesic distance d from the agent to the block's nearest candidate cell, so that
     # between equally promising blocks the near one wins (`bench phases`: with the paper's
     # three experts the PoE agents explore worse than the nearest frontier until a goal room is
-    # seen). λ in m; 0 = off, the paper's Eq. (11).
+    # seen). λ in m; 0 = off, the paper's Eq. (11), the default by measurement (ssag, first 100
+    # of val_std, paired against λ = 0: λ = 3 ΔSPL +0.001 [-0.037, +0.039], λ = 1 -0.034
+    # [-0.071, +0.003]).
     distance_scale: float = Field(0.0, ge=0, le=100.0,
                                   description="m, λ of the distance expert (0 = off)")
     seed: int = Field(0, ge=0, description="seed of 'sample' when no generator is passed")
@@ -78,6 +80,10 @@ class GoalConfig(Strict):
     verify_min_passes: int = Field(1, ge=1, description="frames that must show the goal")
     verify_heading_deg: float = Field(20.0, gt=0, le=180, description="deg, facing the goal")
     verify_depth_slack: float = Field(1.0, ge=0, description="m beyond the blob's distance")
+    # A frame that shows the goal counts as a pass even while the agent is still turning to
+    # face the blob's nearest cell (True), or only once facing it (False). Standing beside a
+    # bed, its nearest cell is off to one side while the frame ahead already shows it.
+    verify_any_frame: bool = Field(False, description="passes from non-facing frames too")
 
     @model_validator(mode="after")
     def _passes_within_frames(self) -> GoalConfig:
