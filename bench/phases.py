@@ -165,6 +165,23 @@ def _job(job) -> EpisodePhases:
     return play(env, make_agent(name, cfg, seed=ep.seed), ep, min_cells)
 
 
+def paired_phase_steps(base: list[EpisodePhases], other: list[EpisodePhases]) -> dict:
+    """Per phase, ``other − base`` mean steps on their common episodes with the 95 % paired
+    bootstrap interval (:func:`common.agents.summary.paired_difference`)."""
+    from common.agents.summary import paired_difference
+
+    b = {r.episode_id: r for r in base}
+    pairs = [(b[r.episode_id], r) for r in other if r.episode_id in b]
+    out = {}
+    for phase in PHASES:
+        d = paired_difference([o.steps[phase] for _, o in pairs],
+                              [x.steps[phase] for x, _ in pairs])
+        out[phase] = {"diff": round(d["diff"], 2), "ci": [round(d["ci_low"], 2),
+                                                          round(d["ci_high"], 2)]}
+    out["episodes"] = len(pairs)
+    return out
+
+
 def run(args: argparse.Namespace) -> dict:
     from common.world.episodes import load_episode_file
 
@@ -196,9 +213,15 @@ def run(args: argparse.Namespace) -> dict:
         per_source = {s: summarise([r for r in rs if r.source == s])
                       for s in sorted({r.source for r in rs})}
         out["agents"][name] = {"all": summarise(rs), "by_source": per_source}
+    out["paired_vs"] = agents[0]
+    out["paired"] = {name: paired_phase_steps(rows[agents[0]], rows[name]) for name in agents[1:]}
     for name, a in out["agents"].items():
         s = a["all"]
         print(f"{name:14s} SR {s['sr']} SPL {s['spl']}  steps {s['steps']}  room-known share "
               f"of search {s['room_known_share_of_search']}  start in goal room "
               f"{s['start_in_goal_room']}  known→seen median {s['known_to_seen_steps_median']}")
+    for name, d in out["paired"].items():
+        print(f"{name} − {agents[0]} steps: " + ", ".join(
+            f"{p} {d[p]['diff']:+.1f} [{d[p]['ci'][0]:+.1f}, {d[p]['ci'][1]:+.1f}]"
+            for p in PHASES))
     return out

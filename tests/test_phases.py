@@ -60,3 +60,20 @@ def test_summary_shares_by_hand():
     assert s["start_in_goal_room"] == 0.5 and s["sr"] == 0.5 and s["spl"] == 0.25
     assert s["known_to_seen_steps_median"] == 30.0
     assert s["room_known_before_seen"] == 1.0
+
+
+def test_paired_phase_steps_on_common_episodes():
+    from bench.phases import paired_phase_steps
+
+    def row(eid, unknown, known, seen):
+        return EpisodePhases("x", "r2v", eid,
+                             {"room-unknown": unknown, "room-known": known, "goal-seen": seen})
+
+    base = [row("a", 10, 20, 5), row("b", 30, 0, 10), row("only-base", 99, 99, 99)]
+    other = [row("b", 20, 0, 10), row("a", 10, 10, 5)]
+    d = paired_phase_steps(base, other)
+    assert d["episodes"] == 2
+    assert d["room-unknown"]["diff"] == -5.0 and d["room-known"]["diff"] == -5.0
+    assert d["goal-seen"] == {"diff": 0.0, "ci": [0.0, 0.0]}
+    lo, hi = d["room-unknown"]["ci"]
+    assert -10.0 <= lo <= -5.0 <= hi <= 0.0
