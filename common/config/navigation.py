@@ -80,10 +80,6 @@ class GoalConfig(Strict):
     verify_min_passes: int = Field(1, ge=1, description="frames that must show the goal")
     verify_heading_deg: float = Field(20.0, gt=0, le=180, description="deg, facing the goal")
     verify_depth_slack: float = Field(1.0, ge=0, description="m beyond the blob's distance")
-    # A frame that shows the goal counts as a pass even while the agent is still turning to
-    # face the blob's nearest cell (True), or only once facing it (False). Standing beside a
-    # bed, its nearest cell is off to one side while the frame ahead already shows it.
-    verify_any_frame: bool = Field(False, description="passes from non-facing frames too")
 
     @model_validator(mode="after")
     def _passes_within_frames(self) -> GoalConfig:
