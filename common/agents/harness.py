@@ -1,10 +1,11 @@
 """The navigation harness: one episode loop for every agent, run in parallel processes.
 
-* :class:`EpisodeRun` is the episode loop, a step at a time (``bench agent`` times it through
-  its ``timings`` hook); :func:`run_episode` plays one episode of an
-  :class:`~common.agents.agent.Agent` in an :class:`~common.world.env.ObjectNavEnv` and returns
-  an :class:`EpisodeResult` (the env's metrics: success, SPL, DTS, path length, steps; the
-  trajectory; timings);
+* :class:`EpisodeRun` is the episode loop, a step at a time, of every caller: the benchmark
+  (:func:`run_episode` plays one episode of an :class:`~common.agents.agent.Agent` in an
+  :class:`~common.world.env.ObjectNavEnv` and returns an :class:`EpisodeResult`: the env's
+  metrics (success, SPL, DTS, path length, steps), the trajectory, timings), ``bench agent``
+  (its ``timings``), the evaluator, the actor (K :class:`EpisodeStream` s stepped in turn)
+  and the data collectors; what a caller adds are :class:`EpisodeHooks`;
 * :func:`benchmark_episodes` picks a deterministic episode set of a split, interleaving the
   sources so that every source is represented in the first episodes;
 * :func:`run_many` runs (agent, episode) jobs in ``spawn`` worker processes. Jobs and results
@@ -63,27 +64,62 @@ class EpisodeResult:
         return EpisodeResult(**d)
 
 
+class EpisodeHooks:
+    """What a caller adds to :class:`EpisodeRun`; the defaults drive an :class:`Agent` as the
+    benchmark does. ``begin`` follows the env reset, ``act`` chooses each action, ``stepped``
+    follows each env step (the run's ``obs``, ``info``, ``collided`` already updated) and
+    ``end`` follows the last one. The actor's PPO recording, the data collectors' snapshots and
+    ``bench rooms --online``'s scoring are hooks."""
+
+    def begin(self, run: EpisodeRun) -> None:
+        run.agent.reset(run.obs, run.truth())
+
+    def act(self, run: EpisodeRun) -> Action:
+        return run.agent.act(run.obs, run.truth(), run.collided)
+
+    def stepped(self, run: EpisodeRun) -> None:
+        pass
+
+    def end(self, run: EpisodeRun) -> None:
+        pass
+
+
+#: The benchmark's hooks: the plain :class:`Agent` protocol, nothing added.
+PLAIN = EpisodeHooks()
+
+
 class EpisodeRun:
     """One episode played a step at a time: the episode loop of every caller (``run_episode``,
-    ``bench agent``'s timers). ``reset`` happens on construction; :meth:`step` acts once and
-    steps the env, tracking collisions, the trajectory and the end (STOP or the step limit);
-    :meth:`result` is the :class:`EpisodeResult`. With ``timings`` (a dict), the milliseconds of
-    each ``agent.act`` and each ``env.step`` are appended under ``"act"`` and ``"env"``."""
+    ``bench agent``'s timers, the actor, the data collectors). The env is reset on
+    construction: to ``episode`` (with ``seed``, default the episode's own) or, without one,
+    to the env's next episode (``seed`` None: the env's generator goes on). :meth:`step` acts
+    once and steps the env, tracking collisions, the actions and trajectory and the end (STOP
+    or the step limit); :meth:`result` is the :class:`EpisodeResult`. ``hooks`` adds what a
+    caller needs (:class:`EpisodeHooks`). With ``timings`` (a dict), the milliseconds of each
+    act and each ``env.step`` are appended under ``"act"`` and ``"env"``."""
 
-    def __init__(self, env: ObjectNavEnv, agent: Agent, episode: Episode,
+    def __init__(self, env: ObjectNavEnv, agent: Agent, episode: Episode | None = None,
                  keep_trajectory: bool = True,
-                 timings: dict[str, list[float]] | None = None) -> None:
-        self.env, self.agent, self.episode = env, agent, episode
+                 timings: dict[str, list[float]] | None = None, *, seed: int | None = None,
+                 hooks: EpisodeHooks = PLAIN) -> None:
+        self.env, self.agent, self.hooks = env, agent, hooks
         self.keep_trajectory, self.timings = keep_trajectory, timings
         self._t0, self._c0 = time.perf_counter(), time.process_time()
-        self.obs, self.info = env.reset(seed=episode.seed, options={"episode": episode})
-        assert env.scene is not None and env.goal_field is not None
+        if episode is not None:
+            self.obs, self.info = env.reset(seed=episode.seed if seed is None else seed,
+                                            options={"episode": episode})
+        else:
+            self.obs, self.info = env.reset(seed=seed)
+        assert env.scene is not None and env.goal_field is not None and env.episode is not None
+        self.episode: Episode = env.episode
         self.collided, self.collisions, self.stopped, self.done = False, 0, False, False
         self.steps = 0
+        self.actions: list[int] = []
         self.trajectory = [tuple(self.info["pose"][:2])]
-        agent.reset(self.obs, self._truth())
+        hooks.begin(self)
 
-    def _truth(self) -> Truth | None:
+    def truth(self) -> Truth | None:
+        """The privileged :class:`Truth` of this moment, for privileged agents only."""
         if not self.agent.privileged:
             return None
         return Truth(self.env.scene, self.env.goal_field, self.info["pose"])
@@ -93,7 +129,7 @@ class EpisodeRun:
         if self.done:
             raise RuntimeError(f"episode {self.episode.episode_id} has ended; no more steps")
         t0 = time.perf_counter()
-        action = self.agent.act(self.obs, self._truth(), self.collided)
+        action = self.hooks.act(self)
         t1 = time.perf_counter()
         self.obs, _, terminated, truncated, self.info = self.env.step(action)
         if self.timings is not None:
@@ -103,10 +139,13 @@ class EpisodeRun:
         self.collided = bool(self.info["collided"])
         self.collisions += int(self.collided)
         if self.keep_trajectory:
+            self.actions.append(int(action))
             self.trajectory.append(tuple(self.info["pose"][:2]))
+        self.hooks.stepped(self)
         if terminated or truncated:
             self.stopped = Action(int(action)) == Action.STOP
             self.done = True
+            self.hooks.end(self)
         return self.done
 
     def result(self) -> EpisodeResult:
@@ -120,6 +159,39 @@ class EpisodeRun:
                              self.collisions, self.stopped, time.perf_counter() - self._t0,
                              [(round(x, 3), round(y, 3)) for x, y in self.trajectory], stats,
                              time.process_time() - self._c0)
+
+
+class EpisodeStream:
+    """One env and its agent playing episode after episode, a step at a time: one of the K
+    environments an actor steps in turn. The first episode is reset with ``seed``, later ones
+    continue the env's generator (the env samples them). :meth:`step` starts an episode when
+    none runs and returns its :class:`EpisodeResult` once it ends; :meth:`abandon` gives up
+    the running one (after a failed step)."""
+
+    def __init__(self, env: ObjectNavEnv, agent: Agent, seed: int | None = None,
+                 hooks: EpisodeHooks = PLAIN, keep_trajectory: bool = False) -> None:
+        self.env, self.agent, self.seed, self.hooks = env, agent, seed, hooks
+        self.keep_trajectory = keep_trajectory
+        self.run: EpisodeRun | None = None
+        self.episodes = 0  # finished
+
+    def step(self) -> EpisodeResult | None:
+        """One step of the running episode (a new one first if none runs); its result if the
+        step ended it."""
+        if self.run is None:
+            self.run = EpisodeRun(self.env, self.agent,
+                                  seed=self.seed if self.episodes == 0 else None,
+                                  hooks=self.hooks, keep_trajectory=self.keep_trajectory)
+        if not self.run.step():
+            return None
+        result = self.run.result()
+        self.run = None
+        self.episodes += 1
+        return result
+
+    def abandon(self) -> None:
+        """Drop the running episode; the next :meth:`step` starts another."""
+        self.run = None
 
 
 def run_episode(env: ObjectNavEnv, agent: Agent, episode: Episode,

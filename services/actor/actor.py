@@ -7,9 +7,11 @@
   ``ppo.aux_coef``), the policy version of each chunk, and weight swaps only at chunk
   boundaries (decision ``k·T``), so every decision of a chunk was taken by one version.
 * :func:`chunk_from_decisions` packs T decisions (+ the bootstrap value V(s_T)) into a chunk.
-* :class:`ActorLoop` steps every environment once per :meth:`ActorLoop.step` and returns the
-  chunks that became complete; :meth:`ActorLoop.offer_weights` hands new weights to every
-  agent (each loads them at its next chunk boundary). It keeps the newest
+* :class:`ActorLoop` steps every environment once per :meth:`ActorLoop.step` (each an
+  :class:`~common.agents.harness.EpisodeStream`: the benchmark's episode loop, with the
+  actor's :class:`TrainingHooks`) and returns the chunks that became complete;
+  :meth:`ActorLoop.offer_weights` hands new weights to every agent (each loads them at its
+  next chunk boundary). It keeps the newest
   ``services.episode_history`` finished episodes (:attr:`ActorLoop.episodes`) and exact
   totals over all of them (:attr:`ActorLoop.totals`).
 
@@ -30,6 +32,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from common.agents.harness import EpisodeHooks, EpisodeRun, EpisodeStream
 from common.agents.policy_agent import Decision, PolicyAgent
 from common.config import SSAGConfig
 from common.mapping.frames import map_from_world
@@ -37,6 +40,7 @@ from common.policy.network import PolicyNetwork
 from common.reasoning.labels import node_truth
 from common.ssag.cooccurrence import Cooccurrence, load_cooccurrence
 from common.transport.messages import TrajectoryChunk, Weights, pack_graphs, state_spec
+from common.world.actions import Action
 from common.world.env import ObjectNavEnv
 from common.world.noise import Pose
 from common.world.scene import Scene
@@ -142,19 +146,38 @@ def chunk_from_decisions(actor_id: str, seq: int, version: int, decisions: Seque
         policy_incarnation=int(policy_incarnation), actor_incarnation=int(actor_incarnation))
 
 
+class TrainingHooks(EpisodeHooks):
+    """The actor's part of the episode loop: the :class:`TrainingAgent` is told the privileged
+    scene and start (node labels), sees the env's ``info`` (the reward of Eq. 9–10) and closes
+    its last decision when the episode ends."""
+
+    def begin(self, run: EpisodeRun) -> None:
+        env = run.env
+        assert env.scene is not None
+        run.agent.begin_episode(run.obs, run.info, env.scene, run.episode.start)
+
+    def act(self, run: EpisodeRun) -> Action:
+        return run.agent.act(run.obs, None, run.collided, info=run.info)
+
+    def end(self, run: EpisodeRun) -> None:
+        run.agent.finish(run.info, success=run.info["metrics"]["success"] > 0.5)
+
+
 @dataclass
 class EnvSlot:
-    """One environment, its agent and its decisions not yet sent."""
+    """One environment, its agent, its episodes and its decisions not yet sent."""
 
-    env: ObjectNavEnv
-    agent: TrainingAgent
-    seed: int
-    obs: dict[str, Any] | None = None
-    info: dict[str, Any] = field(default_factory=dict)
-    collided: bool = False
+    stream: EpisodeStream
     pending: list[Decision] = field(default_factory=list)
     steps_since_chunk: int = 0
-    episodes: int = 0
+
+    @property
+    def env(self) -> ObjectNavEnv:
+        return self.stream.env
+
+    @property
+    def agent(self) -> TrainingAgent:
+        return self.stream.agent  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
@@ -193,8 +216,10 @@ class ActorLoop:
         self.config = config
         self.actor_id = actor_id
         cooc = cooccurrence if cooccurrence is not None else load_cooccurrence()
-        self.slots = [EnvSlot(env, TrainingAgent(config, cooc, seed=seed + 7919 * i),
-                              seed + 7919 * i) for i, env in enumerate(envs)]
+        hooks = TrainingHooks()
+        self.slots = [EnvSlot(EpisodeStream(env, TrainingAgent(config, cooc, seed=seed + 7919 * i),
+                                            seed + 7919 * i, hooks))
+                      for i, env in enumerate(envs)]
         self.seq = 0
         self.env_steps = 0
         self.decisions = 0
@@ -272,31 +297,21 @@ class ActorLoop:
         s.agent.decisions.clear()
         s.agent.decisions_made = 0
         s.agent.chunk_versions.clear()
-        s.obs, s.steps_since_chunk = None, 0
+        s.stream.abandon()
+        s.steps_since_chunk = 0
 
     def _step_slot(self, i: int, s: EnvSlot) -> list[TrajectoryChunk]:
         """One env step of slot ``i``; the chunks it completed."""
-        if s.obs is None:
-            obs, info = s.env.reset(seed=s.seed if s.episodes == 0 else None)
-            assert s.env.scene is not None and s.env.episode is not None
-            s.agent.begin_episode(obs, info, s.env.scene, s.env.episode.start)
-            s.obs, s.info, s.collided = obs, info, False
-        action = s.agent.act(s.obs, None, s.collided, info=s.info)
-        obs, _, terminated, truncated, info = s.env.step(action)
+        result = s.stream.step()
         self.env_steps += 1
         s.steps_since_chunk += 1
-        s.obs, s.info, s.collided = obs, info, bool(info["collided"])
-        if terminated or truncated:
-            m = info["metrics"]
-            s.agent.finish(info, success=m["success"] > 0.5)
-            s.episodes += 1
+        if result is not None:
+            m = result.metrics
             record = EpisodeRecord(
-                i, str(info["scene"]), str(info["goal_name"]), int(info["steps"]),
-                float(m["success"]), float(m["spl"]),
+                i, result.scene, result.goal, int(m["steps"]), m["success"], m["spl"],
                 int(s.agent.version if s.agent.version is not None else -1), time.time())
             self.episodes.append(record)
             self.totals.add(record)
-            s.obs = None
         s.pending += s.agent.decisions
         s.agent.decisions.clear()
         return self._emit(s)
