@@ -39,6 +39,7 @@ from collections import defaultdict
 import numpy as np
 from tqdm import tqdm
 
+from common.agents.harness import EpisodeHooks, EpisodeRun
 from common.config import SegmentationConfig, SSAGConfig
 
 
@@ -226,42 +227,54 @@ class IdentityStability:
         return out
 
 
+class _OnlineScoring(EpisodeHooks):
+    """``bench rooms --online``'s part of the episode loop: the agent's map scored at the
+    chosen steps and at the end, room identities followed at every graph update."""
+
+    def __init__(self, scorer: _Scorer, steps: set[int], png: str | None,
+                 ids: IdentityStability | None) -> None:
+        self.scorer, self.steps, self.png, self.ids = scorer, steps, png, ids
+        self.done: set[int] = set()
+        self.updates = -1
+
+    def begin(self, run: EpisodeRun) -> None:
+        from common.mapping.frames import map_from_world
+        from common.world.noise import Pose
+
+        per = run.agent.perception
+        self.frame = map_from_world(Pose(*run.info["pose"]), per.map.size, per.map.resolution)
+        super().begin(run)
+        if self.ids is not None:
+            self.ids.new_episode()
+
+    def act(self, run: EpisodeRun):
+        action = super().act(run)
+        per, source, scene = run.agent.perception, run.episode.source, run.env.scene
+        k = per.steps
+        if self.ids is not None and per.graph_updates != self.updates:
+            self.updates = per.graph_updates
+            self.ids.update(source, per.rooms, self.scorer.truth(per.map.grid, scene, self.frame))
+        if k in self.steps and k not in self.done:
+            self.done.add(k)
+            self.scorer.score(str(k), source, per.map.grid, scene, self.frame)
+        return action
+
+    def end(self, run: EpisodeRun) -> None:
+        per = run.agent.perception
+        per.map.observe(run.obs)  # the last frame, as the next act would
+        self.scorer.score("end", run.episode.source, per.map.grid, run.env.scene, self.frame,
+                          self.png)
+
+
 def _play(env, agent, episode, scorer: _Scorer, steps: set[int], png: str | None = None,
           ids: IdentityStability | None = None) -> dict:
-    """One episode (the loop of ``run_episode``), scoring the map at ``steps`` and the end."""
-    from common.agents.agent import Truth
-    from common.mapping.frames import map_from_world
-    from common.world.noise import Pose
-
-    obs, info = env.reset(seed=episode.seed, options={"episode": episode})
-    frame = map_from_world(Pose(*info["pose"]), agent.perception.map.size,
-                           agent.perception.map.resolution)
-    scene = env.scene
-
-    def truth():
-        return Truth(env.scene, env.goal_field, info["pose"]) if agent.privileged else None
-
-    agent.reset(obs, truth())
-    collided, done, updates = False, set(), -1
-    if ids is not None:
-        ids.new_episode()
-    while True:
-        action = agent.act(obs, truth(), collided)
-        per = agent.perception
-        k = per.steps
-        if ids is not None and per.graph_updates != updates:
-            updates = per.graph_updates
-            ids.update(episode.source, per.rooms, scorer.truth(per.map.grid, scene, frame))
-        if k in steps and k not in done:
-            done.add(k)
-            scorer.score(str(k), episode.source, agent.perception.map.grid, scene, frame)
-        obs, _, terminated, truncated, info = env.step(action)
-        collided = bool(info["collided"])
-        if terminated or truncated:
-            break
-    agent.perception.map.observe(obs)  # the last frame, as the next act would
-    scorer.score("end", episode.source, agent.perception.map.grid, scene, frame, png)
-    return {k: float(v) for k, v in info["metrics"].items()}
+    """One episode through the benchmark's episode loop, scoring the map at ``steps`` and the
+    end."""
+    run = EpisodeRun(env, agent, episode, keep_trajectory=False,
+                     hooks=_OnlineScoring(scorer, steps, png, ids))
+    while not run.step():
+        pass
+    return {k: float(v) for k, v in run.info["metrics"].items()}
 
 
 def run_online(args: argparse.Namespace, cfg: SSAGConfig,

@@ -228,7 +228,7 @@ def test_episode_snapshots_label_bedroom_nodes_with_noise_off():
     ep = Episode("two_room:t", scene.name, "test", "test", goal_index("couch"), start,
                  field.at(6.4, 3.9), 0)
     per = SSAGPerception(cfg.perception, cfg.env.sensor, load_cooccurrence().matrix)
-    snaps = run_episode(env, per, cfg, 0, 0, reset_options={"episode": ep})
+    snaps = run_episode(env, per, cfg, 0, 0, episode=ep)
     assert len(snaps) >= 3
     frame = map_from_world(Pose(*start), 320, 0.05)
     last = snaps[-1]

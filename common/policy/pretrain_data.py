@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from common.agents.harness import EpisodeHooks, EpisodeRun
 from common.config import SSAGConfig
 from common.ssag.edge_features import EDGE_DIM
 from common.ssag.node_features import NODE_DIM
@@ -241,48 +242,61 @@ class DecisionSet:
 # ---- collection -------------------------------------------------------------------------------
 
 
-def collect_episode(env, agent, config: SSAGConfig, seed: int, k: int) -> list[dict[str, Any]]:
-    """Play episode ``k`` with ``agent`` (a greedy PolicyAgent) and return its decision states
-    with labels (module docstring)."""
-    from common.mapping.frames import map_from_world
-    from common.policy.actions import expert_log_prior
-    from common.policy.labels import block_cells, block_distances
-    from common.world.noise import Pose
+class _DecisionStates(EpisodeHooks):
+    """The collector's part of the episode loop: each policy decision's state is kept with its
+    labels, the true geodesics from the agent and the goal (module docstring)."""
 
-    mcfg = config.perception.mapping
-    poe_only = config.policy.model_copy(update={"use_poe": True, "mask_unselectable": False})
-    obs, info = env.reset(seed=int(np.random.SeedSequence([seed, k]).generate_state(1)[0]))
-    agent.reset(obs, None)
-    frame = map_from_world(Pose(*env.episode.start), mcfg.map_size_cells, mcfg.resolution)
-    out: list[dict[str, Any]] = []
-    collided = False
-    for t in range(config.env.task.max_steps + 1):
+    def __init__(self, config: SSAGConfig, k: int) -> None:
+        self.config, self.k = config, k
+        self.poe_only = config.policy.model_copy(update={"use_poe": True,
+                                                         "mask_unselectable": False})
+        self.out: list[dict[str, Any]] = []
+
+    def begin(self, run: EpisodeRun) -> None:
+        from common.mapping.frames import map_from_world
+        from common.world.noise import Pose
+
+        super().begin(run)
+        m = self.config.perception.mapping
+        self.frame = map_from_world(Pose(*run.episode.start), m.map_size_cells, m.resolution)
+
+    def act(self, run: EpisodeRun):
+        from common.policy.actions import expert_log_prior
+        from common.policy.labels import block_cells, block_distances
+
+        agent, config = run.agent, self.config
         agent.last_decision = None
-        true_xy = info["pose"][:2]
-        action = agent.act(obs, None, collided)
+        true_xy = run.info["pose"][:2]
+        action = super().act(run)
         d = agent.last_decision
         if d is not None:
             per = agent.perception
-            pose = per.map.pose
-            cells = block_cells(per.map.grid, d.selection, pose, per.resolution,
+            cells = block_cells(per.map.grid, d.selection, per.map.pose, per.resolution,
                                 config.goals, d.retired)
-            da, dg = block_distances(cells, frame, env.goal_field, true_xy,
+            da, dg = block_distances(cells, self.frame, run.env.goal_field, true_xy,
                                      config.policy.pretrain.snap)
-            row, col = per.map.agent_cell
             g = d.obs.graph
-            out.append({
+            row, col = per.map.agent_cell
+            self.out.append({
                 "maps": d.obs.maps, "goal": d.obs.goal, "pose": d.obs.pose,
                 "cell": (row, col), "selectable": d.selection.selectable.ravel(),
-                "log_w": expert_log_prior(d.selection, config.goals.eps, poe_only),
-                "d_agent": da, "d_goal": dg, "episode": k, "step": t, "scene": env.scene.name,
-                "x": g.x.numpy(), "edge_index": g.edge_index.numpy(),
-                "edge_attr": g.edge_attr.numpy(),
+                "log_w": expert_log_prior(d.selection, config.goals.eps, self.poe_only),
+                "d_agent": da, "d_goal": dg, "episode": self.k, "step": run.steps,
+                "scene": run.env.scene.name, "x": g.x.numpy(),
+                "edge_index": g.edge_index.numpy(), "edge_attr": g.edge_attr.numpy(),
             })
-        obs, _, terminated, truncated, info = env.step(int(action))
-        collided = bool(info["collided"])
-        if terminated or truncated:
-            break
-    return out
+        return action
+
+
+def collect_episode(env, agent, config: SSAGConfig, seed: int, k: int) -> list[dict[str, Any]]:
+    """Play episode ``k`` with ``agent`` (a greedy PolicyAgent) through the benchmark's episode
+    loop and return its decision states with labels (module docstring)."""
+    hooks = _DecisionStates(config, k)
+    run = EpisodeRun(env, agent, keep_trajectory=False, hooks=hooks,
+                     seed=int(np.random.SeedSequence([seed, k]).generate_state(1)[0]))
+    while not run.step():
+        pass
+    return hooks.out
 
 
 def driver_network(config: SSAGConfig, weights: str | None):

@@ -3,7 +3,8 @@
 Generation (:func:`generate_graph_set`): episode ``k`` of a split resets an
 :class:`~common.world.env.ObjectNavEnv` of that split (default noise: actuation, odometry and
 detector) with seed ``(seed, k)``, drives it for ``ReasoningDatasetConfig.episode_steps`` steps
-with the privileged :class:`~common.reasoning.driver.WaypointFollower`, feeds every observation
+with the privileged :class:`~common.reasoning.driver.WaypointFollower` (through the
+benchmark's episode loop, :class:`~common.agents.harness.EpisodeRun`), feeds every observation
 to :class:`~common.ssag.perception.SSAGPerception`, and keeps the room graph at every
 ``snapshot_every``-th graph update (one per 25 steps by default), with the per-node truth of
 :func:`~common.reasoning.labels.node_truth`. Graphs with no node are skipped. Episodes run in
@@ -36,9 +37,11 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from common.agents.harness import EpisodeHooks, EpisodeRun
 from common.config import SSAGConfig
 from common.ssag.edge_features import EDGE_DIM
 from common.ssag.node_features import NODE_DIM
+from common.world.episodes import Episode
 
 #: Bump when anything that changes stored graph sets changes (driver, labels, layout).
 DATASET_VERSION = 1
@@ -224,43 +227,59 @@ def _make_runner(config: SSAGConfig, split: str) -> dict[str, Any]:
     return {"config": config, "env": env, "perception": perception}
 
 
-def run_episode(env, perception, config: SSAGConfig, seed: int, k: int,
-                reset_options: dict | None = None) -> list[dict[str, Any]]:
-    """One data-generation episode (module docstring): the graph snapshots with truth."""
-    from common.mapping.frames import map_from_world
-    from common.reasoning.driver import WaypointFollower
-    from common.reasoning.labels import node_truth
-    from common.world.noise import Pose
+class _Snapshots(EpisodeHooks):
+    """The data collector's part of the episode loop: every observation goes to the perception
+    stage, and every ``snapshot_every``-th graph update is kept with its per-node truth."""
 
-    dcfg = config.reasoning.dataset
-    mcfg = config.perception.mapping
-    obs, info = env.reset(seed=int(np.random.SeedSequence([seed, k]).generate_state(1)[0]),
-                          options=reset_options)
-    perception.reset(obs)
-    scene = env.scene
-    frame = map_from_world(Pose(*env.episode.start), mcfg.map_size_cells, mcfg.resolution)
-    driver = WaypointFollower(env.goal_field.navigable, scene.resolution, config.env.agent,
-                              dcfg, np.random.default_rng([seed, k, 1]))
-    out: list[dict[str, Any]] = []
-    collided, updates = False, 0
-    for t in range(1, dcfg.episode_steps + 1):
-        action = driver.act(Pose(*info["pose"]), collided)
-        obs, _, terminated, truncated, info = env.step(int(action))
-        collided = bool(info["collided"])
-        if perception.step(obs):
-            updates += 1
-            g = perception.graph
-            if updates % dcfg.snapshot_every == 0 and g.num_nodes:
-                truth = node_truth(g, perception.map.grid, scene, frame, dcfg.min_room_share)
-                out.append({
-                    "x": g.node_features.copy(), "edge_index": g.edge_index.copy(),
-                    "edge_attr": g.edge_features.copy(), "y": truth.label,
-                    "observed": truth.observed, "room": truth.room,
-                    "scene": scene.name, "episode": k, "step": t,
-                })
-        if terminated or truncated:
-            break
-    return out
+    def __init__(self, perception, config: SSAGConfig, k: int) -> None:
+        self.perception, self.config, self.k = perception, config, k
+        self.out: list[dict[str, Any]] = []
+        self.updates = 0
+
+    def begin(self, run: EpisodeRun) -> None:
+        from common.mapping.frames import map_from_world
+        from common.world.noise import Pose
+
+        super().begin(run)
+        self.perception.reset(run.obs)
+        m = self.config.perception.mapping
+        self.frame = map_from_world(Pose(*run.episode.start), m.map_size_cells, m.resolution)
+
+    def stepped(self, run: EpisodeRun) -> None:
+        from common.reasoning.labels import node_truth
+
+        per, dcfg = self.perception, self.config.reasoning.dataset
+        if not per.step(run.obs):
+            return
+        self.updates += 1
+        g = per.graph
+        if self.updates % dcfg.snapshot_every == 0 and g.num_nodes:
+            scene = run.env.scene
+            truth = node_truth(g, per.map.grid, scene, self.frame, dcfg.min_room_share)
+            self.out.append({
+                "x": g.node_features.copy(), "edge_index": g.edge_index.copy(),
+                "edge_attr": g.edge_features.copy(), "y": truth.label,
+                "observed": truth.observed, "room": truth.room,
+                "scene": scene.name, "episode": self.k, "step": run.steps,
+            })
+
+
+def run_episode(env, perception, config: SSAGConfig, seed: int, k: int,
+                episode: Episode | None = None) -> list[dict[str, Any]]:
+    """One data-generation episode (module docstring): the graph snapshots with truth. The
+    episode is the env's next (or ``episode``), reset with a seed drawn from ``(seed, k)``;
+    the privileged :class:`~common.reasoning.driver.WaypointAgent` drives it through the
+    benchmark's episode loop for at most ``episode_steps`` steps."""
+    from common.reasoning.driver import WaypointAgent
+
+    driver = WaypointAgent(config.env.agent, config.reasoning.dataset,
+                           np.random.default_rng([seed, k, 1]))
+    hooks = _Snapshots(perception, config, k)
+    run = EpisodeRun(env, driver, episode, keep_trajectory=False, hooks=hooks,
+                     seed=int(np.random.SeedSequence([seed, k]).generate_state(1)[0]))
+    while run.steps < config.reasoning.dataset.episode_steps and not run.step():
+        pass
+    return hooks.out
 
 
 def _worker_episode(args: tuple[int, int]) -> list[dict[str, Any]]:

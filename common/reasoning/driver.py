@@ -21,9 +21,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Mapping
+from typing import Any, ClassVar
 
 import numpy as np
 
+from common.agents.agent import Truth
 from common.config import AgentConfig, ReasoningDatasetConfig
 from common.world.actions import Action
 from common.world.geodesic import geodesic_distance
@@ -32,7 +35,7 @@ from common.world.noise import Pose, wrap_angle
 LOOKAHEAD_M = 0.35
 PATIENCE_STEPS = 30
 
-__all__ = ["WaypointFollower"]
+__all__ = ["WaypointAgent", "WaypointFollower"]
 
 
 class WaypointFollower:
@@ -127,3 +130,29 @@ class WaypointFollower:
             return None
         k = int(np.argmin(vals))
         return int(rr[k]), int(cc[k])
+
+
+class WaypointAgent:
+    """The :class:`WaypointFollower` as a privileged agent of the episode loop
+    (:class:`~common.agents.harness.EpisodeRun`): built on the true navigable grid of each
+    episode at ``reset``, driven by the true pose. Data generation only, not a navigation
+    agent (it never calls STOP)."""
+
+    name: ClassVar[str] = "waypoint-driver"
+    privileged: ClassVar[bool] = True
+
+    def __init__(self, agent: AgentConfig, config: ReasoningDatasetConfig,
+                 rng: np.random.Generator) -> None:
+        self.agent, self.config, self.rng = agent, config, rng
+        self.driver: WaypointFollower | None = None
+
+    def reset(self, obs: Mapping[str, Any], truth: Truth | None) -> None:
+        if truth is None:
+            raise ValueError("the waypoint driver is privileged: it needs the episode's Truth")
+        self.driver = WaypointFollower(truth.goal_field.navigable, truth.scene.resolution,
+                                       self.agent, self.config, self.rng)
+
+    def act(self, obs: Mapping[str, Any], truth: Truth | None, collided: bool) -> Action:
+        if self.driver is None or truth is None:
+            raise RuntimeError("WaypointAgent.act before reset, or without Truth")
+        return self.driver.act(Pose(*truth.pose), collided)
