@@ -45,10 +45,10 @@ import argparse
 import statistics
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from bench.room_boundaries import boundary_lengths, boundary_shares
+from bench.room_panels import write_panel
 from bench.rooms_online import add_online_arguments, run_online
 from bench.timing import median_of_runs, pin_one_core, summary_ms, time_calls
 from common.cli import add_scene_args, config_from_args, sources_from_args
@@ -198,39 +198,6 @@ def _score_one(free: np.ndarray, gt: np.ndarray, res: float, cfg: SegmentationCo
     return score_segmentation(labels, gt), labels
 
 
-# ---- pictures ------------------------------------------------------------------------------
-
-
-def _colour(labels: np.ndarray, obstacle: np.ndarray) -> np.ndarray:
-    rng = np.random.default_rng(7)
-    pal = rng.integers(70, 250, size=(int(labels.max()) + 1, 3)).astype(np.uint8)
-    pal[0] = (255, 255, 255)
-    img = pal[labels]
-    img[obstacle & (labels == 0)] = (40, 40, 40)
-    return img
-
-
-def _write_panel(path: Path, title: str, obstacle: np.ndarray,
-                 panels: list[tuple[str, np.ndarray]]) -> None:
-    tiles = []
-    for name, lab in panels:
-        img = _colour(lab, obstacle)
-        scale = max(1, 320 // max(img.shape[:2]))
-        img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
-        bar = np.full((22, img.shape[1], 3), 255, np.uint8)
-        cv2.putText(bar, name, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1)
-        tiles.append(np.vstack([bar, img]))
-    h = max(t.shape[0] for t in tiles)
-    tiles = [np.vstack([t, np.full((h - t.shape[0], t.shape[1], 3), 255, np.uint8)])
-             for t in tiles]
-    sep = np.full((h, 6, 3), 255, np.uint8)
-    row = np.hstack([x for t in tiles for x in (t, sep)][:-1])
-    head = np.full((26, row.shape[1], 3), 255, np.uint8)
-    cv2.putText(head, title, (4, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), np.vstack([head, row]))
-
-
 # ---- run -----------------------------------------------------------------------------------
 
 
@@ -297,14 +264,14 @@ def run(args: argparse.Namespace) -> dict:
                                     "recall": round(s.recall, 4),
                                     "segments": s.n_segments, "gt_rooms": s.n_gt_rooms}
             if not args.no_png:
-                _write_panel(out / f"ipa_{name}{'_furnitures' if furniture else ''}.png",
+                write_panel(out / f"ipa_{name}{'_furnitures' if furniture else ''}.png",
                              f"{name} {variant}", mp.obstacle,
                              [("ground truth", mp.gt_rooms)] + [(m, labs[m]) for m in modes])
         ipa[variant] = {m: _mean_scores(v) for m, v in per_mode.items()}
         ipa[variant]["per_map"] = per_map
     if not args.no_png:
         for src, (scene, free, gt, labs) in first_scene.items():
-            _write_panel(out / f"scene_{src}.png", f"{src}/{scene.name}", ~free,
+            write_panel(out / f"scene_{src}.png", f"{src}/{scene.name}", ~free,
                          [("ground truth", gt)] + [(m, labs[m]) for m in modes])
 
     # timing on 480×480 maps

@@ -169,7 +169,7 @@ def _png(path: str, title: str, grid: np.ndarray, panels: list) -> None:
     """The panels cropped to the explored part of the map (bench rooms' picture style)."""
     from pathlib import Path
 
-    from bench.rooms import _write_panel
+    from bench.room_panels import write_panel
     from common.mapping.channels import EXPLORED, OBSTACLE
 
     seen = np.nonzero(grid[EXPLORED] > 0.5)
@@ -178,7 +178,7 @@ def _png(path: str, title: str, grid: np.ndarray, panels: list) -> None:
     r0, r1 = max(seen[0].min() - 5, 0), seen[0].max() + 6
     c0, c1 = max(seen[1].min() - 5, 0), seen[1].max() + 6
     obstacle = grid[OBSTACLE, r0:r1, c0:c1] > 0.5
-    _write_panel(Path(path), title, obstacle, [(n, lab[r0:r1, c0:c1]) for n, lab in panels])
+    write_panel(Path(path), title, obstacle, [(n, lab[r0:r1, c0:c1]) for n, lab in panels])
 
 
 class IdentityStability:

@@ -12,8 +12,10 @@ from hypothesis import strategies as st
 
 from common.config import SegmentationConfig
 from common.ssag.ipa_maps import list_ipa_maps, load_ipa_map
-from common.ssag.segmentation import disk, distance_levels, segment_rooms, width_to_radius
+from common.ssag.segmentation import segment_rooms
+from common.ssag.segmentation_morphology import distance_levels, width_to_radius
 from common.ssag.segmentation_scoring import score_segmentation
+from common.world.raster import disk
 
 RES = 0.05
 MODES = ("paper", "iterative", "adaptive")

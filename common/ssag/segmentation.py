@@ -55,33 +55,16 @@ import numpy as np
 
 from common.config import SegmentationConfig
 from common.ssag import segmentation_kernels as kern
+from common.ssag.segmentation_adaptive import adaptive_seeds
 from common.ssag.segmentation_frame import free_box, from_wall_frame, to_wall_frame, wall_angle
-from common.world.raster import disk
+from common.ssag.segmentation_morphology import (
+    cached_disk,
+    closed_free_space,
+    distance_levels,
+    width_to_radius,
+)
 
-__all__ = [
-    "segment_rooms",
-    "distance_levels",
-    "disk",
-    "width_to_radius",
-    "closed_free_space",
-    "postprocess",
-]
-
-
-def width_to_radius(width_m: float, resolution: float) -> float:
-    """The erosion radius in cells that cuts every opening up to ``width_m`` metres wide."""
-    return (width_m / resolution + 1.0) / 2.0
-
-
-_DISK_CACHE: dict[float, np.ndarray] = {}
-
-
-def _cached_disk(radius_cells: float) -> np.ndarray:
-    key = round(radius_cells, 6)
-    k = _DISK_CACHE.get(key)
-    if k is None:
-        k = _DISK_CACHE[key] = disk(radius_cells)
-    return k
+__all__ = ["segment_rooms", "postprocess"]
 
 
 def _check_inputs(free: object, resolution: object, config: object) -> None:
@@ -100,36 +83,6 @@ def _check_inputs(free: object, resolution: object, config: object) -> None:
         raise ValueError(f"config must be a SegmentationConfig, got {type(config).__name__}")
 
 
-def closed_free_space(free_u8: np.ndarray, closing_size: int, holes_only: bool = False
-                      ) -> np.ndarray:
-    """F' = (F • K_c) ∪ F as uint8 0/1 (step 1); with ``holes_only``, only the non-free
-    specks that fit in K_c (8-connected, at most closing_size² cells, not touching the border)
-    are filled, so that no wall thinner than K_c is ever removed."""
-    if closing_size <= 1:
-        return free_u8.copy()
-    kc = _cached_disk((closing_size - 1) / 2.0)
-    closed = cv2.morphologyEx(free_u8, cv2.MORPH_CLOSE, kc, borderType=cv2.BORDER_CONSTANT,
-                              borderValue=0)
-    if not holes_only:
-        return closed | free_u8
-    out = free_u8.copy()
-    kern.fill_small_holes(out, closed > free_u8, closing_size * closing_size)
-    return out
-
-
-def distance_levels(fp_u8: np.ndarray, max_level: int | None = None) -> np.ndarray:
-    """int32 erosion level of every cell: the number of unit-radius erosion steps it survives,
-    ``ceil(D) - 1`` (D of step 2; a cell survives radius r iff D > r), capped at ``max_level``;
-    -1 outside F'."""
-    h, w = fp_u8.shape
-    padded = cv2.copyMakeBorder(fp_u8, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
-    dist = cv2.distanceTransform(padded, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1 : h + 1, 1 : w + 1]
-    lev = np.ceil(dist - 1e-4).astype(np.int32) - 1
-    if max_level is not None:
-        np.minimum(lev, max_level, out=lev)
-    return lev
-
-
 def postprocess(labels: np.ndarray, free_u8: np.ndarray, min_cells: int) -> np.ndarray:
     """Step 3, in place on ``labels`` (int32; labels may cover cells of F' outside F). Returns
     the final labels: rooms under ``min_cells`` dropped, F filled geodesically, seedless
@@ -144,7 +97,7 @@ def postprocess(labels: np.ndarray, free_u8: np.ndarray, min_cells: int) -> np.n
 
 
 def _paper(fp: np.ndarray, resolution: float, config: SegmentationConfig) -> np.ndarray:
-    kr = _cached_disk(width_to_radius(config.door_width, resolution))
+    kr = cached_disk(width_to_radius(config.door_width, resolution))
     core = cv2.erode(fp, kr, borderType=cv2.BORDER_CONSTANT, borderValue=0)
     _, labels = cv2.connectedComponents(core, connectivity=4, ltype=cv2.CV_32S)
     opening = cv2.dilate(core, kr, borderType=cv2.BORDER_CONSTANT, borderValue=0)
@@ -219,6 +172,4 @@ def _seeds(free_u8: np.ndarray, resolution: float, config: SegmentationConfig) -
         return _paper(fp, resolution, config)
     if config.mode == "iterative":
         return _iterative(fp, resolution, config)
-    from common.ssag.segmentation_adaptive import adaptive_seeds
-
     return adaptive_seeds(fp, resolution, config)

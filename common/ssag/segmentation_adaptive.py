@@ -8,8 +8,8 @@ around each narrowing, with widths and areas measured relative to the narrowing 
 needs no doorway width and no room-size window:
 
 1. F' = F with the non-free specks that fit in K_c filled (``closing_size``; see
-   :func:`~common.ssag.segmentation.closed_free_space`). Unlike the closing of the paper mode
-   this never deletes a wall thinner than K_c (plans and online maps have 1-cell walls).
+   :func:`~common.ssag.segmentation_morphology.closed_free_space`). Unlike the closing of the
+   paper mode this never deletes a wall thinner than K_c (plans and online maps have 1-cell walls).
 2. Structural space S = F' plus the furniture: 8-connected non-free blobs (after bridging gaps
    of at most ``wall_gap`` between fragments of one wall) that do not touch the grid border,
    are at most ``furniture_max_extent`` long and are not elongated
@@ -60,7 +60,7 @@ from numba import njit
 
 from common.config import SegmentationConfig
 from common.ssag import segmentation_kernels as kern
-from common.ssag.segmentation import distance_levels
+from common.ssag.segmentation_morphology import distance_levels
 
 
 @njit(cache=True)
