@@ -22,7 +22,8 @@ from common.policy.ppo import save_policy
 from common.transport.keys import RunKeys, category_chunk
 from common.transport.messages import CheckpointNotice, parse_metrics
 from services.evaluator import store as store_mod
-from services.evaluator.evaluator import Evaluator, key_matches
+from services.evaluator.evaluator import Evaluator
+from services.evaluator.queries import key_matches
 from services.evaluator.store import EvalStore, atomic_write_json
 from tests.polling import wait_until
 

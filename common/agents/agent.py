@@ -10,7 +10,7 @@ so a non-privileged agent cannot read the true pose by accident.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol
 
 from common.world.actions import Action
@@ -25,13 +25,6 @@ class Truth:
     scene: Scene
     goal_field: GoalField
     pose: tuple[float, float, float]
-
-
-@dataclass
-class StepTimings:
-    """Milliseconds spent per stage in the agent's last ``act`` (for ``bench agent``)."""
-
-    parts: dict[str, float] = field(default_factory=dict)
 
 
 class Agent(Protocol):

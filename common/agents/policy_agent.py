@@ -201,11 +201,3 @@ class PolicyAgent(ModularAgent):
                                   start, (pose.x, pose.y, pose.yaw))
         cell, _ = block_goal_cell(grid, sel, a, pose, self.res, self.config.goals, retired)
         return cell if cell is not None else self._random_cell(grid.shape[1], pose)
-
-    def value_now(self) -> float:
-        """V of the current state (for GAE at a rollout boundary), without deciding."""
-        pobs = observation_from_perception(self.perception, self.goal, self.config.policy)
-        with torch.no_grad():
-            out = self.network(collate([pobs]), self.hidden,
-                               torch.tensor([1.0 if self._episode_start else 0.0]))
-        return float(out.value[0])

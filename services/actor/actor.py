@@ -268,11 +268,6 @@ class ActorLoop:
                              f"are not all kept (history {self.episodes.maxlen})")
         return list(self.episodes)[len(self.episodes) - new:]
 
-    @property
-    def acting_versions(self) -> list[int | None]:
-        """The version each agent acts with now."""
-        return [s.agent.version for s in self.slots]
-
     def step(self) -> list[TrajectoryChunk]:
         """One env step in every environment; the chunks completed by it."""
         if self.version is None:

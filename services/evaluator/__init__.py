@@ -6,7 +6,8 @@ latest``."""
 
 from __future__ import annotations
 
-from services.evaluator.evaluator import COUNTERS, Evaluator, Outcome, key_matches
+from services.evaluator.evaluator import COUNTERS, Evaluator, Outcome
+from services.evaluator.queries import key_matches
 from services.evaluator.store import EvalStore, atomic_write_bytes, atomic_write_json
 
 __all__ = ["COUNTERS", "EvalStore", "Evaluator", "Outcome", "atomic_write_bytes",

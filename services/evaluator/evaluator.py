@@ -46,12 +46,10 @@ from common.transport.codec import MessageError
 from common.transport.keys import RunKeys
 from common.transport.messages import JSON_ENCODING, CheckpointNotice
 from common.transport.session import TransportSession
-from services.evaluator.checkpoints import CheckpointRejected, load_verified_bytes, sha256_hex
-from services.evaluator.queries import MetricsReplies, key_matches
+from services.evaluator.checkpoints import CheckpointRejected, load_verified_bytes
+from services.evaluator.queries import MetricsReplies
 from services.evaluator.records import (
     AGENT_NAME,
-    RECORD_SCHEMA,
-    RECORD_SCHEMA_VERSION,
     version_record,
 )
 from services.evaluator.store import EvalStore
@@ -388,24 +386,11 @@ class Evaluator:
         for key, payload in replies:
             self.session.put(key, payload, JSON_ENCODING)
 
-    def latest_reply(self) -> dict[str, Any] | None:
-        """The ``metrics/latest`` reply (:meth:`~services.evaluator.queries.MetricsReplies.
-        latest`)."""
-        with self._lock:
-            return self.replies.latest()
-
-    def category_reply(self, chunk: str) -> dict[str, Any] | None:
-        """The ``metrics/category/<chunk>`` reply (:meth:`~services.evaluator.queries.
-        MetricsReplies.category`)."""
-        with self._lock:
-            return self.replies.category(chunk)
-
     def _answer(self, key: str, parameters: str) -> list[tuple[str, bytes, str]]:
         """Queryable handler (runs in a Zenoh thread; reads only the in-memory store)."""
         with self._lock:
             return self.replies.answer(key)
 
 
-# RECORD_SCHEMA*, key_matches and sha256_hex are re-exported: they were defined here first.
 __all__ = ["AGENT_NAME", "COUNTERS", "EVAL_SPLITS", "EvaluationInterrupted", "Evaluator",
-           "Outcome", "RECORD_SCHEMA", "RECORD_SCHEMA_VERSION", "key_matches", "sha256_hex"]
+           "Outcome"]
