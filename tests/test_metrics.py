@@ -217,3 +217,22 @@ def test_aggregate_edge_cases() -> None:
     assert math.isnan(aggregate([{"dts": math.inf}])["dts"]["mean"])
     with pytest.raises(ValueError, match="result 1 has keys"):
         aggregate([{"a": 1.0}, {"b": 1.0}])
+
+
+def test_the_sets_spl_reads_the_sets_success_and_path_length() -> None:
+    """SPL in a MetricSet is computed from the set's own Success and PathLength (each
+    updated once per step), and equals a stand-alone SPL that keeps its own."""
+    m = MetricSet()
+    alone = SPL()
+    m.reset(episode(), FIELD)
+    alone.reset(episode(), FIELD)
+    back = line(X0, 10, -STEP)
+    steps = back + line(back[-1], 30)  # the detour of twice the shortest path: SPL 0.5
+    walk(m, steps, stop=True)
+    walk(alone, steps, stop=True)
+    spl, path = m.measures[1], m.measures[3]
+    assert isinstance(spl, SPL) and spl._path is path and spl._success is m.measures[0]
+    r = m.results()
+    assert r["spl"] == alone.get() == pytest.approx(0.5, abs=0.01)
+    with pytest.raises(ValueError, match="both"):
+        SPL(Success(), None)

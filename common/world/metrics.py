@@ -147,23 +147,31 @@ class PathLength(_StepChecked):
 
 
 class SPL(Measure):
-    """Success weighted by (normalised inverse) Path Length, ``S · d0 / max(d0, path)``."""
+    """Success weighted by (normalised inverse) Path Length, ``S · d0 / max(d0, path)``.
+
+    Given the ``success`` and ``path`` measures of a :class:`MetricSet`, it reads them (they
+    are updated once, by the set); without them it keeps and updates its own."""
 
     uuid = "spl"
 
-    def __init__(self) -> None:
-        self._success = Success()
-        self._path = PathLength()
+    def __init__(self, success: Success | None = None, path: PathLength | None = None) -> None:
+        if (success is None) != (path is None):
+            raise ValueError("SPL: give both the success and path-length measures, or neither")
+        self._owns = success is None
+        self._success = success if success is not None else Success()
+        self._path = path if path is not None else PathLength()
         self._d0 = 0.0
 
     def reset(self, episode: Episode, field: GoalField) -> None:
-        self._success.reset(episode, field)
-        self._path.reset(episode, field)
+        if self._owns:
+            self._success.reset(episode, field)
+            self._path.reset(episode, field)
         self._d0 = float(episode.start_distance)
 
     def update(self, x: float, y: float, stopped: bool, step: int) -> None:
-        self._success.update(x, y, stopped, step)
-        self._path.update(x, y, stopped, step)
+        if self._owns:
+            self._success.update(x, y, stopped, step)
+            self._path.update(x, y, stopped, step)
 
     def get(self) -> float:
         s, p = self._success.get(), self._path.get()
@@ -207,10 +215,10 @@ class MetricSet:
     """The standard measures together: success, spl, dts, path_length, steps."""
 
     def __init__(self, measures: Sequence[Measure] | None = None) -> None:
-        self.measures: tuple[Measure, ...] = tuple(
-            measures if measures is not None
-            else (Success(), SPL(), DistanceToSuccess(), PathLength(), Steps())
-        )
+        if measures is None:
+            success, path = Success(), PathLength()  # SPL reads them: each computed once
+            measures = (success, SPL(success, path), DistanceToSuccess(), path, Steps())
+        self.measures: tuple[Measure, ...] = tuple(measures)
         uuids = [m.uuid for m in self.measures]
         if len(set(uuids)) != len(uuids):
             raise ValueError(f"duplicate measure uuids {uuids}")
