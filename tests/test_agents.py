@@ -102,7 +102,7 @@ def test_ssag_runs_the_gat_once_per_room_graph():
     evaluated once per RoomGraph object and reused, with the values a fresh inference gives."""
     import torch
 
-    from common.agents.registry import gat_room_probs_factory
+    from common.agents.room_types import GATRoomTypes
     from common.reasoning import load_default_reasoner
 
     cfg = load_config(overrides=QUIET)
@@ -111,18 +111,18 @@ def test_ssag_runs_the_gat_once_per_room_graph():
     run_episode(env, agent, episode(env, 1.5, 1.0, 3.0, goal="bed"))
     graph = agent.perception.graph
     assert graph.num_nodes >= 2
-    probs = gat_room_probs_factory(cfg)
-    first = probs(graph, agent, None)
+    types = GATRoomTypes.from_config(cfg)
+    first = types.probs(graph)
     first[:] = -1.0  # callers get a copy: the cache cannot be corrupted through it
-    again = probs(graph, agent, None)
-    assert (probs.cache["misses"], probs.cache["hits"]) == (1, 1)
+    again = types.probs(graph)
+    assert (types.misses, types.hits) == (1, 1)
     model = load_default_reasoner().eval()
     with torch.no_grad():
         fresh = model.fused(graph.to_pyg(), lam=cfg.reasoning.fusion_lambda).double().numpy()
     np.testing.assert_allclose(again, fresh, rtol=1e-6)
     rebuilt = agent.perception.refresh()  # a new graph object: a new inference
-    probs(rebuilt, agent, None)
-    assert probs.cache["misses"] == 2
+    types.probs(rebuilt)
+    assert types.misses == 2
 
 
 def _fake_bed_ahead(verify: bool, *overrides: str):

@@ -299,15 +299,14 @@ def _worker(job_json: str) -> str:
 
 def save_agent_map_png(agent, path: str, title: str) -> None:
     """The agent's final semantic map, rooms and room graph, nodes labelled with the room-type
-    distribution the agent used (GAT fusion for ``ssag``, the prior otherwise)."""
+    distribution the agent used (its :attr:`room_types`: GAT fusion for ``ssag``, true types
+    for ``oracle-rooms``; the prior for agents without one)."""
     from common.ssag.draw import save_perception_png
 
     per = agent.perception
     graph = per.refresh()  # the episode is over: segment the final map once more
-    probs = None
-    if getattr(agent, "room_probs", None) is not None and graph.num_nodes and \
-            not getattr(agent, "privileged", False):
-        probs = agent.room_probs(graph, agent, None)
+    room_types = getattr(agent, "room_types", None)
+    probs = room_types.probs(graph) if room_types is not None and graph.num_nodes else None
     save_perception_png(per.map.grid, per.rooms, graph, path, title=title, room_probs=probs)
 
 

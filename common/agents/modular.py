@@ -29,12 +29,14 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 
 from common.agents.agent import Truth
+from common.agents.room_types import RoomTypes
+from common.categories import NUM_ROOM_CLASSES
 from common.config import SSAGConfig
 from common.goals.detection import detect_goal, should_stop
 from common.goals.frontier import frontier_mask
@@ -51,9 +53,6 @@ from common.world.noise import wrap_angle
 #: Calls per stage whose times ``stats`` medians: a window, so that a long-lived agent (an
 #: actor's, for hours) keeps constant memory.
 TIMING_WINDOW = 4096
-
-#: (graph, agent, truth) → P(room_c | R_i) (n, 7) for the PoE; None = not a PoE strategy.
-RoomProbs = Callable[[RoomGraph, "ModularAgent", Truth | None], np.ndarray]
 
 
 class ModularAgent:
@@ -74,14 +73,15 @@ class ModularAgent:
     retire_radius: float = 1.0
 
     def __init__(self, config: SSAGConfig, cooccurrence: Cooccurrence, strategy: str,
-                 room_probs: RoomProbs | None = None, seed: int = 0) -> None:
+                 room_types: RoomTypes | None = None, seed: int = 0) -> None:
         if strategy not in ("random", "frontier", "poe"):
             raise ValueError(f"strategy: unknown {strategy!r}; expected random, frontier, poe")
-        if strategy == "poe" and room_probs is None:
-            raise ValueError("strategy 'poe' needs room_probs (the room-type distribution)")
+        if strategy == "poe" and room_types is None and not self.privileged:
+            # privileged agents take theirs from each episode's truth (at reset)
+            raise ValueError("strategy 'poe' needs room_types (the room-type distribution)")
         self.config = config
         self.strategy = strategy
-        self.room_probs = room_probs
+        self.room_types = room_types
         self.perception = SSAGPerception(config.perception, config.env.sensor,
                                          cooccurrence.matrix)
         self.p_obj_room = object_given_room(cooccurrence, config.goals.object_given_room)
@@ -290,20 +290,37 @@ class ModularAgent:
         if self.strategy == "random":
             return self._random_cell(size, pose)
         if self.strategy == "frontier":
-            return self._nearest_frontier(grid, pose) or self._random_cell(size, pose)
-        graph, probs = self._goal_graph(truth)
-        sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal, pose, self.res,
-                       self.config.goals, room_ids=graph.room_ids, rng=self.rng,
-                       also_explored=self._retired_mask())
-        self.selection = sel
+            return self._frontier_goal()
+        sel = self._poe_selection(truth)
         return sel.goal_cell if sel.goal_cell is not None else self._random_cell(size, pose)
+
+    def _poe_selection(self, truth: Truth | None) -> GoalSelection:
+        """The PoE of Eq. (11)–(13) on the current map and :meth:`_goal_graph`, retired
+        frontier cells counted as explored; kept as :attr:`selection`."""
+        grid = self.perception.map.grid
+        graph, probs = self._goal_graph(truth)
+        sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal,
+                       self.perception.map.pose, self.res, self.config.goals,
+                       room_ids=graph.room_ids, rng=self.rng, also_explored=self._retired_mask())
+        self.selection = sel
+        return sel
+
+    def _frontier_goal(self) -> tuple[int, int]:
+        """The nearest frontier cell (:meth:`_nearest_frontier`), or a random cell when the
+        map has no frontier left."""
+        grid = self.perception.map.grid
+        pose = self.perception.map.pose
+        return self._nearest_frontier(grid, pose) or self._random_cell(grid.shape[1], pose)
 
     def _goal_graph(self, truth: Truth | None) -> tuple[RoomGraph, np.ndarray]:
         """The room graph the PoE reads and its P(room_c | R_i): the perception's graph and
-        ``room_probs`` (``oracle-graph`` replaces both by the true rooms)."""
+        :attr:`room_types` (``oracle-graph`` replaces both by the true rooms)."""
         graph = self.perception.graph
-        probs = self.room_probs(graph, self, truth) if graph.num_nodes else np.zeros((0, 7))
-        return graph, probs
+        if not graph.num_nodes:
+            return graph, np.zeros((0, NUM_ROOM_CLASSES))
+        if self.room_types is None:
+            raise RuntimeError(f"{self.name}: a PoE goal without a room-type source")
+        return graph, self.room_types.probs(graph)
 
     def _random_cell(self, size: int, pose) -> tuple[int, int]:
         a = self.rng.uniform(-math.pi, math.pi)

@@ -29,10 +29,6 @@ from common.mapping.channels import EXPLORED
 from common.ssag.room_graph import RoomGraph, build_room_graph
 
 
-def _unused_probs(graph: RoomGraph, agent: ModularAgent, truth: Truth | None) -> np.ndarray:
-    raise RuntimeError("oracle-graph takes its room types from the true rooms")
-
-
 class OracleGraphAgent(ModularAgent):
     """The PoE agent whose room graph is the explored part of the true rooms (module doc)."""
 
@@ -40,7 +36,7 @@ class OracleGraphAgent(ModularAgent):
     privileged: ClassVar[bool] = True
 
     def __init__(self, config, cooccurrence, seed: int = 0) -> None:
-        super().__init__(config, cooccurrence, "poe", _unused_probs, seed=seed)
+        super().__init__(config, cooccurrence, "poe", None, seed=seed)  # types: true rooms
         self._oracle: tuple[RoomGraph, RoomGraph, np.ndarray] | None = None
 
     def _goal_graph(self, truth: Truth | None) -> tuple[RoomGraph, np.ndarray]:

@@ -35,9 +35,10 @@ import torch
 
 from common.agents.agent import Truth
 from common.agents.modular import ModularAgent
+from common.agents.room_types import NetworkRoomTypes
 from common.config import SSAGConfig
 from common.goals.checks import agent_cell
-from common.goals.poe import GoalSelection, poe_goal
+from common.goals.poe import GoalSelection
 from common.policy.actions import (
     action_distribution,
     block_goal_cell,
@@ -87,10 +88,10 @@ class PolicyAgent(ModularAgent):
     def __init__(self, config: SSAGConfig, cooccurrence: Cooccurrence,
                  network: PolicyNetwork | None = None, seed: int = 0, sample: bool = True,
                  record: bool = False) -> None:
-        super().__init__(config, cooccurrence, "poe", room_probs=self._room_probs, seed=seed)
         g = config.goals.goal_grid_size
         self.network = network or PolicyNetwork(config.policy, config.reasoning, g)
         self.network.eval()
+        super().__init__(config, cooccurrence, "poe", NetworkRoomTypes(self.network), seed=seed)
         self.sample = bool(sample)
         self.record = bool(record)
         self.decisions: list[Decision] = []
@@ -145,15 +146,6 @@ class PolicyAgent(ModularAgent):
 
     # ---- the decision --------------------------------------------------------------------
 
-    def _room_probs(self, graph, agent, truth) -> np.ndarray:
-        """P(room_c | R_i) for the PoE heatmap: the network's GAT fused with the prior (Eq. 8),
-        or the prior alone without a graph stream."""
-        gat = getattr(self.network, "gat", None)
-        if gat is None or graph.num_nodes == 0:
-            return graph.prior.astype(np.float64)
-        with torch.no_grad():
-            return gat.fused(graph.to_pyg()).double().numpy()
-
     def _needs_new_goal(self, rebuilt: bool, pose) -> bool:
         self._decide_now = rebuilt or not self.config.policy.decide_at_interval
         return super()._needs_new_goal(rebuilt, pose)
@@ -161,9 +153,7 @@ class PolicyAgent(ModularAgent):
     def _select(self, truth: Truth | None) -> tuple[int, int] | None:
         if not getattr(self, "_decide_now", True):
             # between decisions (PolicyConfig.decide_at_interval): the nearest frontier
-            grid = self.perception.map.grid
-            pose = self.perception.map.pose
-            return self._nearest_frontier(grid, pose) or self._random_cell(grid.shape[1], pose)
+            return self._frontier_goal()
         return self._decide(truth)
 
     def _decide(self, truth: Truth | None) -> tuple[int, int] | None:
@@ -172,12 +162,7 @@ class PolicyAgent(ModularAgent):
         grid = per.map.grid
         pose = per.map.pose
         retired = self._retired_mask()
-        graph = per.graph
-        probs = self._room_probs(graph, self, truth) if graph.num_nodes else np.zeros((0, 7))
-        sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal, pose, self.res,
-                       self.config.goals, room_ids=graph.room_ids, rng=self.rng,
-                       also_explored=retired)
-        self.selection = sel
+        sel = self._poe_selection(truth)
         pobs = observation_from_perception(per, self.goal, self.config.policy)
         start = self._episode_start
         self._episode_start = False

@@ -14,19 +14,16 @@ PoE (``policy.checkpoint``, default the packaged warm start of :mod:`common.poli
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any, ClassVar
-
-import numpy as np
 
 from common.agents.agent import Agent, Truth
 from common.agents.modular import ModularAgent
 from common.agents.oracle_path import OraclePathAgent
 from common.agents.random_actions import RandomActionsAgent
-from common.categories import NUM_ROOM_CLASSES
+from common.agents.room_types import GATRoomTypes, PriorRoomTypes, RoomTypes, TrueRoomTypes
 from common.config import SSAGConfig
 from common.ssag.cooccurrence import load_cooccurrence
-from common.ssag.room_graph import RoomGraph
 
 
 class RandomAgent(ModularAgent):
@@ -46,72 +43,29 @@ class GATAgent(ModularAgent):
 
 
 class OracleRoomsAgent(ModularAgent):
+    """PoE with the true room type under each of the agent's own segments (privileged): its
+    :class:`~common.agents.room_types.TrueRoomTypes` are bound to each episode's truth."""
+
     name: ClassVar[str] = "oracle-rooms"
     privileged: ClassVar[bool] = True
 
+    def reset(self, obs: Mapping[str, Any], truth: Truth | None) -> None:
+        from common.mapping.frames import map_from_world
+        from common.world.noise import Pose
 
-def heuristic_room_probs(graph: RoomGraph, agent: ModularAgent, truth: Truth | None
-                         ) -> np.ndarray:
-    """P(room_c | R_i) = the heuristic prior p^h of Eq. (6)."""
-    return graph.prior.astype(np.float64)
-
-
-def true_room_probs(graph: RoomGraph, agent: ModularAgent, truth: Truth | None) -> np.ndarray:
-    """One-hot true room type under each node (nodes over no true room: the prior)."""
-    from common.mapping.frames import map_from_world
-    from common.reasoning.labels import node_truth
-    from common.world.noise import Pose
-
-    start = agent.start_truth
-    if start is None or truth is None:
-        raise ValueError("oracle-rooms is privileged: it needs the episode's Truth")
-    m = agent.perception.map
-    frame = map_from_world(Pose(*start.pose), m.size, m.resolution)
-    t = node_truth(graph, m.grid, truth.scene, frame)
-    probs = graph.prior.astype(np.float64).copy()
-    ok = t.label >= 0
-    probs[ok] = np.eye(NUM_ROOM_CLASSES)[t.label[ok]]
-    return probs
+        if truth is None:
+            raise ValueError("oracle-rooms is privileged: it needs the episode's Truth")
+        super().reset(obs, truth)
+        m = self.perception.map
+        frame = map_from_world(Pose(*truth.pose), m.size, m.resolution)
+        self.room_types = TrueRoomTypes(truth.scene, frame, m)
 
 
-def gat_room_probs_factory(cfg: SSAGConfig
-                           ) -> Callable[[RoomGraph, ModularAgent, Truth | None], np.ndarray]:
-    """Eq. (8) fusion of the trained GAT (``cfg.reasoning.checkpoint``, default the shipped
-    ``common/reasoning/data/gat_default.pt``) with the prior, λ =
-    ``cfg.reasoning.fusion_lambda`` (Tables 3-4 sweep it)."""
-    import torch
-
-    from common.reasoning import load_default_reasoner
-    from common.reasoning.checkpoint import load_checkpoint
-
-    if cfg.reasoning.checkpoint:
-        model = load_checkpoint(cfg.reasoning.checkpoint).model
-    else:
-        model = load_default_reasoner()
-    model.eval()
-    lam = float(cfg.reasoning.fusion_lambda)
-    # The graph only changes when perception rebuilds it (a new RoomGraph object every
-    # graph_interval steps) while goals are re-selected far more often: one inference per graph.
-    cache: dict[str, Any] = {"graph": None, "probs": None, "hits": 0, "misses": 0}
-
-    def probs(graph: RoomGraph, agent: ModularAgent, truth: Truth | None) -> np.ndarray:
-        if cache["graph"] is not graph:
-            with torch.no_grad():
-                out = model.fused(graph.to_pyg(), lam=lam).double().numpy()
-            cache.update(graph=graph, probs=out)
-            cache["misses"] += 1
-        else:
-            cache["hits"] += 1
-        return cache["probs"].copy()
-
-    probs.cache = cache  # type: ignore[attr-defined]  # for tests and profiling
-    return probs
-
-
-def _modular(cls: type[ModularAgent], strategy: str, probs=None):
+def _modular(cls: type[ModularAgent], strategy: str,
+             room_types: Callable[[SSAGConfig], RoomTypes] | None = None):
     def factory(cfg: SSAGConfig, seed: int) -> Agent:
-        p = probs(cfg) if probs is gat_room_probs_factory else probs
-        return cls(cfg, load_cooccurrence(), strategy, p, seed=seed)
+        source = room_types(cfg) if room_types is not None else None
+        return cls(cfg, load_cooccurrence(), strategy, source, seed=seed)
 
     return factory
 
@@ -163,9 +117,9 @@ AGENTS: dict[str, Callable[[SSAGConfig, int], Agent]] = {
     "random-actions": _random_actions,
     "random": _modular(RandomAgent, "random"),
     "frontier": _modular(FrontierAgent, "frontier"),
-    "ssag-prior": _modular(PriorAgent, "poe", heuristic_room_probs),
-    "ssag": _modular(GATAgent, "poe", gat_room_probs_factory),
-    "oracle-rooms": _modular(OracleRoomsAgent, "poe", true_room_probs),
+    "ssag-prior": _modular(PriorAgent, "poe", lambda cfg: PriorRoomTypes()),
+    "ssag": _modular(GATAgent, "poe", GATRoomTypes.from_config),
+    "oracle-rooms": _modular(OracleRoomsAgent, "poe"),
     "oracle-graph": _oracle_graph,
     "oracle-path": _oracle_path,
     "ssag-ppo": _policy_agent(semexp=False),
