@@ -213,8 +213,10 @@ def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool
             stop.set()
             raise RuntimeError("the learner did not come up within 60 s")
         mon = _start_monitor(cfgs["other"], progress, mstop, monitor_ready)
+        stride = config.services.actor_seed_stride
         services: list[Any] = [ActorService(cfgs["other"], f"a{i}", env_factory=env_factory,
-                                            seed=config.seed + 1000 * i) for i in range(actors)]
+                                            seed=config.seed + stride * i)
+                               for i in range(actors)]
         if evaluator:
             services.append(InProcessEvaluator(cfgs["other"], eval_episodes))
         if not monitor_ready.wait(60):
@@ -244,7 +246,7 @@ def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool
         for i in range(actors):
             procs.append(ctx.Process(target=run_module_main, name=f"actor-a{i}", args=(
                 "services.actor.__main__", ["--actor-id", f"a{i}", "--config", str(files["other"]),
-                                   "--seed", str(config.seed + 1000 * i)])))
+                "--seed", str(config.seed + config.services.actor_seed_stride * i)])))
         if evaluator:
             procs.append(ctx.Process(target=run_module_main, name="evaluator", args=(
                 "services.evaluator.__main__",

@@ -101,3 +101,28 @@ def test_config_is_frozen():
     c = SSAGConfig()
     with pytest.raises(Exception):  # noqa: B017 - pydantic raises ValidationError
         c.env.task.max_steps = 3  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("override, field", [
+    ("goals.ltg_reached=0", "goals.ltg_reached"),
+    ("goals.retire_radius=-1", "goals.retire_radius"),
+    ("goals.verify_turn_slack=-1", "goals.verify_turn_slack"),
+    ("services.env_seed_stride=0", "services.env_seed_stride"),
+    ("agents.oracle_path.heading_bins=1", "agents.oracle_path.heading_bins"),
+    ("agents.long_episode_candidates=0", "agents.long_episode_candidates"),
+])
+def test_agent_settings_are_validated_naming_the_field(override, field):
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        load_config(overrides=[override])
+
+
+def test_agent_settings_keep_their_former_values():
+    """The settings that were class attributes and literals in common/agents/ (issue 12)."""
+    cfg = load_config()
+    g = cfg.goals
+    assert (g.ltg_reached, g.random_radius, g.frontier_min_distance, g.retire_radius,
+            g.verify_turn_slack) == (0.5, 8.0, 1.0, 1.0, 6)
+    assert (cfg.services.env_seed_stride, cfg.services.actor_seed_stride) == (7919, 1000)
+    o = cfg.agents.oracle_path
+    assert (o.heading_bins, o.step_samples, o.step_first_sample, o.turn_tie_break) == (
+        72, 5, 0.05, 1e-3)

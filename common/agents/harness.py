@@ -27,6 +27,7 @@ from typing import Any
 from tqdm import tqdm
 
 from common.agents.agent import Agent, Truth
+from common.categories import NUM_GOAL_CLASSES
 from common.config import SSAGConfig
 from common.world.actions import Action
 from common.world.catalog import SceneCatalog
@@ -232,14 +233,15 @@ def benchmark_episodes(catalog: SceneCatalog, config: SSAGConfig, split: str, co
             continue
         # episode k of a scene has goal k mod (its goal count): start scene i at k = i mod 6
         # so that successive scenes ask for different categories
-        k0 = i % 6
+        k0 = i % NUM_GOAL_CLASSES
         if min_start_distance <= 0:
             eps = generate_episodes(scene, ref.split, k0 + per_scene, seed, config.env.agent,
                                     config.env.task, config.world.cache_dir / "geodesic")
             episodes += eps[k0:]
             continue
-        # long episodes only: draw up to 24 candidates, keep the first per_scene far enough
-        eps = generate_episodes(scene, ref.split, k0 + 24, seed, config.env.agent,
+        # long episodes only: draw candidates, keep the first per_scene far enough
+        eps = generate_episodes(scene, ref.split, k0 + config.agents.long_episode_candidates,
+                                seed, config.env.agent,
                                 config.env.task, config.world.cache_dir / "geodesic")
         episodes += [e for e in eps[k0:] if e.start_distance >= min_start_distance][:per_scene]
     return episodes[:count]
@@ -267,15 +269,11 @@ def _worker_scene(cfg: SSAGConfig, sources: list[str], name: str):
             cfg.world, cfg.env.agent, sources=tuple(sources)))
     scenes = _WORKER_CACHE["scenes"]
     if name not in scenes:
-        if len(scenes) >= WORKER_SCENE_CACHE:
+        if len(scenes) >= cfg.agents.worker_scene_cache:
             scenes.pop(next(iter(scenes)))
         cat = _WORKER_CACHE["catalog"]
         scenes[name] = cat.load(cat.find(name))
     return scenes[name]
-
-
-#: Scenes a worker process keeps loaded (each a few MB).
-WORKER_SCENE_CACHE = 16
 
 
 def _worker(job_json: str) -> str:

@@ -8,20 +8,21 @@ step; rooms and room graph every ``PerceptionConfig.graph_interval`` steps, §3.
    :func:`~common.goals.detection.should_stop` says the estimated position is within the
    success distance minus the stop margin of it. A false detection therefore ends in a wrong
    STOP, which the benchmark counts.
-2. **Otherwise, a long-term goal** — chosen by the agent's :class:`GoalStrategy` at the start,
-   whenever the room graph is rebuilt (every ``graph_interval`` = 25 steps, SemExp's global
-   interval), when the goal is reached (within ``ltg_reached`` m), or when the planner reports it
+2. **Otherwise, a long-term goal** — chosen by the agent's strategy at the start, whenever
+   the room graph is rebuilt (every ``graph_interval`` = 25 steps, SemExp's global interval),
+   when the goal is reached (within ``goals.ltg_reached`` m), or when the planner reports it
    unreachable.
 3. **Local navigation** — the FMM planner (:class:`common.planning.LocalPlanner`) turns the
    target into forward/left/right, with collision marking and stuck recovery.
 
 Strategies (``bench nav --agents``): ``random`` (a uniformly random map cell within
-``random_radius`` m, the planner takes the nearest reachable cell), ``frontier`` (the nearest
-frontier cell, Euclidean, at least ``frontier_min_distance`` m away), and PoE (Eq. 11–13,
-:func:`common.goals.poe.poe_goal`) with the room-type distribution from the heuristic prior
-(``ssag-prior``), the GAT fused with it by Eq. 8 (``ssag``), or the true room types under each
-room (``oracle-rooms``, privileged); ``oracle-graph`` (:mod:`common.agents.oracle_graph`)
-replaces the graph itself by the explored true rooms (:meth:`ModularAgent._goal_graph`).
+``goals.random_radius`` m, the planner takes the nearest reachable cell), ``frontier`` (the
+nearest frontier cell, Euclidean, at least ``goals.frontier_min_distance`` m away), and PoE
+(Eq. 11–13, :func:`common.goals.poe.poe_goal`) with the room-type distribution
+(:mod:`common.agents.room_types`) from the heuristic prior (``ssag-prior``), the GAT fused with
+it by Eq. 8 (``ssag``), or the true room types under each room (``oracle-rooms``, privileged);
+``oracle-graph`` (:mod:`common.agents.oracle_graph`) replaces the graph itself by the explored
+true rooms (:meth:`ModularAgent._goal_graph`).
 """
 
 from __future__ import annotations
@@ -60,17 +61,6 @@ class ModularAgent:
 
     name: ClassVar[str] = "modular"
     privileged: ClassVar[bool] = False
-
-    #: m: a long-term goal this close counts as reached.
-    ltg_reached: float = 0.5
-    #: m: radius of the random baseline's goals around the agent.
-    random_radius: float = 8.0
-    #: m: the frontier baseline ignores frontier cells closer than this.
-    frontier_min_distance: float = 1.0
-    #: m: around a long-term goal that was reached (or found unreachable) the frontier is
-    #: retired for the rest of the episode, so the agent does not oscillate between frontiers
-    #: that the camera cannot clear (unknown cells under furniture, behind door frames).
-    retire_radius: float = 1.0
 
     def __init__(self, config: SSAGConfig, cooccurrence: Cooccurrence, strategy: str,
                  room_types: RoomTypes | None = None, seed: int = 0) -> None:
@@ -156,9 +146,8 @@ class ModularAgent:
         err = wrap_angle(bearing - pose.yaw)
         self.verify_turns += 1
         facing = abs(err) <= math.radians(cfg.verify_heading_deg)
-        # the steps spent on one blob are bounded: a blob the agent cannot face (the pose
-        # estimate moves while turning) is rejected like one it cannot see
-        in_budget = self.verify_turns <= 2 * cfg.verify_frames + 6
+        # the steps spent on one blob are bounded (GoalConfig.verify_turn_slack)
+        in_budget = self.verify_turns <= 2 * cfg.verify_frames + cfg.verify_turn_slack
         if not facing and in_budget:
             return Action.LEFT if err > 0 else Action.RIGHT
         labels = np.asarray(obs["semantic"])
@@ -258,7 +247,7 @@ class ModularAgent:
         size = self.perception.map.size
         if self.retired is None:
             self.retired = np.zeros((size, size), dtype=bool)
-        k = int(math.ceil(self.retire_radius / self.res))
+        k = int(math.ceil(self.config.goals.retire_radius / self.res))
         r, c = cell
         r0, r1, c0, c1 = max(r - k, 0), min(r + k + 1, size), max(c - k, 0), min(c + k + 1, size)
         rr, cc = np.ogrid[r0:r1, c0:c1]
@@ -278,7 +267,7 @@ class ModularAgent:
             return True
         r, c = self.ltg
         d = math.hypot((c + 0.5) * self.res - pose.x, (r + 0.5) * self.res - pose.y)
-        if d < self.ltg_reached:
+        if d < self.config.goals.ltg_reached:
             self._retire(self.ltg)
             return True
         return False
@@ -324,7 +313,7 @@ class ModularAgent:
 
     def _random_cell(self, size: int, pose) -> tuple[int, int]:
         a = self.rng.uniform(-math.pi, math.pi)
-        d = self.random_radius * math.sqrt(self.rng.uniform())
+        d = self.config.goals.random_radius * math.sqrt(self.rng.uniform())
         c = int(np.clip((pose.x + d * math.cos(a)) / self.res, 0, size - 1))
         r = int(np.clip((pose.y + d * math.sin(a)) / self.res, 0, size - 1))
         return r, c
@@ -337,7 +326,7 @@ class ModularAgent:
         if rr.size == 0:
             return None
         d = np.hypot((cc + 0.5) * self.res - pose.x, (rr + 0.5) * self.res - pose.y)
-        far = d >= self.frontier_min_distance
+        far = d >= cfg.frontier_min_distance
         if far.any():
             rr, cc, d = rr[far], cc[far], d[far]
         k = int(np.argmin(d))

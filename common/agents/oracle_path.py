@@ -2,8 +2,9 @@
 success region — the SPL ceiling of the benchmark (it sees the true pose and the scene).
 
 Rule: among the 12 headings the agent can face (its yaw plus multiples of the 30° turn), keep
-those whose forward step stays on the navigable grid (points every 5 cm along the step have a
-finite geodesic distance), skip a heading that just collided from this cell, and head for the
+those whose forward step stays on the navigable grid (points along the step, by default every
+5 cm, have a finite geodesic distance; ``agents.oracle_path``), skip a heading that just
+collided from this cell (5° heading bins), and head for the
 one whose step end has the smallest geodesic distance to success
 (``GoalField.distance_to_success``, FMM on the true navigable grid; ties: the smaller turn).
 Turn towards it (LEFT increases the yaw) or move forward; STOP as soon as the true position is
@@ -19,7 +20,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from common.agents.agent import Truth
-from common.config import AgentConfig
+from common.config import AgentConfig, OraclePathConfig
 from common.world.actions import Action
 from common.world.noise import wrap_angle
 
@@ -30,7 +31,8 @@ class OraclePathAgent:
     name: ClassVar[str] = "oracle-path"
     privileged: ClassVar[bool] = True
 
-    def __init__(self, agent: AgentConfig) -> None:
+    def __init__(self, agent: AgentConfig, config: OraclePathConfig | None = None) -> None:
+        self.config = config if config is not None else OraclePathConfig()
         self.turn = math.radians(agent.turn_deg)
         self.step = float(agent.forward_step)
         self.n_headings = max(int(round(2 * math.pi / self.turn)), 1)
@@ -44,7 +46,7 @@ class OraclePathAgent:
 
     def _key(self, field, x: float, y: float, yaw: float) -> tuple[int, int, int]:
         rc = field.cell(x, y) or (-1, -1)
-        k = int(round(wrap_angle(yaw) / (2 * math.pi / 72)))  # 5° heading bins
+        k = int(round(wrap_angle(yaw) / (2 * math.pi / self.config.heading_bins)))
         return rc[0], rc[1], k
 
     def act(self, obs: Mapping[str, Any], truth: Truth | None, collided: bool) -> Action:
@@ -58,16 +60,17 @@ class OraclePathAgent:
         if field.is_success(x, y):
             return Action.STOP
         best: tuple[float, int] | None = None
+        cfg = self.config
         for k in range(self.n_headings):
             turns = k if k <= self.n_headings // 2 else k - self.n_headings
             a = yaw + turns * self.turn
             if self._key(field, x, y, a) in self._blocked:
                 continue
             pts = [field.at(x + t * math.cos(a), y + t * math.sin(a))
-                   for t in np.linspace(0.05, self.step, 5)]
+                   for t in np.linspace(cfg.step_first_sample, self.step, cfg.step_samples)]
             if not all(math.isfinite(d) for d in pts):
                 continue
-            cand = (pts[-1] + 1e-3 * abs(turns), turns)
+            cand = (pts[-1] + cfg.turn_tie_break * abs(turns), turns)
             if best is None or cand < best:
                 best = cand
         if best is None or best[1] == 0:

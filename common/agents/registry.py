@@ -81,7 +81,7 @@ def _oracle_graph(cfg: SSAGConfig, seed: int) -> Agent:
 
 
 def _oracle_path(cfg: SSAGConfig, seed: int) -> Agent:
-    return OraclePathAgent(cfg.env.agent)
+    return OraclePathAgent(cfg.env.agent, cfg.agents.oracle_path)
 
 
 def _policy_agent(semexp: bool):

@@ -24,6 +24,7 @@ from typing import Any
 
 from pydantic import Field, ValidationError
 
+from common.config.agents import AgentsConfig, OraclePathConfig  # noqa: F401
 from common.config.base import (  # noqa: F401
     PROJECT_ROOT,
     ConfigError,
@@ -101,6 +102,7 @@ class SSAGConfig(Strict):
     ppo: PPOConfig = PPOConfig()
     transport: TransportConfig = TransportConfig()
     services: ServicesConfig = ServicesConfig()
+    agents: AgentsConfig = AgentsConfig()
     seed: int = Field(0, ge=0)
 
 

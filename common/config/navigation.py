@@ -71,6 +71,22 @@ class GoalConfig(Strict):
     verify_min_passes: int = Field(1, ge=1, description="frames that must show the goal")
     verify_heading_deg: float = Field(20.0, gt=0, le=180, description="deg, facing the goal")
     verify_depth_slack: float = Field(1.0, ge=0, description="m beyond the blob's distance")
+    # The steps spent verifying one blob are bounded by 2·verify_frames (turn away and back per
+    # frame) + this slack for facing it first: a blob the agent cannot face (the pose estimate
+    # moves while turning) is rejected like one it cannot see (ours).
+    verify_turn_slack: int = Field(6, ge=0, description="steps beyond 2·verify_frames per blob")
+    # Long-term goals of the modular agents (common/agents/modular.py; ours, SemExp-like).
+    ltg_reached: float = Field(0.5, gt=0, description="m; a long-term goal this close is "
+                               "reached (a new one is chosen)")
+    random_radius: float = Field(8.0, gt=0, description="m; radius of the random baseline's "
+                                 "goals around the agent")
+    frontier_min_distance: float = Field(1.0, ge=0, description="m; the frontier baseline "
+                                         "ignores frontier cells closer than this")
+    # Around a long-term goal that was reached (or found unreachable) the frontier is retired
+    # for the rest of the episode, so the agent does not oscillate between frontiers that the
+    # camera cannot clear (unknown cells under furniture, behind door frames).
+    retire_radius: float = Field(1.0, ge=0, description="m; frontier retired around a goal "
+                                 "reached or unreachable")
 
     @model_validator(mode="after")
     def _passes_within_frames(self) -> GoalConfig:

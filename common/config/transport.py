@@ -99,6 +99,11 @@ class ServicesConfig(Strict):
 
     envs_per_actor: int = Field(1, ge=1, le=64, description="environments per actor process "
                                 "(ours)")
+    # Seeds: actor i of a local run gets seed + actor_seed_stride·i, environment j of an actor
+    # its seed + env_seed_stride·j (a prime: the streams of actors and envs never coincide).
+    actor_seed_stride: int = Field(1000, ge=1, description="seed offset between actors")
+    env_seed_stride: int = Field(7919, ge=1, description="seed offset between an actor's "
+                                 "environments")
     chunk_length: int = Field(8, ge=1, le=4096, description="global decisions per trajectory "
                               "chunk = PPO rollout length T (ours; §4.2 gives none)")
     batch_chunks: int = Field(4, ge=1, le=4096, description="chunks per PPO update = rollout "

@@ -192,6 +192,13 @@ class GeneratorConfig(Strict):
         return self
 
 
+#: Stride between the placement seeds of two ``furnish_seed`` values: a scene is furnished
+#: with ``furnish_seed · FURNISH_SEED_STRIDE + its own seed`` (a prime above every scene seed,
+#: so no two (furnish seed, scene) pairs share a placement seed). A constant, not a setting:
+#: built scenes are cached by the world settings, so it must not vary between runs.
+FURNISH_SEED_STRIDE = 1_000_003
+
+
 class WorldConfig(Strict):
     """Scene model and scene sources (issue: the world)."""
 

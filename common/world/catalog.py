@@ -32,6 +32,7 @@ from tqdm import tqdm
 
 from common.categories import object_index
 from common.config import AgentConfig, WorldConfig
+from common.config.world import FURNISH_SEED_STRIDE
 from common.world.scene import Scene, SceneError, SceneRejected
 from common.world.splits import check_split, split_of
 
@@ -86,8 +87,8 @@ def build_scene(ref: SceneRef, world: WorldConfig, agent: AgentConfig) -> Scene:
 
         assert ref.path is not None
         scene = load_r2v(ref.path, world)
-        seed = world.furnish_seed * 1_000_003 + int(hashlib.sha256(ref.name.encode())
-                                                    .hexdigest()[:8], 16)
+        seed = world.furnish_seed * FURNISH_SEED_STRIDE + int(
+            hashlib.sha256(ref.name.encode()).hexdigest()[:8], 16)
         return furnish(scene, seed, world.placement, agent,
                        exclude=frozenset({object_index("toilet")}))
     if ref.source == "procthor":
@@ -100,7 +101,8 @@ def build_scene(ref: SceneRef, world: WorldConfig, agent: AgentConfig) -> Scene:
 
         assert ref.seed is not None
         scene = generate_house(ref.seed, world)
-        return furnish(scene, world.furnish_seed * 1_000_003 + ref.seed, world.placement, agent)
+        return furnish(scene, world.furnish_seed * FURNISH_SEED_STRIDE + ref.seed,
+                       world.placement, agent)
     raise ValueError(f"unknown scene source {ref.source!r}; expected one of {list(SOURCES)}")
 
 

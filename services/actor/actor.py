@@ -217,8 +217,9 @@ class ActorLoop:
         self.actor_id = actor_id
         cooc = cooccurrence if cooccurrence is not None else load_cooccurrence()
         hooks = TrainingHooks()
-        self.slots = [EnvSlot(EpisodeStream(env, TrainingAgent(config, cooc, seed=seed + 7919 * i),
-                                            seed + 7919 * i, hooks))
+        stride = config.services.env_seed_stride
+        self.slots = [EnvSlot(EpisodeStream(env, TrainingAgent(config, cooc, seed + stride * i),
+                                            seed + stride * i, hooks))
                       for i, env in enumerate(envs)]
         self.seq = 0
         self.env_steps = 0
