@@ -1,0 +1,53 @@
+"""Behaviour pinned across refactors (issue 12): the action sequence, trajectory and metrics of
+``frontier``, ``ssag-prior`` and ``ssag`` on two short ``val_std`` episodes (a generated and an
+R2V house, 54–67 steps of ``ssag``: two graph rebuilds, goal selections, the STOP) hash to the
+values recorded before the one-loop / room-type / config refactor. A change here is a change of
+behaviour: record the new hash only when that change is meant (and say so in the commit)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+from common.agents.harness import EpisodeRun
+from common.agents.registry import make_agent
+from common.config import load_config
+from tests.scenes import needs_data
+
+#: indices in val_std.json
+EPISODES = (3, 10)
+#: sha256[:16] of [[actions, trajectory (mm), metrics (6 decimals), collisions, stopped], ...]
+RECORDED = {
+    "frontier": "b99101be75322ac2",
+    "ssag-prior": "9d7f4c1b75419afb",
+    "ssag": "9d7f4c1b75419afb",  # the GAT changes no choice on these two: the prior's path
+}
+
+
+def played(name: str, episodes, scenes, cfg) -> str:
+    from common.world.env import ObjectNavEnv
+
+    rec = []
+    for e in episodes:
+        env = ObjectNavEnv(cfg, scenes=[scenes[e.scene]], episodes=[e])
+        run = EpisodeRun(env, make_agent(name, cfg, seed=e.seed), e)
+        while not run.step():
+            pass
+        r = run.result()
+        rec.append([run.actions, r.trajectory, {k: round(v, 6) for k, v in r.metrics.items()},
+                    r.collisions, r.stopped])
+    return hashlib.sha256(json.dumps(rec, sort_keys=True).encode()).hexdigest()[:16]
+
+
+@needs_data
+def test_agents_play_the_recorded_trajectories():
+    from common.world.catalog import SceneCatalog
+    from common.world.episodes import load_episodes
+    from tests.test_bench_nav import VAL_STD
+
+    cfg = load_config()
+    episodes = [load_episodes(VAL_STD)[k] for k in EPISODES]
+    cat = SceneCatalog(cfg.world, cfg.env.agent)
+    scenes = {e.scene: cat.load(cat.find(e.scene)) for e in episodes}
+    got = {name: played(name, episodes, scenes, cfg) for name in RECORDED}
+    assert got == RECORDED
