@@ -52,7 +52,7 @@ from bench.room_panels import write_panel
 from bench.rooms_online import add_online_arguments, run_online
 from bench.timing import median_of_runs, pin_one_core, summary_ms, time_calls
 from common.cli import add_scene_args, config_from_args, sources_from_args
-from common.config import SegmentationConfig
+from common.config import SegmentationConfig, SSAGConfig
 from common.ssag.ipa_maps import default_ipa_dir, list_ipa_maps, load_ipa_map
 from common.ssag.segmentation import segment_rooms
 from common.ssag.segmentation_scoring import score_segmentation
@@ -201,33 +201,18 @@ def _score_one(free: np.ndarray, gt: np.ndarray, res: float, cfg: SegmentationCo
 # ---- run -----------------------------------------------------------------------------------
 
 
-def run(args: argparse.Namespace) -> dict:
-    from common.ssag.room_graph import build_room_graph
-    from common.world.catalog import SceneCatalog
-
-    modes = tuple(m.strip() for m in args.modes.split(",") if m.strip())
-    if not modes:
-        raise SystemExit(f"error: --modes is empty; choose from {list(MODES)}")
-    cfg = config_from_args(args)
-    configs = {m: mode_config(cfg.perception.segmentation, m) for m in modes}
-    if args.online:
-        return run_online(args, cfg, configs)
-    height = cfg.env.agent.height
-    cat = SceneCatalog(cfg.world, cfg.env.agent, sources=sources_from_args(args))
-    ipa_dir = Path(args.ipa_dir) if args.ipa_dir else default_ipa_dir()
-    out = Path(args.out)
-    core = pin_one_core()
-
-    # (a) world scenes by source
+def _score_scenes(cat, args: argparse.Namespace, modes: tuple[str, ...],
+                  configs: dict[str, SegmentationConfig], height: float
+                  ) -> tuple[dict[str, dict], dict[str, dict], dict[str, tuple]]:
+    """(a) World scenes by source: mean scores per mode, rejections, room boundary shares,
+    and each source's first scored scene ``(scene, free, gt, labels per mode)``."""
     scene_scores: dict[str, dict] = {}
     boundaries: dict[str, dict] = {}
-    first_scene = {}
-    sampled = {}
+    first_scene: dict[str, tuple] = {}
     for src in cat.sources:
         refs = _sample([r for r in cat.refs(args.split) if r.source == src],
                        args.scenes_per_source)
         scenes, rejected = cat.load_many(refs, workers=1, progress=False)
-        sampled[src] = scenes
         per_mode: dict[str, list] = {m: [] for m in modes}
         bounds = []
         for scene in scenes:
@@ -244,13 +229,18 @@ def run(args: argparse.Namespace) -> dict:
         scene_scores[src] = {m: _mean_scores(v) for m, v in per_mode.items()}
         scene_scores[src]["rejected"] = len(rejected)
         boundaries[src] = boundary_shares(bounds)
+    return scene_scores, boundaries, first_scene
 
-    # (b) ipa maps
+
+def _score_ipa(ipa_dir: Path, names: list[str], modes: tuple[str, ...],
+               configs: dict[str, SegmentationConfig], out: Path, png: bool
+               ) -> tuple[dict[str, dict], dict]:
+    """(b) The ipa maps, plain and with furniture: mean and per-map scores per mode (and their
+    PNG panels), and the maps read, by ``(name, furniture)``."""
     ipa: dict[str, dict] = {}
     ipa_maps = {}
-    names = list_ipa_maps(ipa_dir)
     for variant, furniture in (("plain", False), ("furniture", True)):
-        per_mode = {m: [] for m in modes}
+        per_mode: dict[str, list] = {m: [] for m in modes}
         per_map: dict[str, dict] = {}
         for name in names:
             mp = load_ipa_map(ipa_dir, name, furniture)
@@ -263,22 +253,20 @@ def run(args: argparse.Namespace) -> dict:
                 per_map[name][m] = {"precision": round(s.precision, 4),
                                     "recall": round(s.recall, 4),
                                     "segments": s.n_segments, "gt_rooms": s.n_gt_rooms}
-            if not args.no_png:
+            if png:
                 write_panel(out / f"ipa_{name}{'_furnitures' if furniture else ''}.png",
-                             f"{name} {variant}", mp.obstacle,
-                             [("ground truth", mp.gt_rooms)] + [(m, labs[m]) for m in modes])
+                            f"{name} {variant}", mp.obstacle,
+                            [("ground truth", mp.gt_rooms)] + [(m, labs[m]) for m in modes])
         ipa[variant] = {m: _mean_scores(v) for m, v in per_mode.items()}
         ipa[variant]["per_map"] = per_map
-    if not args.no_png:
-        for src, (scene, free, gt, labs) in first_scene.items():
-            write_panel(out / f"scene_{src}.png", f"{src}/{scene.name}", ~free,
-                         [("ground truth", gt)] + [(m, labs[m]) for m in modes])
+    return ipa, ipa_maps
 
-    # timing on 480×480 maps
-    timing_maps = [(f"{src}/{fs[0].name}", _place(fs[1])) for src, fs in first_scene.items()]
-    timing_maps += [(f"ipa/{n}", _densest_window(ipa_maps[(n, False)].free)) for n in names]
-    if not timing_maps:
-        raise SystemExit("error: no scene or ipa map to time the segmentation on")
+
+def _time_segmentation(timing_maps: list[tuple[str, np.ndarray]], modes: tuple[str, ...],
+                       configs: dict[str, SegmentationConfig], args: argparse.Namespace
+                       ) -> tuple[dict[str, dict], dict[str, dict]]:
+    """ms per ``segment_rooms`` call per mode on the 480×480 timing maps (after a warm-up):
+    the summary of all calls and the median of the per-run medians."""
     seg_ms: dict[str, dict] = {}
     seg_runs: dict[str, dict] = {}
     for m in modes:
@@ -294,7 +282,70 @@ def run(args: argparse.Namespace) -> dict:
             samples += run_samples
         seg_ms[m] = summary_ms(samples)
         seg_runs[m] = median_of_runs(medians)
+    return seg_ms, seg_runs
 
+
+def _time_graph(cat, cfg: SSAGConfig, args: argparse.Namespace, first_scene: dict[str, tuple],
+                configs: dict[str, SegmentationConfig], modes: tuple[str, ...], height: float,
+                seg_ms: dict[str, dict]) -> dict:
+    """ms per ``build_room_graph`` call on each source's first scene, segmented by the
+    adaptive mode (else the last), and segmentation + graph together."""
+    from common.ssag.room_graph import build_room_graph
+
+    cooc, cooc_source = _cooccurrence(cat, args.cooc_scenes)
+    graph_mode = "adaptive" if "adaptive" in configs else modes[-1]
+    jobs = []
+    for _, (scene, free, _gt, _labs) in first_scene.items():
+        labels = segment_rooms(_place(free), scene.resolution, configs[graph_mode])
+        jobs.append((_semantic_map(scene, height), labels, scene.resolution))
+    gcfg = cfg.perception.graph
+    for sem, lab, res in jobs:
+        build_room_graph(sem, lab, cooc, gcfg, res)
+    g_samples, g_medians = [], []
+    for _ in range(args.repeats):
+        rs = []
+        for sem, lab, res in jobs:
+            rs += time_calls(lambda s=sem, la=lab, r=res: build_room_graph(s, la, cooc, gcfg,
+                                                                            r), args.calls)
+        g_medians.append(1e3 * statistics.median(rs))
+        g_samples += rs
+    out: dict = {"graph_ms": summary_ms(g_samples), "graph_ms_runs": median_of_runs(g_medians),
+                 "graph_labels_mode": graph_mode, "cooccurrence_source": cooc_source}
+    out["segment_plus_graph_ms"] = round(
+        seg_ms[graph_mode]["median_ms"] + out["graph_ms"]["median_ms"], 3)
+    return out
+
+
+def run(args: argparse.Namespace) -> dict:
+    from common.world.catalog import SceneCatalog
+
+    modes = tuple(m.strip() for m in args.modes.split(",") if m.strip())
+    if not modes:
+        raise SystemExit(f"error: --modes is empty; choose from {list(MODES)}")
+    cfg = config_from_args(args)
+    configs = {m: mode_config(cfg.perception.segmentation, m) for m in modes}
+    if args.online:
+        return run_online(args, cfg, configs)
+    height = cfg.env.agent.height
+    cat = SceneCatalog(cfg.world, cfg.env.agent, sources=sources_from_args(args))
+    ipa_dir = Path(args.ipa_dir) if args.ipa_dir else default_ipa_dir()
+    out = Path(args.out)
+    core = pin_one_core()
+
+    scene_scores, boundaries, first_scene = _score_scenes(cat, args, modes, configs, height)
+    names = list_ipa_maps(ipa_dir)
+    ipa, ipa_maps = _score_ipa(ipa_dir, names, modes, configs, out, not args.no_png)
+    if not args.no_png:
+        for src, (scene, free, gt, labs) in first_scene.items():
+            write_panel(out / f"scene_{src}.png", f"{src}/{scene.name}", ~free,
+                        [("ground truth", gt)] + [(m, labs[m]) for m in modes])
+
+    # timing on 480×480 maps
+    timing_maps = [(f"{src}/{fs[0].name}", _place(fs[1])) for src, fs in first_scene.items()]
+    timing_maps += [(f"ipa/{n}", _densest_window(ipa_maps[(n, False)].free)) for n in names]
+    if not timing_maps:
+        raise SystemExit("error: no scene or ipa map to time the segmentation on")
+    seg_ms, seg_runs = _time_segmentation(timing_maps, modes, configs, args)
     result: dict = {
         "core": core,
         "map_size": f"{MAP_SIZE}x{MAP_SIZE}",
@@ -303,29 +354,7 @@ def run(args: argparse.Namespace) -> dict:
         "segment_ms_runs": seg_runs,
     }
     if first_scene:
-        cooc, cooc_source = _cooccurrence(cat, args.cooc_scenes)
-        graph_mode = "adaptive" if "adaptive" in configs else modes[-1]
-        jobs = []
-        for _, (scene, free, _gt, _labs) in first_scene.items():
-            labels = segment_rooms(_place(free), scene.resolution, configs[graph_mode])
-            jobs.append((_semantic_map(scene, height), labels, scene.resolution))
-        gcfg = cfg.perception.graph
-        for sem, lab, res in jobs:
-            build_room_graph(sem, lab, cooc, gcfg, res)
-        g_samples, g_medians = [], []
-        for _ in range(args.repeats):
-            rs = []
-            for sem, lab, res in jobs:
-                rs += time_calls(lambda s=sem, la=lab, r=res: build_room_graph(s, la, cooc, gcfg,
-                                                                                r), args.calls)
-            g_medians.append(1e3 * statistics.median(rs))
-            g_samples += rs
-        result["graph_ms"] = summary_ms(g_samples)
-        result["graph_ms_runs"] = median_of_runs(g_medians)
-        result["graph_labels_mode"] = graph_mode
-        result["cooccurrence_source"] = cooc_source
-        result["segment_plus_graph_ms"] = round(
-            seg_ms[graph_mode]["median_ms"] + result["graph_ms"]["median_ms"], 3)
+        result.update(_time_graph(cat, cfg, args, first_scene, configs, modes, height, seg_ms))
     result["score_average"] = ("precision: mean over predicted rooms, recall: mean over "
                                "ground-truth rooms (Bormann et al.), then mean over maps")
     result["split"] = args.split
