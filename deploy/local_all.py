@@ -28,6 +28,7 @@ import os
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -183,6 +184,90 @@ class RunResult:
     exit_codes: dict[str, int | None] = field(default_factory=dict)  #: processes
 
 
+@dataclass
+class _Started:
+    """The running services of :func:`run_local`: what to stop, whether the learner lives,
+    the monitor thread, and (in process) the service objects, the learner first."""
+
+    handles: list[Any]
+    learner_alive: Callable[[], bool]
+    monitor: threading.Thread
+    objects: list[Any] = field(default_factory=list)
+
+
+def _start_in_process(config: SSAGConfig, cfgs: dict[str, SSAGConfig], actors: int,
+                      resume: bool, max_updates: int | None, evaluator: bool,
+                      eval_episodes: int, env_factory, stop: threading.Event,
+                      progress: Progress, mstop: threading.Event,
+                      monitor_ready: threading.Event) -> _Started:
+    """The learner, the monitor, the actors and the evaluator as threads of this process,
+    in that order (the learner up before the monitor, the monitor before the rest)."""
+    from services.actor.service import ActorService
+    from services.learner.service import LearnerService
+
+    learner = LearnerService(cfgs["learner"], resume=resume, max_updates=max_updates)
+    lt = threading.Thread(target=learner.run, args=(stop,), name="learner", daemon=True)
+    lt.start()
+    if not learner.ready.wait(60):
+        stop.set()
+        raise RuntimeError("the learner did not come up within 60 s")
+    mon = _start_monitor(cfgs["other"], progress, mstop, monitor_ready)
+    stride = config.services.actor_seed_stride
+    services: list[Any] = [ActorService(cfgs["other"], f"a{i}", env_factory=env_factory,
+                                        seed=config.seed + stride * i)
+                           for i in range(actors)]
+    if evaluator:
+        services.append(InProcessEvaluator(cfgs["other"], eval_episodes))
+    if not monitor_ready.wait(60):
+        stop.set()
+        mstop.set()
+        raise RuntimeError("the monitor could not reach the learner within 60 s")
+    handles: list[Any] = [lt]
+    for s in services:
+        th = threading.Thread(target=s.run, args=(stop,), daemon=True, name=type(s).__name__)
+        th.start()
+        handles.append(th)
+    return _Started(handles, lt.is_alive, mon, [learner, *services])
+
+
+def _start_processes(config: SSAGConfig, cfgs: dict[str, SSAGConfig], rdir: Path, actors: int,
+                     resume: bool, max_updates: int | None, evaluator: bool,
+                     eval_episodes: int, stop: threading.Event, progress: Progress,
+                     mstop: threading.Event, monitor_ready: threading.Event) -> _Started:
+    """The learner, actors and evaluator as spawned processes (their configs written to
+    ``<run>/deploy/``) and the monitor as a thread of this one."""
+    from services.runtime import run_module_main
+
+    files = {}
+    for role, c in cfgs.items():
+        files[role] = rdir / "deploy" / f"{role}.json"
+        write_json_atomic(files[role], c.model_dump(mode="json"))
+    ctx = mp.get_context("spawn")
+    largs = ["--config", str(files["learner"])] + (["--resume"] if resume else [])
+    if max_updates is not None:
+        largs += ["--max-updates", str(max_updates)]
+    procs = [ctx.Process(target=run_module_main, args=("services.learner.__main__", largs),
+                         name="learner")]
+    for i in range(actors):
+        procs.append(ctx.Process(target=run_module_main, name=f"actor-a{i}", args=(
+            "services.actor.__main__", ["--actor-id", f"a{i}", "--config", str(files["other"]),
+            "--seed", str(config.seed + config.services.actor_seed_stride * i)])))
+    if evaluator:
+        procs.append(ctx.Process(target=run_module_main, name="evaluator", args=(
+            "services.evaluator.__main__",
+            ["--config", str(files["other"]), "--episodes", str(eval_episodes)])))
+    # the learner first, then the monitor (so it sees the first checkpoint notice), then
+    # the rest; a learner that dies on start up ends the run instead of a wait
+    procs[0].start()
+    mon = _start_monitor(cfgs["other"], progress, mstop, monitor_ready)
+    while (not monitor_ready.wait(0.5) and procs[0].is_alive() and mon.is_alive()
+           and not stop.is_set()):
+        pass
+    for p in procs[1:]:
+        p.start()
+    return _Started(list(procs), procs[0].is_alive, mon)
+
+
 def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool = False,
               max_updates: int | None = None, duration: float | None = None,
               evaluator: bool = True, eval_episodes: int = 6, env_factory=None,
@@ -199,69 +284,14 @@ def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool
     progress = Progress()
     monitor_ready = threading.Event()
     t0 = time.monotonic()
-    handles: list[Any] = []
-    learner_alive: Any
     mstop = threading.Event()
     if in_process:
-        from services.actor.service import ActorService
-        from services.learner.service import LearnerService
-
-        learner = LearnerService(cfgs["learner"], resume=resume, max_updates=max_updates)
-        lt = threading.Thread(target=learner.run, args=(stop,), name="learner", daemon=True)
-        lt.start()
-        if not learner.ready.wait(60):
-            stop.set()
-            raise RuntimeError("the learner did not come up within 60 s")
-        mon = _start_monitor(cfgs["other"], progress, mstop, monitor_ready)
-        stride = config.services.actor_seed_stride
-        services: list[Any] = [ActorService(cfgs["other"], f"a{i}", env_factory=env_factory,
-                                            seed=config.seed + stride * i)
-                               for i in range(actors)]
-        if evaluator:
-            services.append(InProcessEvaluator(cfgs["other"], eval_episodes))
-        if not monitor_ready.wait(60):
-            stop.set()
-            mstop.set()
-            raise RuntimeError("the monitor could not reach the learner within 60 s")
-        for s in services:
-            th = threading.Thread(target=s.run, args=(stop,), daemon=True,
-                                  name=type(s).__name__)
-            th.start()
-            handles.append(th)
-        handles.insert(0, lt)
-        learner_alive = lt.is_alive
+        started = _start_in_process(config, cfgs, actors, resume, max_updates, evaluator,
+                                    eval_episodes, env_factory, stop, progress, mstop,
+                                    monitor_ready)
     else:
-        from services.runtime import run_module_main
-
-        files = {}
-        for role, c in cfgs.items():
-            files[role] = rdir / "deploy" / f"{role}.json"
-            write_json_atomic(files[role], c.model_dump(mode="json"))
-        ctx = mp.get_context("spawn")
-        largs = ["--config", str(files["learner"])] + (["--resume"] if resume else [])
-        if max_updates is not None:
-            largs += ["--max-updates", str(max_updates)]
-        procs = [ctx.Process(target=run_module_main, args=("services.learner.__main__", largs),
-                             name="learner")]
-        for i in range(actors):
-            procs.append(ctx.Process(target=run_module_main, name=f"actor-a{i}", args=(
-                "services.actor.__main__", ["--actor-id", f"a{i}", "--config", str(files["other"]),
-                "--seed", str(config.seed + config.services.actor_seed_stride * i)])))
-        if evaluator:
-            procs.append(ctx.Process(target=run_module_main, name="evaluator", args=(
-                "services.evaluator.__main__",
-                ["--config", str(files["other"]), "--episodes", str(eval_episodes)])))
-        # the learner first, then the monitor (so it sees the first checkpoint notice), then
-        # the rest; a learner that dies on start up ends the run instead of a wait
-        procs[0].start()
-        mon = _start_monitor(cfgs["other"], progress, mstop, monitor_ready)
-        while (not monitor_ready.wait(0.5) and procs[0].is_alive() and mon.is_alive()
-               and not stop.is_set()):
-            pass
-        for p in procs[1:]:
-            p.start()
-        handles = procs
-        learner_alive = procs[0].is_alive
+        started = _start_processes(config, cfgs, rdir, actors, resume, max_updates, evaluator,
+                                   eval_episodes, stop, progress, mstop, monitor_ready)
 
     status_path = rdir / "learner_status.json"
     bar = tqdm(desc="training", unit="step", disable=not progress_bar, total=None)
@@ -269,7 +299,7 @@ def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool
         while not stop.is_set():
             if duration is not None and time.monotonic() - t0 >= duration:
                 break
-            if not learner_alive():
+            if not started.learner_alive():
                 break
             _read_status(status_path, progress)
             steps, text = _postfix(progress, t0)
@@ -278,15 +308,15 @@ def run_local(config: SSAGConfig, actors: int, *, in_process: bool, resume: bool
             stop.wait(0.5)
     finally:
         stop.set()
-        _shutdown(handles, in_process)
+        _shutdown(started.handles, in_process)
         _read_status(status_path, progress)
         time.sleep(0.5)  # let the last notice reach the monitor
         mstop.set()
-        mon.join(10)
+        started.monitor.join(10)
         bar.close()
-    objs = [learner, *services] if in_process else []
+    objs = started.objects
     stats = [s.stats for s in objs[1:] if hasattr(s, "stats")]
-    codes = {} if in_process else {p.name: p.exitcode for p in handles}
+    codes = {} if in_process else {p.name: p.exitcode for p in started.handles}
     result = RunResult(rdir, dict(progress.status), list(progress.notices),
                        list(progress.metrics), stats, objs, codes)
     _write_outputs(result, config)
