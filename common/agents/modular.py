@@ -8,20 +8,21 @@ step; rooms and room graph every ``PerceptionConfig.graph_interval`` steps, §3.
    :func:`~common.goals.detection.should_stop` says the estimated position is within the
    success distance minus the stop margin of it. A false detection therefore ends in a wrong
    STOP, which the benchmark counts.
-2. **Otherwise, a long-term goal** — chosen by the agent's :class:`GoalStrategy` at the start,
-   whenever the room graph is rebuilt (every ``graph_interval`` = 25 steps, SemExp's global
-   interval), when the goal is reached (within ``ltg_reached`` m), or when the planner reports it
+2. **Otherwise, a long-term goal** — chosen by the agent's strategy at the start, whenever
+   the room graph is rebuilt (every ``graph_interval`` = 25 steps, SemExp's global interval),
+   when the goal is reached (within ``goals.ltg_reached`` m), or when the planner reports it
    unreachable.
 3. **Local navigation** — the FMM planner (:class:`common.planning.LocalPlanner`) turns the
    target into forward/left/right, with collision marking and stuck recovery.
 
 Strategies (``bench nav --agents``): ``random`` (a uniformly random map cell within
-``random_radius`` m, the planner takes the nearest reachable cell), ``frontier`` (the nearest
-frontier cell, Euclidean, at least ``frontier_min_distance`` m away), and PoE (Eq. 11–13,
-:func:`common.goals.poe.poe_goal`) with the room-type distribution from the heuristic prior
-(``ssag-prior``), the GAT fused with it by Eq. 8 (``ssag``), or the true room types under each
-room (``oracle-rooms``, privileged); ``oracle-graph`` (:mod:`common.agents.oracle_graph`)
-replaces the graph itself by the explored true rooms (:meth:`ModularAgent._goal_graph`).
+``goals.random_radius`` m, the planner takes the nearest reachable cell), ``frontier`` (the
+nearest frontier cell, Euclidean, at least ``goals.frontier_min_distance`` m away), and PoE
+(Eq. 11–13, :func:`common.goals.poe.poe_goal`) with the room-type distribution
+(:mod:`common.agents.room_types`) from the heuristic prior (``ssag-prior``), the GAT fused with
+it by Eq. 8 (``ssag``), or the true room types under each room (``oracle-rooms``, privileged);
+``oracle-graph`` (:mod:`common.agents.oracle_graph`) replaces the graph itself by the explored
+true rooms (:meth:`ModularAgent._goal_graph`).
 """
 
 from __future__ import annotations
@@ -29,12 +30,14 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 
 from common.agents.agent import Truth
+from common.agents.room_types import RoomTypes
+from common.categories import NUM_ROOM_CLASSES
 from common.config import SSAGConfig
 from common.goals.detection import detect_goal, should_stop
 from common.goals.frontier import frontier_mask
@@ -52,9 +55,6 @@ from common.world.noise import wrap_angle
 #: actor's, for hours) keeps constant memory.
 TIMING_WINDOW = 4096
 
-#: (graph, agent, truth) → P(room_c | R_i) (n, 7) for the PoE; None = not a PoE strategy.
-RoomProbs = Callable[[RoomGraph, "ModularAgent", Truth | None], np.ndarray]
-
 
 class ModularAgent:
     """Map → rooms → graph → goal → FMM; the goal strategy decides the long-term goal."""
@@ -62,26 +62,16 @@ class ModularAgent:
     name: ClassVar[str] = "modular"
     privileged: ClassVar[bool] = False
 
-    #: m: a long-term goal this close counts as reached.
-    ltg_reached: float = 0.5
-    #: m: radius of the random baseline's goals around the agent.
-    random_radius: float = 8.0
-    #: m: the frontier baseline ignores frontier cells closer than this.
-    frontier_min_distance: float = 1.0
-    #: m: around a long-term goal that was reached (or found unreachable) the frontier is
-    #: retired for the rest of the episode, so the agent does not oscillate between frontiers
-    #: that the camera cannot clear (unknown cells under furniture, behind door frames).
-    retire_radius: float = 1.0
-
     def __init__(self, config: SSAGConfig, cooccurrence: Cooccurrence, strategy: str,
-                 room_probs: RoomProbs | None = None, seed: int = 0) -> None:
+                 room_types: RoomTypes | None = None, seed: int = 0) -> None:
         if strategy not in ("random", "frontier", "poe"):
             raise ValueError(f"strategy: unknown {strategy!r}; expected random, frontier, poe")
-        if strategy == "poe" and room_probs is None:
-            raise ValueError("strategy 'poe' needs room_probs (the room-type distribution)")
+        if strategy == "poe" and room_types is None and not self.privileged:
+            # privileged agents take theirs from each episode's truth (at reset)
+            raise ValueError("strategy 'poe' needs room_types (the room-type distribution)")
         self.config = config
         self.strategy = strategy
-        self.room_probs = room_probs
+        self.room_types = room_types
         self.perception = SSAGPerception(config.perception, config.env.sensor,
                                          cooccurrence.matrix)
         self.p_obj_room = object_given_room(cooccurrence, config.goals.object_given_room)
@@ -156,9 +146,8 @@ class ModularAgent:
         err = wrap_angle(bearing - pose.yaw)
         self.verify_turns += 1
         facing = abs(err) <= math.radians(cfg.verify_heading_deg)
-        # the steps spent on one blob are bounded: a blob the agent cannot face (the pose
-        # estimate moves while turning) is rejected like one it cannot see
-        in_budget = self.verify_turns <= 2 * cfg.verify_frames + 6
+        # the steps spent on one blob are bounded (GoalConfig.verify_turn_slack)
+        in_budget = self.verify_turns <= 2 * cfg.verify_frames + cfg.verify_turn_slack
         if not facing and in_budget:
             return Action.LEFT if err > 0 else Action.RIGHT
         labels = np.asarray(obs["semantic"])
@@ -258,7 +247,7 @@ class ModularAgent:
         size = self.perception.map.size
         if self.retired is None:
             self.retired = np.zeros((size, size), dtype=bool)
-        k = int(math.ceil(self.retire_radius / self.res))
+        k = int(math.ceil(self.config.goals.retire_radius / self.res))
         r, c = cell
         r0, r1, c0, c1 = max(r - k, 0), min(r + k + 1, size), max(c - k, 0), min(c + k + 1, size)
         rr, cc = np.ogrid[r0:r1, c0:c1]
@@ -278,7 +267,7 @@ class ModularAgent:
             return True
         r, c = self.ltg
         d = math.hypot((c + 0.5) * self.res - pose.x, (r + 0.5) * self.res - pose.y)
-        if d < self.ltg_reached:
+        if d < self.config.goals.ltg_reached:
             self._retire(self.ltg)
             return True
         return False
@@ -290,24 +279,41 @@ class ModularAgent:
         if self.strategy == "random":
             return self._random_cell(size, pose)
         if self.strategy == "frontier":
-            return self._nearest_frontier(grid, pose) or self._random_cell(size, pose)
-        graph, probs = self._goal_graph(truth)
-        sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal, pose, self.res,
-                       self.config.goals, room_ids=graph.room_ids, rng=self.rng,
-                       also_explored=self._retired_mask())
-        self.selection = sel
+            return self._frontier_goal()
+        sel = self._poe_selection(truth)
         return sel.goal_cell if sel.goal_cell is not None else self._random_cell(size, pose)
+
+    def _poe_selection(self, truth: Truth | None) -> GoalSelection:
+        """The PoE of Eq. (11)–(13) on the current map and :meth:`_goal_graph`, retired
+        frontier cells counted as explored; kept as :attr:`selection`."""
+        grid = self.perception.map.grid
+        graph, probs = self._goal_graph(truth)
+        sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal,
+                       self.perception.map.pose, self.res, self.config.goals,
+                       room_ids=graph.room_ids, rng=self.rng, also_explored=self._retired_mask())
+        self.selection = sel
+        return sel
+
+    def _frontier_goal(self) -> tuple[int, int]:
+        """The nearest frontier cell (:meth:`_nearest_frontier`), or a random cell when the
+        map has no frontier left."""
+        grid = self.perception.map.grid
+        pose = self.perception.map.pose
+        return self._nearest_frontier(grid, pose) or self._random_cell(grid.shape[1], pose)
 
     def _goal_graph(self, truth: Truth | None) -> tuple[RoomGraph, np.ndarray]:
         """The room graph the PoE reads and its P(room_c | R_i): the perception's graph and
-        ``room_probs`` (``oracle-graph`` replaces both by the true rooms)."""
+        :attr:`room_types` (``oracle-graph`` replaces both by the true rooms)."""
         graph = self.perception.graph
-        probs = self.room_probs(graph, self, truth) if graph.num_nodes else np.zeros((0, 7))
-        return graph, probs
+        if not graph.num_nodes:
+            return graph, np.zeros((0, NUM_ROOM_CLASSES))
+        if self.room_types is None:
+            raise RuntimeError(f"{self.name}: a PoE goal without a room-type source")
+        return graph, self.room_types.probs(graph)
 
     def _random_cell(self, size: int, pose) -> tuple[int, int]:
         a = self.rng.uniform(-math.pi, math.pi)
-        d = self.random_radius * math.sqrt(self.rng.uniform())
+        d = self.config.goals.random_radius * math.sqrt(self.rng.uniform())
         c = int(np.clip((pose.x + d * math.cos(a)) / self.res, 0, size - 1))
         r = int(np.clip((pose.y + d * math.sin(a)) / self.res, 0, size - 1))
         return r, c
@@ -320,7 +326,7 @@ class ModularAgent:
         if rr.size == 0:
             return None
         d = np.hypot((cc + 0.5) * self.res - pose.x, (rr + 0.5) * self.res - pose.y)
-        far = d >= self.frontier_min_distance
+        far = d >= cfg.frontier_min_distance
         if far.any():
             rr, cc, d = rr[far], cc[far], d[far]
         k = int(np.argmin(d))
