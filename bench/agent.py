@@ -28,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> dict:
     from common.agents.harness import EpisodeRun, benchmark_episodes
     from common.agents.registry import make_agent
-    from common.world.env import ObjectNavEnv
+    from common.world.sim.env import ObjectNavEnv
 
     cfg, cat = catalog_from_args(args)
     episodes = benchmark_episodes(cat, cfg, args.split, args.episodes, seed=args.seed)

@@ -7,7 +7,7 @@
 
 Frames come from a random walk (60 % FORWARD, 20 % LEFT, 20 % RIGHT; a blocked step turns)
 through a furnished procedural house (``--house-seed``), rendered with
-:class:`common.world.render.Renderer` (depth + instance ids; labels = true class, confidence 1,
+:class:`common.world.sim.render.Renderer` (depth + instance ids; labels = true class, confidence 1,
 so every object pixel also writes its semantic channel: the slowest case). Each update gets the
 exact odometry of its step. Only the ``update`` call is timed (input checks, dead reckoning,
 projection, location stamp); the first ``--warmup`` updates (numba compilation) are not
@@ -40,8 +40,8 @@ def update_timing(scene, mapping, sensor, agent, n_updates: int, warmup: int,
     median / p10 / p90 in ms and the median number of points written per update."""
     from common.categories import OTHER_OBJECT
     from common.mapping.semantic_map import SemanticMap
-    from common.world.noise import Motion, Pose, compose, relative_motion
-    from common.world.render import Renderer
+    from common.world.sim.noise import Motion, Pose, compose, relative_motion
+    from common.world.sim.render import Renderer
 
     rng = np.random.default_rng(seed)
     renderer = Renderer(scene, sensor)
@@ -91,7 +91,7 @@ def update_timing(scene, mapping, sensor, agent, n_updates: int, warmup: int,
 
 def run(args: argparse.Namespace) -> dict:
     from common.config import AgentConfig, MappingConfig, SensorConfig, WorldConfig
-    from common.world.generator import generate_furnished_house
+    from common.world.sources.generator import generate_furnished_house
 
     if args.updates < 1 or args.repeats < 1 or args.warmup < 0:
         raise SystemExit("error: --updates and --repeats must be >= 1, --warmup >= 0")

@@ -95,8 +95,8 @@ def _episodes(args: argparse.Namespace, cfg, cat) -> tuple[list, dict[str, Any],
     if args.episodes is not None and args.episodes < 1:
         raise SystemExit(f"error: --episodes must be >= 1, got {args.episodes}")
     if args.episodes_file:
-        from common.world.episode_sets import check_episode_set
-        from common.world.episodes import EpisodeFileError, load_episode_file
+        from common.world.task.episode_sets import check_episode_set
+        from common.world.task.episodes import EpisodeFileError, load_episode_file
 
         try:
             episodes, meta = load_episode_file(args.episodes_file)
@@ -297,7 +297,7 @@ def _run_compare(args: argparse.Namespace) -> dict:
 def _write_episode_pngs(results, catalog, config, out: Path, per_agent: int) -> list[str]:
     from common.categories import goal_index
     from common.world.draw import save_scene_png
-    from common.world.geodesic import goal_field
+    from common.world.task.geodesic import goal_field
 
     written = []
     for agent, rs in results.items():

@@ -86,7 +86,7 @@ def play(env, agent, episode, min_cells: int) -> EpisodePhases:
     from common.agents.harness import EpisodeRun
     from common.mapping.channels import EXPLORED
     from common.mapping.frames import map_from_world
-    from common.world.noise import Pose
+    from common.world.sim.noise import Pose
 
     run = EpisodeRun(env, agent, episode, keep_trajectory=False)
     m = agent.perception.map
@@ -157,7 +157,7 @@ def _job(job) -> EpisodePhases:
     from common.agents.harness import _worker_scene
     from common.agents.registry import make_agent
     from common.config import SSAGConfig
-    from common.world.env import ObjectNavEnv
+    from common.world.sim.env import ObjectNavEnv
 
     cfg_json, sources, ep, name, min_cells = job
     cfg = SSAGConfig.model_validate_json(cfg_json)
@@ -183,7 +183,7 @@ def paired_phase_steps(base: list[EpisodePhases], other: list[EpisodePhases]) ->
 
 
 def run(args: argparse.Namespace) -> dict:
-    from common.world.episodes import load_episode_file
+    from common.world.task.episodes import load_episode_file
 
     cfg = config_from_args(args)
     episodes, _ = load_episode_file(args.episodes_file)

@@ -239,7 +239,7 @@ class _OnlineScoring(EpisodeHooks):
 
     def begin(self, run: EpisodeRun) -> None:
         from common.mapping.frames import map_from_world
-        from common.world.noise import Pose
+        from common.world.sim.noise import Pose
 
         per = run.agent.perception
         self.frame = map_from_world(Pose(*run.info["pose"]), per.map.size, per.map.resolution)
@@ -283,7 +283,7 @@ def run_online(args: argparse.Namespace, cfg: SSAGConfig,
     from common.agents.registry import make_agent
     from common.cli import sources_from_args
     from common.world.catalog import SceneCatalog
-    from common.world.env import ObjectNavEnv
+    from common.world.sim.env import ObjectNavEnv
 
     try:
         steps = {int(s) for s in args.steps.split(",") if s.strip()}

@@ -56,8 +56,8 @@ def _random_poses(scene, agent, n: int, rng: np.random.Generator) -> list[tuple]
 
 def run(args: argparse.Namespace) -> dict:
     from common.world.catalog import SceneCatalog
-    from common.world.env import ObjectNavEnv
-    from common.world.render import Renderer
+    from common.world.sim.env import ObjectNavEnv
+    from common.world.sim.render import Renderer
 
     cfg = config_from_args(args)
     cat = SceneCatalog(cfg.world, cfg.env.agent, sources=sources_from_args(args))

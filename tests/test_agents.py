@@ -11,8 +11,8 @@ from common.agents.harness import EpisodeResult, benchmark_episodes, run_episode
 from common.agents.oracle_path import OraclePathAgent
 from common.agents.registry import make_agent
 from common.config import load_config
-from common.world.actions import Action
 from common.world.catalog import SceneCatalog
+from common.world.sim.actions import Action
 from tests.scenes import needs_data
 from tests.test_env import QUIET, episode, make
 
@@ -167,7 +167,7 @@ def test_look_before_stop_votes_over_facing_frames():
     """The detector draws a confidence per frame, so a true goal can fall under the threshold
     in one frame: one failed facing frame must not reject it. The agent turns away and back
     between facing frames and STOPs on a majority of frames that show the goal confidently."""
-    from common.world.noise import Pose
+    from common.world.sim.noise import Pose
 
     env, agent, obs = _fake_bed_ahead(True, "goals.verify_frames=3", "goals.verify_min_passes=2")
     pose = agent.perception.map.pose
@@ -309,7 +309,7 @@ def test_oracle_graph_nodes_are_the_explored_true_rooms_with_their_types():
     from common.categories import room_index
     from common.mapping.channels import EXPLORED
     from common.mapping.frames import map_from_world
-    from common.world.noise import Pose
+    from common.world.sim.noise import Pose
 
     cfg = load_config(overrides=QUIET)
     env = make(QUIET)

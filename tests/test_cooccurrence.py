@@ -210,7 +210,7 @@ def test_format_table(cooc: Cooccurrence) -> None:
 
 @pytest.mark.skipif(not (DATA / "procthor").is_dir(), reason=f"no ProcTHOR data at {DATA}")
 def test_procthor_annotations_give_the_expected_rooms() -> None:
-    from common.world.procthor import load_procthor
+    from common.world.sources.procthor import load_procthor
 
     houses = sorted((DATA / "procthor").glob("house_*.json"))
     if not houses:

@@ -14,14 +14,14 @@ import pytest
 
 from common.categories import NUM_OBJECT_CLASSES, OBJECT_CLASSES, OTHER_OBJECT, object_index
 from common.config import DetectorConfig
-from common.world.detector import (
+from common.world.scene import ObjectInstance
+from common.world.sim.detector import (
     CONFIDENCE_FLOOR,
     CONFUSION_TABLE,
     Detections,
     SimulatedDetector,
     confusion_neighbours,
 )
-from common.world.scene import ObjectInstance
 
 H, W = 480, 640
 

@@ -12,9 +12,9 @@ from gymnasium.utils.env_checker import check_env
 import common.world  # noqa: F401  (registers SSAG/ObjectNav-v0)
 from common.categories import goal_index
 from common.config import load_config
-from common.world.actions import Action
-from common.world.env import ObjectNavEnv
-from common.world.episodes import Episode
+from common.world.sim.actions import Action
+from common.world.sim.env import ObjectNavEnv
+from common.world.task.episodes import Episode
 from tests.scenes import two_room_house
 
 QUIET = ["env.noise.preset=off", "env.detector.preset=off"]
@@ -27,7 +27,7 @@ def make(overrides=(), **kw) -> ObjectNavEnv:
 
 def episode(env: ObjectNavEnv, x: float, y: float, yaw: float, goal: str = "bed") -> Episode:
     """An episode of the test scene starting at (x, y, yaw), its distance from the goal field."""
-    from common.world.geodesic import goal_field
+    from common.world.task.geodesic import goal_field
 
     scene = two_room_house()
     g = goal_index(goal)

@@ -9,7 +9,7 @@ from common.agents.harness import EpisodeRun, run_episode
 from common.agents.random_actions import RandomActionsAgent
 from common.agents.registry import make_agent
 from common.config import load_config
-from common.world.actions import Action
+from common.world.sim.actions import Action
 from tests.test_env import episode, make
 
 
@@ -65,7 +65,7 @@ def test_a_failing_job_stops_the_run_naming_agent_and_episode(workers):
 
     if needs_data.args[0]:
         pytest.skip(needs_data.kwargs["reason"])
-    from common.world.episodes import load_episodes
+    from common.world.task.episodes import load_episodes
     from tests.test_bench_nav import VAL_STD
 
     cfg = load_config()
@@ -104,8 +104,8 @@ def test_a_house_wider_than_the_map_no_longer_crashes_the_planner():
     if needs_data.args[0]:
         pytest.skip(needs_data.kwargs["reason"])
     from common.world.catalog import SceneCatalog
-    from common.world.env import ObjectNavEnv
-    from common.world.episodes import load_episodes
+    from common.world.sim.env import ObjectNavEnv
+    from common.world.task.episodes import load_episodes
     from tests.test_bench_nav import VAL_STD
 
     cfg = load_config()

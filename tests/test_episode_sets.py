@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from common.config import SSAGConfig
-from common.world.episode_sets import (
+from common.world.task.episode_sets import (
     PROTOCOLS,
     SEMEXP_START_CDF,
     SEMEXP_STATS,
@@ -26,8 +26,8 @@ from common.world.episode_sets import (
     start_distance_summary,
     straight_keep_probability,
 )
-from common.world.episodes import EpisodeFileError, load_episode_file, save_episodes
-from common.world.geodesic import goal_field
+from common.world.task.episodes import EpisodeFileError, load_episode_file, save_episodes
+from common.world.task.geodesic import goal_field
 from tests.scenes import needs_data, two_room_house
 
 CFG = SSAGConfig()

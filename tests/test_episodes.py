@@ -15,7 +15,8 @@ from hypothesis import strategies as st
 
 from common.categories import GOAL_CLASSES
 from common.config import AgentConfig, TaskConfig
-from common.world.episodes import (
+from common.world.scene import ObjectInstance, Room, Scene, object_footprint
+from common.world.task.episodes import (
     EPISODE_SCHEMA,
     Episode,
     EpisodeFileError,
@@ -24,8 +25,7 @@ from common.world.episodes import (
     save_episodes,
     scene_goals,
 )
-from common.world.geodesic import geodesic_distance
-from common.world.scene import ObjectInstance, Room, Scene, object_footprint
+from common.world.task.geodesic import geodesic_distance
 
 RES = 0.05
 AGENT = AgentConfig()

@@ -293,7 +293,7 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
         from common.agents.policy_agent import PolicyAgent
         from common.ssag.cooccurrence import load_cooccurrence
         from common.world.catalog import SceneCatalog
-        from common.world.env import ObjectNavEnv
+        from common.world.sim.env import ObjectNavEnv
 
         cat = SceneCatalog(cfg.world, cfg.env.agent, sources=SOURCES)
         eps = benchmark_episodes(cat, cfg, "val", 2, seed=0, min_start_distance=3.0)

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 from common.categories import room_index
 from common.config import AgentConfig, WorldConfig
-from common.world.generator import generate_house
 from common.world.scene import Scene
+from common.world.sources.generator import generate_house
 
 WORLD = WorldConfig()
 AGENT = AgentConfig()

@@ -14,8 +14,10 @@ from hypothesis import strategies as st
 
 from common.categories import OTHER_OBJECT
 from common.config import AgentConfig, TaskConfig
-from common.world import geodesic
-from common.world.geodesic import (
+from common.world.raster import label_regions
+from common.world.scene import ObjectInstance, Room, Scene, object_footprint
+from common.world.task import geodesic
+from common.world.task.geodesic import (
     clear_memory_cache,
     compute_goal_field,
     geodesic_distance,
@@ -23,8 +25,6 @@ from common.world.geodesic import (
     goal_field_key,
     goal_field_path,
 )
-from common.world.raster import label_regions
-from common.world.scene import ObjectInstance, Room, Scene, object_footprint
 
 RES = 0.05
 AGENT = AgentConfig()

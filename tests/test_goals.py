@@ -32,7 +32,7 @@ from common.goals.frontier import cell_classes
 from common.mapping.channels import EXPLORED, NUM_CHANNELS, OBSTACLE, semantic_channel
 from common.ssag.cooccurrence import Cooccurrence
 from common.ssag.room_graph import build_room_graph
-from common.world.noise import Pose
+from common.world.sim.noise import Pose
 
 RES = 0.05
 BED = goal_index("bed")

@@ -22,7 +22,7 @@ from common.mapping.channels import (
 )
 from common.mapping.frames import MapFrame
 from common.mapping.semantic_map import MapUpdateError, SemanticMap
-from common.world.noise import Pose
+from common.world.sim.noise import Pose
 
 SENSOR = SensorConfig()
 H, W = SENSOR.height, SENSOR.width

@@ -19,10 +19,10 @@ from common.config import AgentConfig, WorldConfig, load_config
 from common.mapping.channels import EXPLORED, OBSTACLE, semantic_channel
 from common.mapping.frames import MapFrame, map_from_world
 from common.mapping.semantic_map import SemanticMap
-from common.world.env import ObjectNavEnv
-from common.world.generator import generate_furnished_house
-from common.world.noise import Pose, predicted_position_errors, relative_motion, wrap_angle
 from common.world.scene import object_footprint
+from common.world.sim.env import ObjectNavEnv
+from common.world.sim.noise import Pose, predicted_position_errors, relative_motion, wrap_angle
+from common.world.sources.generator import generate_furnished_house
 
 RES = 0.05
 OBS_LO, OBS_HI = 0.25, 0.89  # MappingConfig defaults: 0.25 m .. camera 0.88 m + 0.01 m

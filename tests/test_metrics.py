@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from common.config import AgentConfig, TaskConfig
-from common.world.episodes import Episode
-from common.world.geodesic import GoalField, compute_goal_field
-from common.world.metrics import (
+from common.world.scene import ObjectInstance, Room, Scene
+from common.world.task.episodes import Episode
+from common.world.task.geodesic import GoalField, compute_goal_field
+from common.world.task.metrics import (
     SPL,
     DistanceToSuccess,
     EpisodeMismatchError,
@@ -20,7 +21,6 @@ from common.world.metrics import (
     Success,
     aggregate,
 )
-from common.world.scene import ObjectInstance, Room, Scene
 
 RES = 0.05
 BED = 3

@@ -15,8 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.config import AgentConfig, NoiseConfig
-from common.world.actions import Action, parse_action
-from common.world.noise import (
+from common.world.sim.actions import Action, parse_action
+from common.world.sim.noise import (
     ActuationModel,
     Motion,
     Pose,

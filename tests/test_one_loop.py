@@ -14,7 +14,7 @@ from common.config import load_config
 from common.policy.network import PolicyNetwork
 from common.ssag.cooccurrence import load_cooccurrence
 from common.transport.messages import Weights
-from common.world.env import ObjectNavEnv
+from common.world.sim.env import ObjectNavEnv
 from services.actor.actor import ActorLoop
 from tests.scenes import two_room_house
 from tests.test_env import episode

@@ -14,7 +14,7 @@ from common.ssag.__main__ import main as ssag_main
 from common.ssag.cooccurrence import load_cooccurrence
 from common.ssag.perception import SSAGPerception
 from common.ssag.room_space import free_space, room_footprints, segmentation_free_space
-from common.world.actions import Action
+from common.world.sim.actions import Action
 from tests.scenes import needs_data
 from tests.test_env import QUIET, episode, make
 

@@ -11,7 +11,7 @@ from bench.phases import PHASES, EpisodePhases, goal_room_mask, play, summarise
 from common.agents.registry import make_agent
 from common.config import load_config
 from common.mapping.frames import map_from_world
-from common.world.noise import Pose
+from common.world.sim.noise import Pose
 from tests.test_env import QUIET, episode, make
 
 

@@ -16,9 +16,10 @@ from hypothesis import strategies as st
 
 from common.categories import NUM_GOAL_CLASSES, OTHER_OBJECT, object_index, room_index
 from common.config import AgentConfig, PlacementConfig, WorldConfig
-from common.world.furniture import FURNITURE, WALL_RULES
-from common.world.generator import generate_furnished_house, generate_house
-from common.world.placement import (
+from common.world.scene import Door, ObjectInstance, Room, Scene, object_footprint
+from common.world.sources.furniture import FURNITURE, WALL_RULES
+from common.world.sources.generator import generate_furnished_house, generate_house
+from common.world.sources.placement import (
     canonical_label,
     footprint_crop,
     furnish,
@@ -26,7 +27,6 @@ from common.world.placement import (
     rect_corners,
     separation,
 )
-from common.world.scene import Door, ObjectInstance, Room, Scene, object_footprint
 
 WORLD = WorldConfig()
 AGENT = AgentConfig()
@@ -241,7 +241,7 @@ def test_procthor_floor_plans() -> None:
     of their own objects, and once with their objects kept (ours must fit around them)."""
     if not (DATA / "procthor" / "assets.json").is_file():
         pytest.skip(f"ProcTHOR data not found under {DATA / 'procthor'}")
-    from common.world.procthor import house_paths, load_procthor
+    from common.world.sources.procthor import house_paths, load_procthor
 
     for k, path in enumerate(house_paths(DATA / "procthor")[:3]):
         house = load_procthor(path, WORLD)
@@ -258,8 +258,8 @@ def test_r2v_floor_plans() -> None:
     toilets excluded, as the catalog does."""
     if not (DATA / "r2v").is_dir():
         pytest.skip(f"R2V data not found under {DATA / 'r2v'}")
-    from common.world.r2v import load_r2v
     from common.world.scene import SceneRejected
+    from common.world.sources.r2v import load_r2v
 
     toilet = frozenset({object_index("toilet")})
     done = 0
@@ -337,7 +337,7 @@ def test_skips_are_counted() -> None:
 
 def test_incremental_navigable_map_is_exact(monkeypatch: pytest.MonkeyPatch) -> None:
     """The crop-wise navigable map the checks run on equals the scene's own, recomputed."""
-    from common.world import placement as P
+    from common.world.sources import placement as P
 
     states = []
     init = P._State.__init__
@@ -381,7 +381,7 @@ def test_room_statistics() -> None:
 
 def _hall_state(objects: tuple[ObjectInstance, ...] = ()):  # noqa: ANN202 - internals
     """State of a 1.0 × 4.0 m "None" room, for driving the checks one candidate at a time."""
-    from common.world import placement as P
+    from common.world.sources import placement as P
 
     scene = _make_scene((40, 100), [("None", (10, 30, 10, 90))], [], objects)
     st = P._State(scene, CFG, AGENT)

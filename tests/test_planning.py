@@ -27,7 +27,7 @@ from common.planning import (
 )
 from common.planning.fmm_planner import same_component
 from common.planning.stuck import Recovery
-from common.world.actions import Action
+from common.world.sim.actions import Action
 
 RES = 0.05
 AGENT = AgentConfig()

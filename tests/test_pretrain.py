@@ -24,8 +24,8 @@ from common.policy.labels import (
     regret,
 )
 from common.policy.pretrain_data import DATA_VERSION, DecisionSet, PretrainDataError
-from common.world.geodesic import GoalField, geodesic_distance
-from common.world.noise import Pose
+from common.world.sim.noise import Pose
+from common.world.task.geodesic import GoalField, geodesic_distance
 
 RES = 0.05
 

@@ -19,7 +19,9 @@ from hypothesis import strategies as st
 
 from common.categories import OBJECT_CLASSES, OTHER_OBJECT, object_index
 from common.config import WorldConfig
-from common.world.procthor import (
+from common.world.raster import polygon_mask
+from common.world.scene import Scene, SceneRejected, object_footprint
+from common.world.sources.procthor import (
     OBJECT_TYPE_TO_CLASS,
     AssetInfo,
     house_paths,
@@ -28,8 +30,6 @@ from common.world.procthor import (
     object_extents,
     unity_yaw_to_world,
 )
-from common.world.raster import polygon_mask
-from common.world.scene import Scene, SceneRejected, object_footprint
 
 DATA = (Path(__file__).resolve().parents[1] / ".." / "shared" / "data").resolve()
 PROCTHOR = DATA / "procthor"

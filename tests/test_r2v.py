@@ -14,11 +14,11 @@ from hypothesis import strategies as st
 
 from common.categories import OTHER_OBJECT, ROOM_CLASSES, object_index, room_index
 from common.config import R2VConfig, WorldConfig
-from common.world.r2v import LABEL_TO_ROOM, load_r2v, room_type_of
-from common.world.r2v_parse import ROOM_LABELS, gap_connectors, parse_r2v
-from common.world.r2v_scale import agreeing_majority, estimate_scale
 from common.world.raster import label_regions
 from common.world.scene import Scene, SceneRejected, object_footprint
+from common.world.sources.r2v import LABEL_TO_ROOM, load_r2v, room_type_of
+from common.world.sources.r2v_parse import ROOM_LABELS, gap_connectors, parse_r2v
+from common.world.sources.r2v_scale import agreeing_majority, estimate_scale
 
 DATA = (Path(__file__).resolve().parents[1] / ".." / "shared" / "data").resolve()
 R2V = DATA / "r2v"

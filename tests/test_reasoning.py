@@ -23,7 +23,7 @@ from common.reasoning.train import predict, train_model
 from common.ssag.edge_features import EDGE_DIM
 from common.ssag.node_features import NODE_DIM, PRIOR
 from common.ssag.room_graph import build_room_graph
-from common.world.noise import Pose
+from common.world.sim.noise import Pose
 from tests.scenes import two_room_house
 
 SMALL = ReasoningConfig(hidden_size=16, heads=2, dropout=0.0)
@@ -213,15 +213,15 @@ def test_episode_snapshots_label_bedroom_nodes_with_noise_off():
     from common.reasoning.dataset import run_episode
     from common.ssag.cooccurrence import load_cooccurrence
     from common.ssag.perception import SSAGPerception
-    from common.world.env import ObjectNavEnv
-    from common.world.episodes import Episode
+    from common.world.sim.env import ObjectNavEnv
+    from common.world.task.episodes import Episode
 
     cfg = load_config(overrides=["env.noise.preset=off", "env.detector.preset=off",
                                  "env.render_rgb=false", "reasoning.dataset.episode_steps=100",
                                  "perception.mapping.map_size_cells=320"])
     scene = two_room_house()
     env = ObjectNavEnv(cfg, scenes=[scene], split="test")
-    from common.world.geodesic import goal_field
+    from common.world.task.geodesic import goal_field
 
     start = (6.4, 3.9, 0.0)  # in the bedroom, beside the bed
     field = goal_field(scene, goal_index("couch"), cfg.env.agent, cfg.env.task)

@@ -17,8 +17,8 @@ from hypothesis import strategies as st
 
 from common.categories import OTHER_OBJECT, object_index, room_index
 from common.config import SensorConfig
-from common.world.render import FOG_COLOUR, WALL_PALETTE, Frame, Renderer
 from common.world.scene import ObjectInstance, Room, Scene, SceneError
+from common.world.sim.render import FOG_COLOUR, WALL_PALETTE, Frame, Renderer
 
 RES = 0.05
 SENSOR = SensorConfig()

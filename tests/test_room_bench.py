@@ -12,7 +12,7 @@ from common.config import load_config
 from common.mapping.channels import EXPLORED, NUM_CHANNELS, OBSTACLE
 from common.mapping.frames import map_from_world
 from common.reasoning.labels import true_room_labels
-from common.world.noise import Pose
+from common.world.sim.noise import Pose
 from tests.scenes import two_room_house
 
 S, RES = 480, 0.05

@@ -275,7 +275,7 @@ def test_procthor_houses_edges_match_their_doors() -> None:
     """Ground-truth rooms grown over their door openings (as the segmentation's dilation does):
     every door between two rooms is an edge, no edge lacks a door, and single doors narrower
     than door_width_norm have the width and centre of the annotated door to ~2 cells."""
-    from common.world.procthor import load_procthor
+    from common.world.sources.procthor import load_procthor
 
     houses = sorted((DATA / "procthor").glob("house_*.json"))[:8]
     if not houses:

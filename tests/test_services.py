@@ -21,7 +21,7 @@ from common.policy.observation import collate
 from common.transport.codec import encode_array, quantise_map
 from common.transport.keys import RunKeys
 from common.transport.messages import TrajectoryChunk, Weights, pack_graphs
-from common.world.env import ObjectNavEnv
+from common.world.sim.env import ObjectNavEnv
 from deploy.local_all import run_local
 from services.actor.actor import ActorLoop
 from services.learner.checkpoints import list_checkpoints, read_checkpoint

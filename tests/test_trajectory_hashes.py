@@ -25,7 +25,7 @@ RECORDED = {
 
 
 def played(name: str, episodes, scenes, cfg) -> str:
-    from common.world.env import ObjectNavEnv
+    from common.world.sim.env import ObjectNavEnv
 
     rec = []
     for e in episodes:
@@ -42,7 +42,7 @@ def played(name: str, episodes, scenes, cfg) -> str:
 @needs_data
 def test_agents_play_the_recorded_trajectories():
     from common.world.catalog import SceneCatalog
-    from common.world.episodes import load_episodes
+    from common.world.task.episodes import load_episodes
     from tests.test_bench_nav import VAL_STD
 
     cfg = load_config()

@@ -13,9 +13,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol
 
-from common.world.actions import Action
-from common.world.geodesic import GoalField
 from common.world.scene import Scene
+from common.world.sim.actions import Action
+from common.world.task.geodesic import GoalField
 
 
 @dataclass

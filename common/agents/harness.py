@@ -2,7 +2,7 @@
 
 * :class:`EpisodeRun` is the episode loop, a step at a time, of every caller: the benchmark
   (:func:`run_episode` plays one episode of an :class:`~common.agents.agent.Agent` in an
-  :class:`~common.world.env.ObjectNavEnv` and returns an :class:`EpisodeResult`: the env's
+  :class:`~common.world.sim.env.ObjectNavEnv` and returns an :class:`EpisodeResult`: the env's
   metrics (success, SPL, DTS, path length, steps), the trajectory, timings), ``bench agent``
   (its ``timings``), the evaluator, the actor (K :class:`EpisodeStream` s stepped in turn)
   and the data collectors; what a caller adds are :class:`EpisodeHooks`;
@@ -29,10 +29,10 @@ from tqdm import tqdm
 from common.agents.agent import Agent, Truth
 from common.categories import NUM_GOAL_CLASSES
 from common.config import SSAGConfig
-from common.world.actions import Action
 from common.world.catalog import SceneCatalog
-from common.world.env import ObjectNavEnv
-from common.world.episodes import Episode, generate_episodes
+from common.world.sim.actions import Action
+from common.world.sim.env import ObjectNavEnv
+from common.world.task.episodes import Episode, generate_episodes
 
 
 @dataclass

@@ -48,8 +48,8 @@ from common.planning import LocalPlanner
 from common.ssag.cooccurrence import Cooccurrence
 from common.ssag.perception import SSAGPerception
 from common.ssag.room_graph import RoomGraph
-from common.world.actions import Action
-from common.world.noise import wrap_angle
+from common.world.sim.actions import Action
+from common.world.sim.noise import wrap_angle
 
 #: Calls per stage whose times ``stats`` medians: a window, so that a long-lived agent (an
 #: actor's, for hours) keeps constant memory.

@@ -51,7 +51,7 @@ class OracleGraphAgent(ModularAgent):
         """The true-room graph of the current map and its one-hot true types (n, 7)."""
         from common.mapping.frames import map_from_world
         from common.reasoning.labels import true_room_labels
-        from common.world.noise import Pose
+        from common.world.sim.noise import Pose
 
         start = getattr(self, "start_truth", None)
         if start is None or truth is None:

@@ -21,8 +21,8 @@ import numpy as np
 
 from common.agents.agent import Truth
 from common.config import AgentConfig, OraclePathConfig
-from common.world.actions import Action
-from common.world.noise import wrap_angle
+from common.world.sim.actions import Action
+from common.world.sim.noise import wrap_angle
 
 
 class OraclePathAgent:

@@ -49,7 +49,7 @@ from common.policy.network import PolicyNetwork
 from common.policy.observation import PolicyObservation, collate, observation_from_perception
 from common.policy.reward import PerceptionReward
 from common.ssag.cooccurrence import Cooccurrence
-from common.world.actions import Action
+from common.world.sim.actions import Action
 
 
 @dataclass(frozen=True, eq=False)

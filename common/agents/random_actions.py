@@ -12,7 +12,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from common.agents.agent import Truth
-from common.world.actions import Action
+from common.world.sim.actions import Action
 
 
 class RandomActionsAgent:

@@ -51,7 +51,7 @@ class OracleRoomsAgent(ModularAgent):
 
     def reset(self, obs: Mapping[str, Any], truth: Truth | None) -> None:
         from common.mapping.frames import map_from_world
-        from common.world.noise import Pose
+        from common.world.sim.noise import Pose
 
         if truth is None:
             raise ValueError("oracle-rooms is privileged: it needs the episode's Truth")

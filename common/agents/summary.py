@@ -3,7 +3,7 @@
 Below both ``bench nav`` and the evaluator service (they import it; it imports neither).
 
 * :func:`summarise`: per agent SR / SPL / DTS means with 95 % percentile-bootstrap intervals
-  (:func:`common.world.metrics.aggregate`), per goal category and per source, wrong stops;
+  (:func:`common.world.task.metrics.aggregate`), per goal category and per source, wrong stops;
 * :func:`paired_comparison`: two agents on the episodes both played: the mean difference of each
   metric with a 95 % *paired* bootstrap interval (episodes resampled jointly, so the variation
   between episodes, which dwarfs the difference between agents, cancels), and the ratio of the
@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from common.world.metrics import aggregate
+from common.world.task.metrics import aggregate
 
 #: The headline metrics, in table order.
 METRICS = ("success", "spl", "dts")

@@ -80,7 +80,7 @@ class NoiseConfig(Strict):
     defaults are of the order of habitat's LoCoBot model: a 0.25 m step lands with 2 cm std
     along and 1 cm across the heading, a 30° turn with 1.5° std. The pose sensor reports each
     true motion with 1 cm (x, y) and 0.1° (yaw) std, so dead reckoning drifts as derived in
-    :func:`common.world.noise.predicted_position_errors`: heading errors dominate (each rotates
+    :func:`common.world.sim.noise.predicted_position_errors`: heading errors dominate (each rotates
     the rest of the path): a 500-step random walk (60 % forward) drifts ≈ 0.45 m RMS at the
     default and ≈ 1.4 m at ``strong`` (3 cm / 0.3° per step).
     """
@@ -137,7 +137,7 @@ class DetectorConfig(Strict):
     mask_erode_px: int = Field(1, ge=0, le=10, description="mask boundary imprecision")
     confidence_threshold: float = Field(0.9, ge=0, le=1, description="§4.1")
     # Share of the detection latent's variance that is per instance and persists over an
-    # episode (common/world/detector.py): 0 = independent frames, 1 = the same outcome every
+    # episode (common/world/sim/detector.py): 0 = independent frames, 1 = the same outcome every
     # frame at a given mean recall. 0.5 (our choice): real detectors miss the same atypical or
     # occluded instance over many frames, yet viewpoint changes still matter.
     difficulty_correlation: float = Field(0.5, ge=0, le=1, description="per-instance persistence")

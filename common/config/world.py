@@ -28,7 +28,7 @@ class SplitConfig(Strict):
 
 
 class ProcTHORConfig(Strict):
-    """Loading ProcTHOR houses (``common/world/procthor.py``)."""
+    """Loading ProcTHOR houses (``common/world/sources/procthor.py``)."""
 
     # Outdoor band kept around the house's floor polygons, so that the exterior walls' full
     # thickness and a ring of outdoor cells lie inside the grid (0.5 m: the world issue's minimum).
@@ -42,7 +42,8 @@ class ProcTHORConfig(Strict):
 
 
 class R2VConfig(Strict):
-    """Loading R2V real floor plans (``common/world/r2v.py``, ``r2v_parse.py``, ``r2v_scale.py``).
+    """Loading R2V real floor plans (``common/world/sources/r2v.py``, ``r2v_parse.py``,
+    ``r2v_scale.py``).
 
     Scale cue sizes are real Japanese apartment sizes, tuned within their real ranges so that
     no cue is biased against the others over the shipped plans (median over plans of each
@@ -117,8 +118,8 @@ class R2VConfig(Strict):
 
 
 class PlacementConfig(Strict):
-    """Seeded furniture placement model (``common/world/placement.py``; spec table in
-    ``common/world/furniture.py``). Distances in metres."""
+    """Seeded furniture placement model (``common/world/sources/placement.py``; spec table in
+    ``common/world/sources/furniture.py``). Distances in metres."""
 
     max_tries: int = Field(30, ge=1, le=1000,
                            description="candidate poses per object before it is skipped")
@@ -145,7 +146,7 @@ class PlacementConfig(Strict):
 
 
 class GeneratorConfig(Strict):
-    """Procedural multi-room houses (``common/world/generator.py``). Areas in m² are room
+    """Procedural multi-room houses (``common/world/sources/generator.py``). Areas in m² are room
     interiors (walls excluded); ranges are (low, high), drawn uniformly unless stated."""
 
     min_rooms: int = Field(4, ge=4, le=16, description="rooms per house incl. corridor, "

@@ -15,7 +15,7 @@ import numpy as np
 
 from common.categories import NUM_GOAL_CLASSES
 from common.mapping.channels import EXPLORED, NUM_CHANNELS, OBSTACLE
-from common.world.noise import Pose
+from common.world.sim.noise import Pose
 
 #: Anything with ``x`` and ``y`` in metres (a :class:`Pose`) or an ``(x, y)`` pair.
 PositionLike = Pose | tuple[float, float] | np.ndarray

@@ -46,7 +46,7 @@ from common.goals.frontier import (
     reachable_mask,
 )
 from common.goals.heatmap import outside_value, semantic_heatmap
-from common.world.geodesic import geodesic_distance
+from common.world.task.geodesic import geodesic_distance
 
 #: ``π_θ`` must sum to 1 within this.
 POLICY_SUM_TOL = 1e-4

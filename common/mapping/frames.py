@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.world.noise import Pose
+from common.world.sim.noise import Pose
 
 
 def _as_float_array(v: float | np.ndarray) -> np.ndarray | float:

@@ -1,6 +1,6 @@
 """Depth → point cloud → height-sliced grid projection (SemExp's mapping recipe, paper §3.1).
 
-Geometry (exactly the renderer's camera, :mod:`common.world.render`)
+Geometry (exactly the renderer's camera, :mod:`common.world.sim.render`)
 ------------------------------------------------------------------
 A level pinhole camera, focal ``f = (W/2) / tan(HFOV/2)`` px. Pixel ``(u, v)`` (``u`` column,
 ``v`` row from the top) has the camera-frame direction ``(x_c, y_c, 1)`` with

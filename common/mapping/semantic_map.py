@@ -5,7 +5,7 @@ State: a float32 grid ``(19, S, S)`` (channel layout :mod:`common.mapping.channe
 map ``y``, columns along map ``x``, the cell convention of :mod:`common.world.scene`) and the
 estimated pose in the MAP frame. :meth:`SemanticMap.reset` puts the agent at the map centre,
 ``(S·res/2, S·res/2, 0)`` (S = 480, res = 0.05: a 24 m map, §4.1). :meth:`SemanticMap.update`
-first dead-reckons the odometry reading (:func:`common.world.noise.integrate`) — the map never
+first dead-reckons the odometry reading (:func:`common.world.sim.noise.integrate`) — the map never
 sees the true pose — then projects the frame from the new estimate
 (:mod:`common.mapping.projection`, where the pixel geometry and the height slices are stated).
 :mod:`common.mapping.frames` relates the map frame to the world frame.
@@ -57,7 +57,7 @@ from common.mapping.channels import (
     PAST_LOCATIONS,
     SEMANTIC_START,
 )
-from common.world.noise import Pose, integrate
+from common.world.sim.noise import Pose, integrate
 
 
 @njit(cache=True)

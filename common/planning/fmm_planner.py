@@ -11,7 +11,7 @@ Method (FMM)" (§3.4) and says nothing more; this follows SemExp's planner (NOTE
   by a margin, each side at most ``max_cells``. Along an axis where that box is too long, the
   window keeps the agent ``margin`` cells from its near edge and extends towards the goal.
 * **Distance field** (:func:`distance_field`): geodesic distance from the goal cells through the
-  traversable cells, by :func:`common.world.geodesic.geodesic_distance` (scikit-fmm, second
+  traversable cells, by :func:`common.world.task.geodesic.geodesic_distance` (scikit-fmm, second
   order, half-cell corrected: metres between cell centres, ``inf`` where unreachable).
 * **Path** (:func:`descend`): steepest descent of that field over the 8 neighbours, never onto
   an unreachable cell and never cutting a corner (a diagonal step needs both orthogonal
@@ -31,9 +31,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from common.world.actions import Action
-from common.world.geodesic import geodesic_distance
-from common.world.noise import wrap_angle
+from common.world.sim.actions import Action
+from common.world.sim.noise import wrap_angle
+from common.world.task.geodesic import geodesic_distance
 
 
 @dataclass(frozen=True)

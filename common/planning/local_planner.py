@@ -43,8 +43,8 @@ from common.config import AgentConfig, PlanningConfig
 from common.planning import fmm_planner as fp
 from common.planning.collision_map import CollisionMap
 from common.planning.stuck import Recovery, StuckDetector
-from common.world.actions import Action
 from common.world.raster import disk
+from common.world.sim.actions import Action
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from collections import deque
 import numpy as np
 
 from common.config import PlanningConfig
-from common.world.actions import Action
+from common.world.sim.actions import Action
 
 
 class StuckDetector:

@@ -8,7 +8,7 @@ maps those cells through the map frame into the scene and reads two TRUE geodesi
 
 * ``d_goal[b]``: from the cell to the success region (``GoalField.distance_to_success``);
 * ``d_agent[b]``: from the agent's true position to the cell (one FMM over the true navigable
-  grid, :func:`common.world.geodesic.geodesic_distance`).
+  grid, :func:`common.world.task.geodesic.geodesic_distance`).
 
 A candidate cell of the estimated map may fall on a true cell that is not navigable (pose drift,
 the agent radius 0.18 m vs the map clearance 0.15 m): both fields are min-filtered over a disk
@@ -47,8 +47,8 @@ from common.goals.checks import PositionLike, agent_cell
 from common.goals.frontier import cell_classes, reachable_mask
 from common.goals.poe import GoalSelection
 from common.mapping.frames import MapFrame
-from common.world.geodesic import GoalField, geodesic_distance
 from common.world.raster import disk
+from common.world.task.geodesic import GoalField, geodesic_distance
 
 __all__ = ["BIG_DISTANCE", "TargetKind", "block_cells", "block_distances", "detour_target",
            "horizon_target", "potential_target", "regret", "remaining_distance",

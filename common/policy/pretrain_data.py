@@ -1,6 +1,6 @@
 """Decision states with privileged labels, for the warm start of π_θ (:mod:`.pretrain`).
 
-Collection (:func:`collect_episode`): episode ``k`` resets an :class:`~common.world.env.
+Collection (:func:`collect_episode`): episode ``k`` resets an :class:`~common.world.sim.env.
 ObjectNavEnv` of the TRAIN split (default noise) with seed ``(seed, k)`` and plays it to the end
 with the ``ssag-ppo`` agent itself (:class:`~common.agents.policy_agent.PolicyAgent`, greedy):
 in round 0 with a UNIFORM π_θ (actor weights zero, graph stream = the packaged reasoner), which
@@ -254,7 +254,7 @@ class _DecisionStates(EpisodeHooks):
 
     def begin(self, run: EpisodeRun) -> None:
         from common.mapping.frames import map_from_world
-        from common.world.noise import Pose
+        from common.world.sim.noise import Pose
 
         super().begin(run)
         m = self.config.perception.mapping
@@ -330,7 +330,7 @@ def _make_runner(config: SSAGConfig, weights: str | None) -> dict[str, Any]:
 
     from common.agents.policy_agent import PolicyAgent
     from common.ssag.cooccurrence import load_cooccurrence
-    from common.world.env import ObjectNavEnv
+    from common.world.sim.env import ObjectNavEnv
 
     torch.set_num_threads(1)
     cfg = config.model_copy(update={"policy": config.policy.model_copy(

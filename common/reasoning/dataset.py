@@ -1,7 +1,7 @@
 """Data sets of room graphs with true room types, from partially explored scenes.
 
 Generation (:func:`generate_graph_set`): episode ``k`` of a split resets an
-:class:`~common.world.env.ObjectNavEnv` of that split (default noise: actuation, odometry and
+:class:`~common.world.sim.env.ObjectNavEnv` of that split (default noise: actuation, odometry and
 detector) with seed ``(seed, k)``, drives it for ``ReasoningDatasetConfig.episode_steps`` steps
 with the privileged :class:`~common.reasoning.driver.WaypointFollower` (through the
 benchmark's episode loop, :class:`~common.agents.harness.EpisodeRun`), feeds every observation
@@ -41,7 +41,7 @@ from common.agents.harness import EpisodeHooks, EpisodeRun
 from common.config import SSAGConfig
 from common.ssag.edge_features import EDGE_DIM
 from common.ssag.node_features import NODE_DIM
-from common.world.episodes import Episode
+from common.world.task.episodes import Episode
 
 #: Bump when anything that changes stored graph sets changes (driver, labels, layout).
 DATASET_VERSION = 1
@@ -219,7 +219,7 @@ def _worker_init(config_json: str, split: str) -> None:
 def _make_runner(config: SSAGConfig, split: str) -> dict[str, Any]:
     from common.ssag.cooccurrence import load_cooccurrence
     from common.ssag.perception import SSAGPerception
-    from common.world.env import ObjectNavEnv
+    from common.world.sim.env import ObjectNavEnv
 
     env = ObjectNavEnv(config, split=split)
     perception = SSAGPerception(config.perception, config.env.sensor,
@@ -238,7 +238,7 @@ class _Snapshots(EpisodeHooks):
 
     def begin(self, run: EpisodeRun) -> None:
         from common.mapping.frames import map_from_world
-        from common.world.noise import Pose
+        from common.world.sim.noise import Pose
 
         super().begin(run)
         self.perception.reset(run.obs)

@@ -6,7 +6,7 @@ an ObjectNavEnv episode through a sequence of random waypoints, so that the perc
 
 * a waypoint is a navigable cell drawn uniformly among those at geodesic distance
   ``>= waypoint_min_distance`` from the agent (any reachable cell if none is that far);
-* the path to it descends the FMM distance field of :func:`common.world.geodesic.
+* the path to it descends the FMM distance field of :func:`common.world.task.geodesic.
   geodesic_distance`: the target is the lowest-distance cell within a 0.35 m disk around the
   agent; the driver turns towards it when the heading error exceeds half a turn step, else
   moves forward;
@@ -28,9 +28,9 @@ import numpy as np
 
 from common.agents.agent import Truth
 from common.config import AgentConfig, ReasoningDatasetConfig
-from common.world.actions import Action
-from common.world.geodesic import geodesic_distance
-from common.world.noise import Pose, wrap_angle
+from common.world.sim.actions import Action
+from common.world.sim.noise import Pose, wrap_angle
+from common.world.task.geodesic import geodesic_distance
 
 LOOKAHEAD_M = 0.35
 PATIENCE_STEPS = 30

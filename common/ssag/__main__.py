@@ -53,8 +53,8 @@ def cmd_show(args: argparse.Namespace) -> int:
     from common.ssag.draw import save_perception_png
     from common.ssag.perception import SSAGPerception
     from common.world.demo import random_action
-    from common.world.env import ObjectNavEnv
-    from common.world.episodes import generate_episodes
+    from common.world.sim.env import ObjectNavEnv
+    from common.world.task.episodes import generate_episodes
 
     cfg, cat = catalog_from_args(args)
     ref, scene = load_scene_or_exit(cat, args.scene)

@@ -6,8 +6,8 @@
   first-person RGB / depth / semantic frames of that episode's start and a turn in place;
 * ``episodes --split S --per-scene K --seed N --out FILE``: write an episode set (JSON);
 * ``episode-set --protocol semexp|habitat|long --split S --count N --out FILE``: a standard
-  episode set (:mod:`common.world.episode_sets`) with its header, and a PNG of its start-distance
-  distribution against SemExp's;
+  episode set (:mod:`common.world.task.episode_sets`) with its header, and a PNG of its
+  start-distance distribution against SemExp's;
 * ``demo --out DIR``: one episode of a random agent, written as PNGs, with its metrics.
 """
 
@@ -41,7 +41,7 @@ def cmd_stats(args: argparse.Namespace) -> int:
 
 
 def _episodes_for(scene, cfg, split: str, count: int, seed: int):
-    from common.world.episodes import generate_episodes
+    from common.world.task.episodes import generate_episodes
 
     return generate_episodes(scene, split, count, seed, cfg.env.agent, cfg.env.task,
                              cfg.world.cache_dir / "geodesic")
@@ -49,7 +49,7 @@ def _episodes_for(scene, cfg, split: str, count: int, seed: int):
 
 def cmd_show(args: argparse.Namespace) -> int:
     from common.world.draw import save_frames_png, save_scene_png
-    from common.world.geodesic import goal_field
+    from common.world.task.geodesic import goal_field
 
     cfg, cat = _catalog(args)
     ref, scene = load_scene_or_exit(cat, args.scene)
@@ -74,7 +74,7 @@ def cmd_show(args: argparse.Namespace) -> int:
 def _write_episode_frames(scene, cfg, ep, out: Path, save_frames_png) -> None:
     import math
 
-    from common.world.render import Renderer
+    from common.world.sim.render import Renderer
 
     renderer = Renderer(scene, cfg.env.sensor)
     x, y, yaw = ep.start
@@ -88,7 +88,7 @@ def _write_episode_frames(scene, cfg, ep, out: Path, save_frames_png) -> None:
 
 
 def cmd_episodes(args: argparse.Namespace) -> int:
-    from common.world.episodes import save_episodes
+    from common.world.task.episodes import save_episodes
 
     cfg, cat = _catalog(args)
     scenes, rejected = cat.load_many(cat.refs(args.split), progress=True)
@@ -103,7 +103,7 @@ def cmd_episodes(args: argparse.Namespace) -> int:
 
 
 def cmd_episode_set(args: argparse.Namespace) -> int:
-    from common.world.episode_sets import (
+    from common.world.task.episode_sets import (
         SEMEXP_STATS,
         episode_set_meta,
         get_protocol,
@@ -111,7 +111,7 @@ def cmd_episode_set(args: argparse.Namespace) -> int:
         select_episodes,
         start_distance_summary,
     )
-    from common.world.episodes import save_episodes
+    from common.world.task.episodes import save_episodes
 
     if args.count < 1:
         sys.exit(f"error: --count must be >= 1, got {args.count}")

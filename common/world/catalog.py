@@ -39,9 +39,10 @@ from common.world.splits import check_split, split_of
 SOURCES: tuple[str, ...] = ("r2v", "procthor", "generated")
 
 _SCENE_MODULES = (
-    "scene.py", "raster.py", "r2v.py", "r2v_parse.py", "r2v_scale.py", "procthor.py",
-    "placement.py", "placement_geometry.py", "placement_state.py", "placement_poses.py",
-    "furniture.py", "generator.py", "generator_layout.py", "generator_doors.py",
+    "scene.py", "raster.py", "sources/r2v.py", "sources/r2v_parse.py", "sources/r2v_scale.py",
+    "sources/procthor.py", "sources/placement.py", "sources/placement_geometry.py",
+    "sources/placement_state.py", "sources/placement_poses.py", "sources/furniture.py",
+    "sources/generator.py", "sources/generator_layout.py", "sources/generator_doors.py",
 )
 
 
@@ -80,10 +81,10 @@ def _settings_json(world: WorldConfig, agent: AgentConfig) -> str:
 
 def build_scene(ref: SceneRef, world: WorldConfig, agent: AgentConfig) -> Scene:
     """Build one scene from its source, uncached. Raises :class:`SceneRejected`."""
-    from common.world.placement import furnish
+    from common.world.sources.placement import furnish
 
     if ref.source == "r2v":
-        from common.world.r2v import load_r2v
+        from common.world.sources.r2v import load_r2v
 
         assert ref.path is not None
         scene = load_r2v(ref.path, world)
@@ -92,12 +93,12 @@ def build_scene(ref: SceneRef, world: WorldConfig, agent: AgentConfig) -> Scene:
         return furnish(scene, seed, world.placement, agent,
                        exclude=frozenset({object_index("toilet")}))
     if ref.source == "procthor":
-        from common.world.procthor import load_procthor
+        from common.world.sources.procthor import load_procthor
 
         assert ref.path is not None
         return load_procthor(ref.path, world)
     if ref.source == "generated":
-        from common.world.generator import generate_house
+        from common.world.sources.generator import generate_house
 
         assert ref.seed is not None
         scene = generate_house(ref.seed, world)

@@ -14,10 +14,10 @@ import numpy as np
 from tqdm import tqdm
 
 from common.config import SSAGConfig
-from common.world.actions import Action
 from common.world.catalog import SceneCatalog
 from common.world.draw import save_frames_png, save_scene_png
-from common.world.env import ObjectNavEnv
+from common.world.sim.actions import Action
+from common.world.sim.env import ObjectNavEnv
 
 
 def random_action(rng: np.random.Generator) -> Action:

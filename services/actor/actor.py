@@ -40,10 +40,10 @@ from common.policy.network import PolicyNetwork
 from common.reasoning.labels import node_truth
 from common.ssag.cooccurrence import Cooccurrence, load_cooccurrence
 from common.transport.messages import TrajectoryChunk, Weights, pack_graphs, state_spec
-from common.world.actions import Action
-from common.world.env import ObjectNavEnv
-from common.world.noise import Pose
 from common.world.scene import Scene
+from common.world.sim.actions import Action
+from common.world.sim.env import ObjectNavEnv
+from common.world.sim.noise import Pose
 
 log = logging.getLogger(__name__)
 

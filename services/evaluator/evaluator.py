@@ -325,7 +325,7 @@ class Evaluator:
         (:func:`~services.evaluator.records.version_record`)."""
         from common.agents.harness import run_episode
         from common.agents.policy_agent import PolicyAgent
-        from common.world.env import ObjectNavEnv
+        from common.world.sim.env import ObjectNavEnv
 
         t0 = time.perf_counter()
         results = []
@@ -353,7 +353,7 @@ class Evaluator:
         (:mod:`services.evaluator.baseline`)."""
         from common.agents.harness import run_episode
         from common.agents.registry import make_agent
-        from common.world.env import ObjectNavEnv
+        from common.world.sim.env import ObjectNavEnv
         from services.evaluator.baseline import baseline_key, load_or_play_baseline
 
         assert self.baseline is not None

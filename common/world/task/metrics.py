@@ -36,8 +36,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from common.world.episodes import Episode
-from common.world.geodesic import GoalField
+from common.world.task.episodes import Episode
+from common.world.task.geodesic import GoalField
 
 #: Largest accepted difference (m) between an episode's stored start distance and the field's.
 START_DISTANCE_TOLERANCE = 1e-3

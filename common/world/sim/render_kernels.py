@@ -1,4 +1,4 @@
-"""numba kernels of the egocentric renderer (:mod:`common.world.render` documents the camera).
+"""numba kernels of the egocentric renderer (:mod:`common.world.sim.render` documents the camera).
 
 One call of :func:`render_frame` draws one frame column by column. For column ``u`` the
 horizontal ray ``(x, y) + s·d_u`` with ``d_u = forward + x_c(u)·right`` carries every pixel of the

@@ -1,4 +1,4 @@
-"""Placement state and candidate testing for :func:`common.world.placement.furnish`.
+"""Placement state and candidate testing for :func:`common.world.sources.placement.furnish`.
 
 :class:`_State` holds what the checks run on (the navigable map, updated crop-wise; door zones;
 every object's box; the goal zones to keep reachable) and :class:`_RoomCtx` one room's cells,
@@ -17,14 +17,14 @@ import numpy as np
 
 from common.categories import NUM_GOAL_CLASSES
 from common.config import AgentConfig, PlacementConfig
-from common.world.furniture import ALIASES, WALL_RULES, Furniture
-from common.world.placement_geometry import (
+from common.world.scene import ObjectInstance, Scene
+from common.world.sources.furniture import ALIASES, WALL_RULES, Furniture
+from common.world.sources.placement_geometry import (
     footprint_crop,
     point_rect_distance,
     rect_corners,
     separation,
 )
-from common.world.scene import ObjectInstance, Scene
 
 #: Cap (m) of the width-dependent part of a box door zone's reach: a 1.75 m sliding door keeps
 #: the reach of a 1.0 m door (0.5 m + agent diameter from the door centre line).

@@ -1,5 +1,5 @@
-"""The furniture spec of the placement model (:mod:`common.world.placement`): what goes in which
-room, how big it is, how high, and by which rule it is placed.
+"""The furniture spec of the placement model (:mod:`common.world.sources.placement`): what goes
+in which room, how big it is, how high, and by which rule it is placed.
 
 Two tables.
 

@@ -1,4 +1,4 @@
-"""Room layout of the procedural houses (:mod:`common.world.generator`): which rooms a house
+"""Room layout of the procedural houses (:mod:`common.world.sources.generator`): which rooms a house
 has (:func:`_compose`) and their rectangles on the wall-line lattice, either a corridor *spine*
 with a strip of rooms on each side (:func:`_spine`, variants A1/A2/B1–B4) or a *compact* house
 without a corridor (:func:`_compact`). The rules and size ranges are in the generator module's

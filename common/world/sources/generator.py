@@ -1,6 +1,6 @@
 """Seeded procedural multi-room houses (unfurnished), the third scene source beside R2V plans
 and ProcTHOR houses; :func:`generate_furnished_house` adds furniture by
-:func:`common.world.placement.furnish`.
+:func:`common.world.sources.placement.furnish`.
 
 Layout (all sizes drawn from :class:`common.config.GeneratorConfig`, interiors in metres):
 
@@ -25,7 +25,7 @@ Layout (all sizes drawn from :class:`common.config.GeneratorConfig`, interiors i
 * Doors (0.8–1.0 m, never closer than 0.1 m to a corner): a minimum spanning tree over the
   adjacent room pairs, with costs that prefer corridor and public-room doors (bathrooms hang
   off the corridor), plus extra doors between adjacent public rooms (loops) and occasional
-  en-suite doors (:mod:`common.world.generator_doors`).
+  en-suite doors (:mod:`common.world.sources.generator_doors`).
 
 Geometry on the grid (cells of ``world.resolution``): every room is an axis-aligned rectangle on
 a lattice of wall centre lines; each rectangle edge is a wall band ``world.wall_thickness``
@@ -38,7 +38,7 @@ surrounds the outer walls. ``metadata["generator"]`` records each room's interio
 Same seed and config → identical :meth:`Scene.content_hash`.
 
 The room layout (composition, spine and compact variants) is in
-:mod:`common.world.generator_layout`; this module rasterises it.
+:mod:`common.world.sources.generator_layout`; this module rasterises it.
 """
 
 from __future__ import annotations
@@ -49,9 +49,9 @@ import numpy as np
 
 from common.categories import room_index
 from common.config import AgentConfig, WorldConfig
-from common.world.generator_doors import _doors
-from common.world.generator_layout import _compact, _compose, _Grid, _spine
 from common.world.scene import Door, Room, Scene
+from common.world.sources.generator_doors import _doors
+from common.world.sources.generator_layout import _compact, _compose, _Grid, _spine
 
 GENERATOR_VERSION = 1
 
@@ -163,6 +163,6 @@ def generate_house(seed: int, world: WorldConfig) -> Scene:
 
 def generate_furnished_house(seed: int, world: WorldConfig, agent: AgentConfig) -> Scene:
     """:func:`generate_house` furnished by the placement model with the same seed."""
-    from common.world.placement import furnish
+    from common.world.sources.placement import furnish
 
     return furnish(generate_house(seed, world), seed, world.placement, agent)

@@ -13,7 +13,7 @@ Observation (a ``Dict`` space):
   float32 (H, W); consumers keep pixels above ``detector.confidence_threshold`` (0.9, §4.1);
 * ``odometry`` float32 (3,): the pose sensor's reading of the last motion ``[dx, dy, dyaw]`` in
   the previous agent frame (dx forward, dy left, radians); zeros after reset. The agent never
-  sees its true pose: it integrates these readings (:func:`common.world.noise.integrate`);
+  sees its true pose: it integrates these readings (:func:`common.world.sim.noise.integrate`);
 * ``goal`` Discrete(6): index into ``GOAL_CLASSES``.
 
 An episode terminates on STOP and is truncated at ``task.max_steps`` (500). ``info`` carries the
@@ -35,15 +35,22 @@ from gymnasium import spaces
 
 from common.categories import GOAL_CLASSES, NUM_GOAL_CLASSES, NUM_OBJECT_CLASSES
 from common.config import EnvConfig, SSAGConfig
-from common.world.actions import Action, parse_action
 from common.world.catalog import SceneCatalog
-from common.world.detector import Detections, SimulatedDetector
-from common.world.episodes import Episode, generate_episodes, scene_goals
-from common.world.geodesic import GoalField, goal_field
-from common.world.metrics import MetricSet
-from common.world.noise import ActuationModel, Motion, Pose, PoseSensor, compose, relative_motion
-from common.world.render import Frame, Renderer
 from common.world.scene import Scene, SceneRejected
+from common.world.sim.actions import Action, parse_action
+from common.world.sim.detector import Detections, SimulatedDetector
+from common.world.sim.noise import (
+    ActuationModel,
+    Motion,
+    Pose,
+    PoseSensor,
+    compose,
+    relative_motion,
+)
+from common.world.sim.render import Frame, Renderer
+from common.world.task.episodes import Episode, generate_episodes, scene_goals
+from common.world.task.geodesic import GoalField, goal_field
+from common.world.task.metrics import MetricSet
 
 
 class ObjectNavEnv(gym.Env):

@@ -3,7 +3,7 @@
 ``STOP`` ends the episode, ``FORWARD`` moves ``AgentConfig.forward_step`` (0.25 m) along the
 heading, ``LEFT``/``RIGHT`` turn in place by ``AgentConfig.turn_deg`` (30°). In the world frame of
 :mod:`common.world.scene` (yaw from +x towards +y) a ``LEFT`` turn increases the yaw. What each
-action does physically, with noise, is :class:`common.world.noise.ActuationModel`.
+action does physically, with noise, is :class:`common.world.sim.noise.ActuationModel`.
 """
 
 from __future__ import annotations

@@ -43,9 +43,9 @@ from typing import Any
 import numpy as np
 
 from common.config import SSAGConfig
-from common.world.episodes import Episode, EpisodeFileError
-from common.world.geodesic import GEODESIC_VERSION, GoalField, goal_field
 from common.world.scene import Scene, object_footprint
+from common.world.task.episodes import Episode, EpisodeFileError
+from common.world.task.geodesic import GEODESIC_VERSION, GoalField, goal_field
 
 #: SemExp Gibson val (v1.1, 999 episodes): start distance (m) → cumulative share. Measured points
 #: min 1.54, p10 1.90, 34 % under 3 m, median 4.12, p90 9.22, 8 % over 10 m, max 16.4; the
@@ -206,7 +206,7 @@ def select_episodes(scenes: Iterable[Scene], split: str, count: int, protocol: P
     a distribution that cannot be met shows as missing episodes, never as a skewed one)."""
     from tqdm import tqdm
 
-    from common.world.episodes import scene_goals
+    from common.world.task.episodes import scene_goals
 
     agent, task = config.env.agent, config.env.task
     cache = config.world.cache_dir / "geodesic"

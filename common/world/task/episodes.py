@@ -2,7 +2,7 @@
 
 An :class:`Episode` is a scene, a goal category (index into ``GOAL_CLASSES``), a start pose
 ``(x, y, yaw)`` in the scene's world frame and the geodesic distance ``start_distance`` from the
-start to the goal's success region (the ``d0`` of SPL, :mod:`common.world.metrics`).
+start to the goal's success region (the ``d0`` of SPL, :mod:`common.world.task.metrics`).
 
 Generation (:func:`generate_episodes`), §4.1 "the agent is randomly placed in a navigable area":
 
@@ -23,7 +23,7 @@ Generation (:func:`generate_episodes`), §4.1 "the agent is randomly placed in a
 Episode files are JSON ``{"schema": "ssag.episodes/2", "meta": {...}, "episodes": [...]}``:
 ``meta`` is an object describing how the set was made (for standard sets, the protocol, the
 scenes' content hashes and the settings they were generated with:
-:mod:`common.world.episode_sets`; may be empty), then one object per episode: ``episode_id``,
+:mod:`common.world.task.episode_sets`; may be empty), then one object per episode: ``episode_id``,
 ``scene``, ``source``, ``split``, ``goal`` (the category *name*, e.g. ``"bed"``), ``start``
 (``[x, y, yaw]``), ``start_distance``, ``seed``. They are written atomically and read strictly:
 any problem raises :class:`EpisodeFileError` naming the file, the episode index and the field;
@@ -52,8 +52,8 @@ from common.categories import (
     goal_index,
 )
 from common.config import AgentConfig, TaskConfig
-from common.world.geodesic import goal_field
 from common.world.scene import Scene
+from common.world.task.geodesic import goal_field
 
 EPISODE_SCHEMA = "ssag.episodes/2"
 

@@ -49,7 +49,7 @@ inside a solid cell or outside the grid sees a wall at depth 0 everywhere.
 Speed (one core, 640 × 480, a 10 × 8 m six-room house with 46 boxes, median of 300 poses):
 about 1.8 ms per frame with colour, 1.0 ms without; the first call in a process compiles the
 kernels (≈ 2 s) unless numba's cache (``__pycache__``) already holds them (≈ 0.2 s).
-The column-wise algorithm is described in :mod:`common.world.render_kernels`.
+The column-wise algorithm is described in :mod:`common.world.sim.render_kernels`.
 """
 
 from __future__ import annotations
@@ -62,8 +62,8 @@ import numpy as np
 
 from common.categories import NUM_OBJECT_CLASSES, NUM_ROOM_CLASSES, OTHER_OBJECT
 from common.config import SensorConfig
-from common.world import render_kernels as rk
 from common.world.scene import Scene, SceneError
+from common.world.sim import render_kernels as rk
 
 #: Object colours by category index (SemExp's 15 classes), RGB 0..255.
 OBJECT_PALETTE: tuple[tuple[int, int, int], ...] = (

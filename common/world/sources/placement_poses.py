@@ -1,11 +1,11 @@
-"""Candidate poses by placement rule, for :func:`common.world.placement.furnish`.
+"""Candidate poses by placement rule, for :func:`common.world.sources.placement.furnish`.
 
 Each proposer draws fresh sizes and a pose for one furniture entry from the room's own
 ``numpy`` Generator, in a fixed order of draws (the scene is a pure function of the seed):
 ``wall``/``corner``/``wall_or_corner`` against a wall cell or into a corner, ``centre`` at a
 cell far enough from the walls, ``around``/``front``/``beside`` relative to a parent object,
 ``on`` on top of a support. :func:`_place` and :func:`_place_dependent` keep the first candidate
-that :func:`common.world.placement_state._try` accepts.
+that :func:`common.world.sources.placement_state._try` accepts.
 """
 
 from __future__ import annotations
@@ -14,8 +14,9 @@ import math
 
 import numpy as np
 
-from common.world.furniture import FURNITURE, Entry, Furniture
-from common.world.placement_state import (
+from common.world.scene import ObjectInstance
+from common.world.sources.furniture import FURNITURE, Entry, Furniture
+from common.world.sources.placement_state import (
     _DIRS,
     _Cand,
     _Obj,
@@ -24,7 +25,6 @@ from common.world.placement_state import (
     _try,
     canonical_label,
 )
-from common.world.scene import ObjectInstance
 
 
 def _sizes(rng: np.random.Generator, f: Furniture) -> tuple[float, float, float, float]:

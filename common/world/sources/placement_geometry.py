@@ -1,4 +1,4 @@
-"""Rectangle geometry of the placement model (:mod:`common.world.placement`): corners of a
+"""Rectangle geometry of the placement model (:mod:`common.world.sources.placement`): corners of a
 yawed footprint, the separating-axis gap between two footprints, the distance from points to a
 footprint, and a footprint's raster cells on their bounding crop.
 

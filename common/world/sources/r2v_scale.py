@@ -41,7 +41,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from common.config import R2VConfig, WorldConfig
-from common.world.r2v_parse import PlanRaster, R2VPlan, label_region, rasterise_plan
+from common.world.sources.r2v_parse import PlanRaster, R2VPlan, label_region, rasterise_plan
 
 OBJECT_CUES: tuple[str, ...] = ("door", "bathtub", "toilet", "counter")
 CUES: tuple[str, ...] = (*OBJECT_CUES, "bedroom")

@@ -1,6 +1,6 @@
 """Seeded furniture placement: furnish a scene's rooms with the 15 object classes of
 ``OBJECT_CLASSES`` and plausible ``OTHER_OBJECT`` obstacles, by the spec of
-:mod:`common.world.furniture` (what goes in which room type, sizes, heights, rules).
+:mod:`common.world.sources.furniture` (what goes in which room type, sizes, heights, rules).
 
 :func:`furnish` walks the rooms in id order; each room draws its objects from its own
 ``numpy`` Generator seeded by ``(seed, room id)``, so the result is a pure function of the scene
@@ -44,9 +44,10 @@ inside the support's. An instance with no passing candidate is skipped and count
 counters; matched by category, or by label through :data:`furniture.ALIASES`) are not added
 twice; existing supports carry small objects.
 
-The model is split by concern: rectangle geometry in :mod:`common.world.placement_geometry`,
-the state and the checks above in :mod:`common.world.placement_state`, the candidate poses by
-rule in :mod:`common.world.placement_poses`; this module walks the rooms and entries.
+The model is split by concern: rectangle geometry in
+:mod:`common.world.sources.placement_geometry`, the state and the checks above in
+:mod:`common.world.sources.placement_state`, the candidate poses by rule in
+:mod:`common.world.sources.placement_poses`; this module walks the rooms and entries.
 """
 
 from __future__ import annotations
@@ -58,15 +59,16 @@ import numpy as np
 
 from common.categories import NUM_GOAL_CLASSES, NUM_OBJECT_CLASSES, OTHER_OBJECT, ROOM_CLASSES
 from common.config import AgentConfig, PlacementConfig
-from common.world.furniture import FURNITURE, ROOM_TABLES
-from common.world.placement_geometry import (  # noqa: F401 - re-exported (public API)
+from common.world.scene import Scene
+from common.world.sources.furniture import FURNITURE, ROOM_TABLES
+from common.world.sources.placement_geometry import (  # noqa: F401 - re-exported (public API)
     footprint_crop,
     point_rect_distance,
     rect_corners,
     separation,
 )
-from common.world.placement_poses import _place, _place_dependent
-from common.world.placement_state import (  # noqa: F401 - _Cand, _try re-exported (tests)
+from common.world.sources.placement_poses import _place, _place_dependent
+from common.world.sources.placement_state import (  # noqa: F401 - _Cand, _try re-exported (tests)
     _Cand,
     _Obj,
     _RoomCtx,
@@ -74,7 +76,6 @@ from common.world.placement_state import (  # noqa: F401 - _Cand, _try re-export
     _try,
     canonical_label,
 )
-from common.world.scene import Scene
 
 PLACEMENT_VERSION = 1
 

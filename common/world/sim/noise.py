@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.config import AgentConfig, NoiseConfig
-from common.world.actions import Action, parse_action
+from common.world.sim.actions import Action, parse_action
 
 
 def wrap_angle(a: float) -> float:

@@ -1,5 +1,5 @@
-"""Doors of the procedural houses (:mod:`common.world.generator`): a minimum spanning tree over
-the adjacent room pairs with costs that prefer corridor and public-room doors, extra doors
+"""Doors of the procedural houses (:mod:`common.world.sources.generator`): a minimum spanning tree
+over the adjacent room pairs with costs that prefer corridor and public-room doors, extra doors
 between adjacent public rooms (loops) and occasional en-suite doors, and a front door from the
 living room or the corridor. Each door is an opening cut through one wall band, never closer
 than ``_DOOR_MARGIN_M`` to a corner.
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.config import GeneratorConfig
-from common.world.generator_layout import _DOOR_MARGIN_M, _Grid, _Rect
+from common.world.sources.generator_layout import _DOOR_MARGIN_M, _Grid, _Rect
 
 _PUBLIC = frozenset({"living", "kitchen", "dining", "corridor"})
 

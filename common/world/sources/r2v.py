@@ -1,7 +1,7 @@
 """R2V real floor plans as unfurnished :class:`~common.world.scene.Scene` objects.
 
-``load_r2v(path, world)`` reads a plan (:mod:`common.world.r2v_parse`), estimates its metres
-per pixel from several cues and rejects inconsistent ones (:mod:`common.world.r2v_scale`),
+``load_r2v(path, world)`` reads a plan (:mod:`common.world.sources.r2v_parse`), estimates its metres
+per pixel from several cues and rejects inconsistent ones (:mod:`common.world.sources.r2v_scale`),
 and builds the scene: walls, door openings, rooms, doors and the plan's own fixtures. The
 furniture placement model adds beds, chairs, etc. later. Any plan that cannot become a usable
 scene raises :class:`~common.world.scene.SceneRejected`; no half-built scene is returned.
@@ -15,8 +15,8 @@ not matter for navigation.
 Geometry
   Walls (centre lines) are drawn ``WorldConfig.wall_thickness`` thick, ends extended by half
   the thickness; wall ends within ``gap_close_m`` (10 cm) of another wall/door segment are
-  joined to it (see :mod:`~common.world.r2v_parse`). Each door segment's rectangle (its length
-  × the wall thickness) is cut out of the walls, and so are the wall cells just beyond it
+  joined to it (see :mod:`~common.world.sources.r2v_parse`). Each door segment's rectangle (its
+  length × the wall thickness) is cut out of the walls, and so are the wall cells just beyond it
   while a cell-deep strip there is at least half wall (a second wall line drawn beside the
   door's, up to 0.3 m): those cells are floor with ``room_map`` −1. No door leaf is drawn.
 Rooms
@@ -75,10 +75,16 @@ import numpy as np
 
 from common.categories import OTHER_OBJECT, ROOM_CLASSES, object_index, room_index
 from common.config import R2VConfig, WorldConfig
-from common.world.r2v_parse import ROOM_LABELS, PlanRaster, R2VItem, parse_r2v, rasterise_plan
-from common.world.r2v_scale import estimate_scale, region_labels
 from common.world.raster import fill_polygon
 from common.world.scene import Door, ObjectInstance, Room, Scene, SceneRejected
+from common.world.sources.r2v_parse import (
+    ROOM_LABELS,
+    PlanRaster,
+    R2VItem,
+    parse_r2v,
+    rasterise_plan,
+)
+from common.world.sources.r2v_scale import estimate_scale, region_labels
 
 SOURCE = "r2v"
 
