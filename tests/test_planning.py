@@ -25,7 +25,12 @@ from common.planning import (
     distance_field,
     planner_step_timing,
 )
-from common.planning.fmm_planner import same_component
+from common.planning.fmm_planner import (
+    agent_component,
+    mask_cells,
+    nearest_reachable_cell,
+    same_component,
+)
 from common.planning.stuck import Recovery
 from common.world.actions import Action
 
@@ -462,6 +467,37 @@ def test_bounded_march_equals_the_unbounded_field_inside_its_band(data, bound):
     assert np.isinf(part[full > bound + 1e-4]).all() and (part[np.isfinite(part)] <= bound).all()
     # reachability by labelling is exactly "the unbounded front reaches the start"
     assert same_component(~obs, goal, start) == bool(np.isfinite(full[start]))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(box_maps(), st.integers(0, 2**32 - 1))
+def test_reused_labelling_and_cropped_cells_match_the_plain_computation(data, seed):
+    """The planner's shortcuts are exact: ``mask_cells`` is ``np.nonzero`` (same order), and
+    the nearest reachable cell from the shared labelling of ``trav | goal`` is the one from a
+    fresh labelling of ``trav`` (the agent's component holds no goal cell when unreachable)."""
+    obs, src, start = data
+    rng = np.random.default_rng(seed)
+    goal = np.zeros_like(obs)
+    goal[src] = True
+    goal |= rng.random(obs.shape) < rng.choice([0.0, 0.001, 0.05])
+    for got, want in zip(mask_cells(goal), np.nonzero(goal), strict=True):
+        np.testing.assert_array_equal(got, want)
+    trav = ~obs
+    trav[start] = True
+    labels = agent_component(trav, goal, start)
+    assert labels is not None
+    if not same_component(trav, goal, start, labels):
+        assert nearest_reachable_cell(trav, goal, start, labels) == \
+            nearest_reachable_cell(trav, goal, start)
+
+
+def test_mask_cells_of_an_empty_and_a_strided_mask():
+    assert [a.size for a in mask_cells(np.zeros((5, 7), dtype=bool))] == [0, 0]
+    m = np.zeros((6, 8), dtype=bool)
+    m[1, 2] = m[4, 6] = m[5, 1] = True
+    view = m[::2, 1:]  # not contiguous
+    for got, want in zip(mask_cells(view), np.nonzero(view), strict=True):
+        np.testing.assert_array_equal(got, want)
 
 
 def test_planner_field_is_the_unbounded_field_along_its_path():

@@ -150,26 +150,56 @@ def distance_field(trav: np.ndarray, goal: np.ndarray, res: float,
     return geodesic_distance(trav, goal, res, max_distance)
 
 
-def same_component(trav: np.ndarray, sources: np.ndarray, agent: tuple[int, int]) -> bool:
-    """True if a source cell is 4-connected to ``agent`` through ``trav | sources``: exactly the
-    cells the FMM front reaches (it moves between 4-neighbours), at the cost of one labelling."""
+def mask_cells(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.nonzero(mask)`` of a 2-D bool mask (same cells, same row-major order), searched only
+    inside the mask's bounding box: a goal of a few cells on a 480² map costs a bounding-box
+    scan instead of a full ``nonzero``."""
+    if not mask.flags.c_contiguous:
+        mask = np.ascontiguousarray(mask)
+    x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
+    if w == 0:
+        empty = np.zeros(0, dtype=np.intp)
+        return empty, empty.copy()
+    rr, cc = np.nonzero(mask[y:y + h, x:x + w])
+    return rr + y, cc + x
+
+
+def agent_component(trav: np.ndarray, sources: np.ndarray,
+                    agent: tuple[int, int]) -> np.ndarray | None:
+    """The 4-connected component labels of ``trav | sources`` if ``agent`` lies on it, else
+    None (:func:`same_component`, :func:`nearest_reachable_cell` share one labelling)."""
     domain = trav | sources
     if not domain[agent]:
-        return False
-    _, labels = cv2.connectedComponents(domain.astype(np.uint8), connectivity=4)
+        return None
+    _, labels = cv2.connectedComponents(domain.view(np.uint8), connectivity=4)
+    return labels
+
+
+def same_component(trav: np.ndarray, sources: np.ndarray, agent: tuple[int, int],
+                   labels: np.ndarray | None = None) -> bool:
+    """True if a source cell is 4-connected to ``agent`` through ``trav | sources``: exactly the
+    cells the FMM front reaches (it moves between 4-neighbours), at the cost of one labelling
+    (``labels``: that labelling from :func:`agent_component`, if already made)."""
+    if labels is None:
+        labels = agent_component(trav, sources, agent)
+        if labels is None:
+            return False
     return bool((labels[sources] == labels[agent]).any())
 
 
-def nearest_reachable_cell(trav: np.ndarray, goal: np.ndarray,
-                           agent: tuple[int, int]) -> tuple[int, int]:
+def nearest_reachable_cell(trav: np.ndarray, goal: np.ndarray, agent: tuple[int, int],
+                           labels: np.ndarray | None = None) -> tuple[int, int]:
     """The cell of the agent's 4-connected component of ``trav`` nearest (Euclidean) to a goal
-    cell: the stand-in target when the goal cannot be reached."""
-    _, labels = cv2.connectedComponents(trav.astype(np.uint8), connectivity=4)
-    comp = labels == labels[agent]
-    to_goal = cv2.distanceTransform((~goal).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    to_goal = np.where(comp, to_goal, np.inf)
-    r, c = np.unravel_index(int(np.argmin(to_goal)), to_goal.shape)
-    return int(r), int(c)
+    cell (the first in row-major order among equals): the stand-in target when the goal cannot
+    be reached. ``labels``: the labelling of ``trav | goal`` from :func:`agent_component` when
+    no goal cell is connected to the agent (then the agent's component is the same in both)."""
+    if labels is None or not trav[agent]:
+        _, labels = cv2.connectedComponents(trav.astype(np.uint8), connectivity=4)
+    comp = np.flatnonzero(labels == labels[agent])
+    to_goal = cv2.distanceTransform((~goal).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    k = comp[int(np.argmin(to_goal.ravel()[comp]))]
+    r, c = divmod(int(k), to_goal.shape[1])
+    return r, c
 
 
 _NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))

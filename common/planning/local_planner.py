@@ -78,6 +78,7 @@ class _Plan:
     reachable: bool
     goal_gap: float
     clamped: bool
+    labels: np.ndarray | None = None  #: the reachability labelling (reused when unreachable)
 
 
 class LocalPlanner:
@@ -150,7 +151,7 @@ class LocalPlanner:
             if (w0 == win and np.array_equal(t0, trav) and np.array_equal(s0, sources)
                     and (bound0 is None or d0[agent] <= bound0 - 2 * self.res)):
                 return d0
-        rows, cols = np.nonzero(sources)
+        rows, cols = fp.mask_cells(sources)
         euclid = float(np.sqrt(((rows - agent[0]) ** 2 + (cols - agent[1]) ** 2).min())) \
             * self.res
         diagonal = math.hypot(*trav.shape) * self.res
@@ -209,12 +210,13 @@ class LocalPlanner:
         trav |= band & ~raw
         a = win.local(*agent_rc)
         fp.free_agent_cell(trav, raw, a, self.dilation_cells)
-        return _Plan(None, trav, win, sources, fp.same_component(trav, sources, a), gap,
-                     clamped)
+        labels = fp.agent_component(trav, sources, a)
+        return _Plan(None, trav, win, sources, fp.same_component(trav, sources, a, labels),
+                     gap, clamped, labels)
 
     def _plan(self, obstacle: np.ndarray, explored: np.ndarray, goal: np.ndarray,
               agent_rc: tuple[int, int], x: float, y: float) -> _Plan:
-        rows, cols = np.nonzero(goal)
+        rows, cols = fp.mask_cells(goal)
         bbox = (int(rows.min()), int(rows.max()), int(cols.min()), int(cols.max()))
         win = fp.choose_window(obstacle.shape, agent_rc, bbox, self.margin_cells, self.max_cells)
         plan = self._plan_on(win, obstacle, explored, goal, agent_rc, rows, cols)
@@ -228,7 +230,7 @@ class LocalPlanner:
             plan.dist = self._field(plan.win, plan.trav, plan.sources, a, hint)
             self._hint = (key, float(plan.dist[a]))
             return plan
-        target = fp.nearest_reachable_cell(plan.trav, plan.sources, a)
+        target = fp.nearest_reachable_cell(plan.trav, plan.sources, a, plan.labels)
         if target == a and self.config.recovery_clear_radius > 0 and \
                 self.collisions.clear_disk(x, y, self.config.recovery_clear_radius):
             return self._plan(obstacle, explored, goal, agent_rc, x, y)  # enclosed by marks
