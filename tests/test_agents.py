@@ -125,6 +125,51 @@ def test_ssag_runs_the_gat_once_per_room_graph():
     assert probs.cache["misses"] == 2
 
 
+
+def test_poe_selection_is_reused_only_while_its_inputs_are_unchanged():
+    """The memo of ``ModularAgent._select``: the same map, graph, cell and retired cells give
+    the selection of a fresh ``poe_goal`` without running it; a changed map runs it again."""
+    import common.agents.modular as modular
+
+    cfg = load_config(overrides=QUIET)
+    env = make(QUIET)
+    agent = make_agent("ssag-prior", cfg)
+    obs, _ = env.reset(options={"episode": episode(env, 1.5, 1.0, 3.0, goal="bed")})
+    agent.reset(obs, None)
+    for _ in range(40):  # until the PoE has a goal cell (none while nothing is selectable)
+        obs, *_ = env.step(agent.act(obs, None, False))
+        if agent._select(None) is not None and agent.selection.goal_cell is not None:
+            break
+    assert agent.selection.goal_cell is not None
+    calls = []
+    real = modular.poe_goal
+
+    def counting(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+
+    modular.poe_goal = counting
+    try:
+        first = agent._select(None)  # the loop's selection had the same inputs: reused
+        again = agent._select(None)
+        assert calls == [] and again == first
+        graph, probs = agent._goal_graph(None)
+        fresh = real(agent.perception.map.grid, graph.labels, probs, agent.p_obj_room,
+                     agent.goal, agent.perception.map.pose, agent.res, cfg.goals,
+                     room_ids=graph.room_ids, also_explored=agent._retired_mask())
+        assert fresh.goal_cell == again
+        agent.perception.map._grid[modular.OBSTACLE, 0, 0] = 1.0  # a changed map: run again
+        agent._select(None)
+        assert len(calls) == 1
+        agent._select(None)
+        assert len(calls) == 1
+        agent._retire((5, 5))  # new retired cells (a map corner): run again
+        agent._select(None)
+        assert len(calls) == 2
+    finally:
+        modular.poe_goal = real
+
+
 def _fake_bed_ahead(verify: bool, *overrides: str):
     from common.mapping.channels import semantic_channel
 

@@ -106,6 +106,7 @@ class ModularAgent:
         self.verify_passes = 0  # facing frames that showed it
         self.rejections = 0
         self.left_map = False  # the estimated position left the map (the agent STOPped)
+        self._memo: _SelectionMemo | None = None  # the last PoE selection and its inputs
 
     # ---- episode -----------------------------------------------------------------------
 
@@ -292,9 +293,16 @@ class ModularAgent:
         if self.strategy == "frontier":
             return self._nearest_frontier(grid, pose) or self._random_cell(size, pose)
         graph, probs = self._goal_graph(truth)
-        sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal, pose, self.res,
-                       self.config.goals, room_ids=graph.room_ids, rng=self.rng,
-                       also_explored=self._retired_mask())
+        memo = self._memo
+        cell = self.perception.map.agent_cell
+        if memo is not None and memo.same_inputs(grid, graph, probs, cell, self.retired):
+            sel = memo.selection  # the same inputs give the same selection (argmax: no rng)
+        else:
+            sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal, pose, self.res,
+                           self.config.goals, room_ids=graph.room_ids, rng=self.rng,
+                           also_explored=self._retired_mask())
+            if self.config.goals.selection == "argmax" and sel.goal_cell is not None:
+                self._memo = _SelectionMemo(grid, graph, probs, cell, self.retired, sel)
         self.selection = sel
         return sel.goal_cell if sel.goal_cell is not None else self._random_cell(size, pose)
 
@@ -325,3 +333,31 @@ class ModularAgent:
             rr, cc, d = rr[far], cc[far], d[far]
         k = int(np.argmin(d))
         return int(rr[k]), int(cc[k])
+
+
+class _SelectionMemo:
+    """A PoE selection with the inputs it read (``poe_goal``: the map's explored and obstacle
+    channels, the room graph and its P(room_c | R_i), the agent's cell, the retired cells):
+    asked again with the same inputs, the argmax selection is the same, so it is reused. An
+    agent that reaches a long-term goal next to itself and turns in place (nothing new in
+    view) would otherwise repeat the same selection every step."""
+
+    def __init__(self, grid: np.ndarray, graph: RoomGraph, probs: np.ndarray,
+                 cell: tuple[int, int], retired: np.ndarray | None,
+                 selection: GoalSelection) -> None:
+        self.explored = grid[EXPLORED].copy()
+        self.obstacle = grid[OBSTACLE].copy()
+        self.graph, self.probs, self.cell = graph, probs.copy(), tuple(cell)
+        self.retired = None if retired is None else retired.copy()
+        self.selection = selection
+
+    def same_inputs(self, grid: np.ndarray, graph: RoomGraph, probs: np.ndarray,
+                    cell: tuple[int, int], retired: np.ndarray | None) -> bool:
+        if graph is not self.graph or tuple(cell) != self.cell:
+            return False
+        if (retired is None) != (self.retired is None):
+            return False
+        if retired is not None and not np.array_equal(retired, self.retired):
+            return False
+        return (np.array_equal(probs, self.probs) and np.array_equal(grid[OBSTACLE], self.obstacle)
+                and np.array_equal(grid[EXPLORED], self.explored))
