@@ -479,7 +479,7 @@ def test_reused_labelling_and_cropped_cells_match_the_plain_computation(data, se
     rng = np.random.default_rng(seed)
     goal = np.zeros_like(obs)
     goal[src] = True
-    goal |= rng.random(obs.shape) < rng.choice([0.0, 0.001, 0.05])
+    goal |= rng.random(obs.shape) < rng.choice([0.0, 0.002, 0.004, 0.05])
     for got, want in zip(mask_cells(goal), np.nonzero(goal), strict=True):
         np.testing.assert_array_equal(got, want)
     trav = ~obs
@@ -487,8 +487,16 @@ def test_reused_labelling_and_cropped_cells_match_the_plain_computation(data, se
     labels = agent_component(trav, goal, start)
     assert labels is not None
     if not same_component(trav, goal, start, labels):
-        assert nearest_reachable_cell(trav, goal, start, labels) == \
-            nearest_reachable_cell(trav, goal, start)
+        got = nearest_reachable_cell(trav, goal, start, labels)
+        assert got == nearest_reachable_cell(trav, goal, start)
+        # the reference: a fresh labelling of trav and the exact Euclidean distance transform
+        import cv2
+
+        _, fresh = cv2.connectedComponents(trav.astype(np.uint8), connectivity=4)
+        to_goal = cv2.distanceTransform((~goal).astype(np.uint8), cv2.DIST_L2,
+                                        cv2.DIST_MASK_PRECISE)
+        to_goal = np.where(fresh == fresh[start], to_goal, np.inf)
+        assert got == np.unravel_index(int(np.argmin(to_goal)), to_goal.shape)
 
 
 def test_mask_cells_of_an_empty_and_a_strided_mask():

@@ -196,11 +196,27 @@ def nearest_reachable_cell(trav: np.ndarray, goal: np.ndarray, agent: tuple[int,
     if labels is None or not trav[agent]:
         _, labels = cv2.connectedComponents(trav.astype(np.uint8), connectivity=4)
     comp = np.flatnonzero(labels == labels[agent])
-    to_goal = cv2.distanceTransform((~goal).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    k = comp[int(np.argmin(to_goal.ravel()[comp]))]
-    r, c = divmod(int(k), to_goal.shape[1])
+    w = trav.shape[1]
+    gr, gc = mask_cells(goal)
+    if gr.size <= FEW_GOAL_CELLS:
+        # a few goal cells (a long-term goal is one): squared distances of the component's
+        # cells to each, exact in integers, instead of a distance transform of the whole map
+        cr, cc = np.divmod(comp, w)
+        d2 = np.full(comp.shape, np.iinfo(np.int64).max, dtype=np.int64)
+        for r0, c0 in zip(gr.tolist(), gc.tolist(), strict=True):
+            np.minimum(d2, (cr - r0) ** 2 + (cc - c0) ** 2, out=d2)
+        k = comp[int(np.argmin(d2))]
+    else:
+        to_goal = cv2.distanceTransform((~goal).view(np.uint8), cv2.DIST_L2,
+                                        cv2.DIST_MASK_PRECISE)
+        k = comp[int(np.argmin(to_goal.ravel()[comp]))]
+    r, c = divmod(int(k), w)
     return r, c
 
+
+#: Up to this many goal cells, :func:`nearest_reachable_cell` compares squared distances to
+#: each instead of running a distance transform of the window (same cell: see the tests).
+FEW_GOAL_CELLS = 16
 
 _NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
 
