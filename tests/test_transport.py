@@ -7,6 +7,7 @@ import hashlib
 import pickle
 import struct
 import time
+import zlib
 
 import msgpack
 import numpy as np
@@ -403,6 +404,18 @@ MUTATIONS = [
     (Reason.BAD_VALUE, _set(["body", "hidden"], encode_array(np.full(6, 2.0, np.float32)))),
     (Reason.BAD_VALUE, _set(["body", "log_probs"], encode_array(np.ones(3, np.float32)))),
     (Reason.BAD_VALUE, _set(["body", "pose"], encode_array(np.full((3, 4), 1e7, np.float32)))),
+    # issue 12: compressed maps (v4)
+    (Reason.WRONG_VERSION, _set(["version"], 3)),  # the v3 chunk (maps uncompressed)
+    (Reason.MALFORMED, _set(["body", "maps"], encode_array(np.zeros((3, 1, 2, 2), np.uint8)))),
+    (Reason.MALFORMED, _set(["body", "maps", "zlib"], b"not zlib")),
+    (Reason.BAD_SHAPE, _set(["body", "maps", "zlib"], zlib.compress(b"\0" * 5))),  # too few
+    (Reason.BAD_SHAPE, _set(["body", "maps", "zlib"], zlib.compress(b"\0" * 10**6))),  # more
+    (Reason.BAD_DTYPE, _set(["body", "maps", "dtype"], "float32")),
+    (Reason.BAD_SHAPE, _set(["body", "maps", "shape"], [3, 1, 2])),
+    # a bomb: a few KB that would inflate to 4 GiB, refused before inflating
+    (Reason.OVERSIZED, lambda obj: obj["body"].update(maps={
+        "dtype": "uint8", "shape": [4, 1024, 1024, 1024],
+        "zlib": zlib.compress(b"\0" * 2**20, 9)})),
 ]
 
 
@@ -785,3 +798,29 @@ def test_sessions_that_cannot_open_raise_transport_errors():
             open_session(TransportConfig(listen=tuple(taken)))
     with pytest.raises(TransportError, match="client"):
         open_session(TransportConfig(mode="client", listen=(), connect=("tcp/127.0.0.1:1",)))
+
+
+@settings(max_examples=40, deadline=None)
+@given(hnp.arrays(np.uint8, hnp.array_shapes(min_dims=1, max_dims=4, min_side=0, max_side=9)),
+       st.integers(0, 9))
+def test_zlib_arrays_round_trip_exactly(a, level):
+    from common.transport.codec import decode_zlib_array, encode_zlib_array
+
+    obj = encode_zlib_array(a, "maps", level)
+    back = decode_zlib_array(msgpack.unpackb(msgpack.packb(obj)), a.nbytes, "maps", "uint8",
+                             a.ndim)
+    assert back.dtype == a.dtype and back.shape == a.shape
+    np.testing.assert_array_equal(back, a)
+    with pytest.raises(OversizedMessage):  # the raw size is bounded by the message limit
+        decode_zlib_array(obj, a.nbytes - 1, "maps") if a.nbytes else \
+            decode_zlib_array({**obj, "shape": [2]}, 1, "maps")
+
+
+def test_zlib_stream_with_trailing_bytes_is_refused():
+    from common.transport.codec import decode_zlib_array, encode_zlib_array
+
+    obj = encode_zlib_array(np.arange(12, dtype=np.uint8), "maps")
+    with pytest.raises(MalformedMessage, match="trailing"):
+        decode_zlib_array({**obj, "zlib": obj["zlib"] + b"junk"}, LIMIT, "maps")
+    with pytest.raises(MalformedMessage):
+        decode_zlib_array({**obj, "zlib": obj["zlib"][:-3]}, LIMIT, "maps")

@@ -58,6 +58,9 @@ class TransportConfig(Strict):
     max_message_bytes: int = Field(64 * 2**20, ge=1024, le=2**30, description="largest "
                                    "encoded message accepted or sent (ours; Zenoh's own link "
                                    "limit is 1 GiB)")
+    zlib_level: int = Field(1, ge=0, le=9, description="zlib level of the map planes in "
+                            "trajectory chunks (0 stores them; 1, the fastest, was chosen by "
+                            "measuring actor encode and learner decode time: bench train)")
     max_policy_lag: int = Field(2, ge=0, le=1_000_000, description="learner drops chunks "
                                 "more than this many policy versions old (NOTES.md: Sample "
                                 "Factory max_policy_lag; ours)")
@@ -103,6 +106,12 @@ class ServicesConfig(Strict):
                               "chunk = PPO rollout length T (ours; §4.2 gives none)")
     batch_chunks: int = Field(4, ge=1, le=4096, description="chunks per PPO update = rollout "
                               "columns B (ours)")
+    learner_device: Literal["cpu", "cuda"] = Field("cpu", description="where the learner "
+                                                   "runs the policy and PPO (cuda: a CUDA "
+                                                   "build of torch on the learner host; "
+                                                   "checked at learner start); actors always "
+                                                   "act on the CPU and weights travel as CPU "
+                                                   "tensors")
     checkpoint_every: int = Field(5, ge=1, description="PPO updates between checkpoints")
     keep_checkpoints: int = Field(3, ge=1, description="newest checkpoint files kept")
     runs_dir: Path = Field(Path("runs"), description="run folders: <runs_dir>/<run_id>/")

@@ -13,12 +13,17 @@ field's, a shape that does not match the bytes or the field. Encoding raises the
 for messages that could not be decoded (an oversized message is refused before it is sent).
 
 Maps are sent quantised to uint8 (:func:`quantise_map`): the issue's "maps quantised to uint8"
-at a quarter of float32's bytes.
+at a quarter of float32's bytes, and zlib-compressed (:func:`encode_zlib_array`): a map
+``{"dtype": str, "shape": [int, ...], "zlib": bin}`` whose ``zlib`` bytes inflate to exactly
+``prod(shape) · itemsize`` bytes. Decoding inflates at most that many bytes, and refuses
+(:class:`OversizedMessage`) a shape whose raw size exceeds the message limit, so a small
+message cannot make the receiver allocate more than the limit (a decompression bomb).
 """
 
 from __future__ import annotations
 
 import math
+import zlib
 from enum import StrEnum
 from typing import Any
 
@@ -39,6 +44,7 @@ MAX_DIM = 2**31 - 1
 MAX_COUNTER = 2**53
 ENVELOPE_KEYS = frozenset({"schema", "version", "body"})
 ARRAY_KEYS = frozenset({"dtype", "shape", "data"})
+ZLIB_ARRAY_KEYS = frozenset({"dtype", "shape", "zlib"})
 #: Largest error of :func:`dequantise_map` (:func:`quantise_map` (x)) against x ∈ [0, 1]:
 #: half a quantisation step, 1 / (2·255), plus float32 rounding (< 1e-7).
 QUANTISATION_ERROR = 1.0 / 510.0
@@ -180,6 +186,16 @@ def decode_array(obj: object, name: str = "array", dtype: str | None = None,
     if not isinstance(obj, dict) or set(obj) != ARRAY_KEYS:
         raise MalformedMessage(f"{name}: expected an array map {{dtype, shape, data}}")
     dt, shape, data = obj["dtype"], obj["shape"], obj["data"]
+    expected = _array_nbytes(dt, shape, name, dtype, ndim)
+    if not isinstance(data, bytes):
+        raise MalformedMessage(f"{name}: data must be bytes, got {type(data).__name__}")
+    return _array_from(data, dt, shape, expected, name)
+
+
+def _array_nbytes(dt: object, shape: object, name: str, dtype: str | None,
+                  ndim: int | None) -> int:
+    """Bytes of an array of dtype ``dt`` and ``shape`` after checking both (and against the
+    field's ``dtype`` / ``ndim`` when given)."""
     if not isinstance(dt, str) or dt not in ALLOWED_DTYPES:
         raise BadDtype(f"{name}: dtype {dt!r} is not one of {sorted(ALLOWED_DTYPES)}")
     if dtype is not None and dt != dtype:
@@ -191,10 +207,12 @@ def decode_array(obj: object, name: str = "array", dtype: str | None = None,
                        f"0..{MAX_DIM}, got {shape!r}")
     if ndim is not None and len(shape) != ndim:
         raise BadShape(f"{name}: expected {ndim} dimensions, got shape {tuple(shape)}")
-    if not isinstance(data, bytes):
-        raise MalformedMessage(f"{name}: data must be bytes, got {type(data).__name__}")
+    return int(np.prod(shape, dtype=object)) * np.dtype(dt).itemsize
+
+
+def _array_from(data: bytes, dt: str, shape: list[int], expected: int,
+                name: str) -> np.ndarray:
     wire = np.dtype(dt).newbyteorder("<")
-    expected = int(np.prod(shape, dtype=object)) * wire.itemsize
     if expected != len(data):
         raise BadShape(f"{name}: shape {tuple(shape)} of {dt} needs {expected} bytes, "
                        f"got {len(data)}")
@@ -205,6 +223,49 @@ def decode_array(obj: object, name: str = "array", dtype: str | None = None,
     except (ValueError, OverflowError, MemoryError) as e:  # numpy's own size limits
         raise BadShape(f"{name}: shape {tuple(shape)} is not a numpy array ({e})") from None
     return out if wire.isnative else out.astype(wire.newbyteorder("="))
+
+
+def encode_zlib_array(array: np.ndarray, name: str = "array", level: int = 1) -> dict[str, Any]:
+    """``{dtype, shape, zlib}`` of an array (module docstring): its wire bytes compressed at
+    zlib ``level`` (0 stores, 9 is smallest)."""
+    plain = encode_array(array, name)
+    if not 0 <= level <= 9:
+        raise ValueError(f"{name}: zlib level must be 0..9, got {level}")
+    return {"dtype": plain["dtype"], "shape": plain["shape"],
+            "zlib": zlib.compress(plain["data"], level)}
+
+
+def decode_zlib_array(obj: object, max_bytes: int, name: str = "array",
+                      dtype: str | None = None, ndim: int | None = None) -> np.ndarray:
+    """The array of a ``{dtype, shape, zlib}`` map; inflates at most the shape's bytes, which
+    must not exceed ``max_bytes`` (:class:`OversizedMessage`: a decompression bomb is refused
+    before anything is inflated). Bytes that inflate to more or fewer bytes than the shape
+    needs are :class:`BadShape`; truncated or corrupt streams and trailing bytes are
+    :class:`MalformedMessage`."""
+    if not isinstance(obj, dict) or set(obj) != ZLIB_ARRAY_KEYS:
+        raise MalformedMessage(f"{name}: expected a compressed array map {{dtype, shape, zlib}}")
+    dt, shape, packed = obj["dtype"], obj["shape"], obj["zlib"]
+    expected = _array_nbytes(dt, shape, name, dtype, ndim)
+    if expected > max_bytes:
+        raise OversizedMessage(f"{name}: shape {tuple(shape)} of {dt} inflates to {expected} "
+                               f"bytes, above the limit of {max_bytes} bytes")
+    if not isinstance(packed, bytes):
+        raise MalformedMessage(f"{name}: zlib must be bytes, got {type(packed).__name__}")
+    inflater = zlib.decompressobj()
+    limit = expected + 1  # one byte beyond the shape's reveals a stream that inflates to more
+    try:
+        data = inflater.decompress(packed, limit)
+        while not inflater.eof and inflater.unconsumed_tail and len(data) <= expected:
+            data += inflater.decompress(inflater.unconsumed_tail, limit - len(data))
+    except zlib.error as e:
+        raise MalformedMessage(f"{name}: not a zlib stream ({e})") from None
+    if len(data) > expected or (inflater.eof and len(data) < expected):
+        raise BadShape(f"{name}: shape {tuple(shape)} of {dt} needs {expected} bytes, the zlib "
+                       f"data inflates to {'more' if len(data) > expected else len(data)}")
+    if not inflater.eof or inflater.unused_data:
+        raise MalformedMessage(f"{name}: zlib data is truncated or has trailing bytes (not "
+                               f"exactly one stream of {expected} bytes)")
+    return _array_from(data, dt, shape, expected, name)
 
 
 # --------------------------------------------------------------------------------------------

@@ -39,8 +39,10 @@ from common.transport.codec import (
     OversizedMessage,
     decode_array,
     decode_message,
+    decode_zlib_array,
     encode_array,
     encode_message,
+    encode_zlib_array,
 )
 from common.transport.keys import KeyExprError, validate_id
 
@@ -117,6 +119,10 @@ def pack_graphs(graphs: Sequence[Graph]) -> tuple[np.ndarray, ...]:
             np.concatenate(efs) if efs else np.zeros((0, EDGE_DIM), np.float32), edge_off)
 
 
+#: zlib level of a chunk's maps unless the caller names one (``transport.zlib_level``)
+DEFAULT_ZLIB_LEVEL = 1
+
+
 @dataclass(frozen=True, eq=False)
 class TrajectoryChunk:
     """T ≥ 1 consecutive global decisions of one actor environment (the PPO rollout, §4.2).
@@ -137,7 +143,10 @@ class TrajectoryChunk:
     = GRU state before the first decision."""
 
     SCHEMA: ClassVar[str] = "ssag.traj"
-    VERSION: ClassVar[int] = 3
+    #: 4: ``maps`` zlib-compressed (:func:`~common.transport.codec.encode_zlib_array`)
+    VERSION: ClassVar[int] = 4
+    #: arrays sent compressed (mostly empty map planes compress well; the rest is small)
+    COMPRESSED: ClassVar[frozenset[str]] = frozenset({"maps"})
     ARRAYS: ClassVar[dict[str, str]] = {
         "maps": "uint8", "node_features": "float32", "node_offsets": "int64",
         "edge_index": "int64", "edge_features": "float32", "edge_offsets": "int64",
@@ -235,8 +244,11 @@ class TrajectoryChunk:
         e0, e1 = self.edge_offsets[t], self.edge_offsets[t + 1]
         return self.node_features[n0:n1], self.edge_index[:, e0:e1], self.edge_features[e0:e1]
 
-    def encode(self, max_bytes: int) -> bytes:
-        body: dict[str, Any] = {k: encode_array(getattr(self, k), k) for k in self.ARRAYS}
+    def encode(self, max_bytes: int, zlib_level: int = DEFAULT_ZLIB_LEVEL) -> bytes:
+        """The message; ``zlib_level`` (0..9) for the compressed arrays (``maps``)."""
+        body: dict[str, Any] = {
+            k: encode_zlib_array(getattr(self, k), k, zlib_level) if k in self.COMPRESSED
+            else encode_array(getattr(self, k), k) for k in self.ARRAYS}
         body.update(actor_id=self.actor_id, policy_version=self.policy_version,
                     env_steps=self.env_steps, seq=self.seq, next_value=float(self.next_value),
                     policy_incarnation=self.policy_incarnation,
@@ -247,7 +259,9 @@ class TrajectoryChunk:
     def decode(cls, payload: object, max_bytes: int) -> TrajectoryChunk:
         b = Body(decode_message(payload, cls.SCHEMA, cls.VERSION, max_bytes), cls.SCHEMA,
                  cls.FIELDS)
-        arrays = {k: b.get_array(k, dtype) for k, dtype in cls.ARRAYS.items()}
+        arrays = {k: decode_zlib_array(b.body[k], max_bytes, f"{cls.SCHEMA}.{k}", dtype)
+                  if k in cls.COMPRESSED else b.get_array(k, dtype)
+                  for k, dtype in cls.ARRAYS.items()}
         return cls(actor_id=b.get_str("actor_id"), policy_version=b.get_int("policy_version"),
                    env_steps=b.get_int("env_steps"), seq=b.get_int("seq"),
                    next_value=b.get_float("next_value"),

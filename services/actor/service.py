@@ -183,7 +183,7 @@ class ActorService:
             chunks = self.loop.step()
             for c in chunks:
                 t0 = time.perf_counter()
-                payload = c.encode(max_bytes)
+                payload = c.encode(max_bytes, self.config.transport.zlib_level)
                 pub.put(payload)
                 self.stats.transport_s += time.perf_counter() - t0
                 self.stats.chunks += 1
