@@ -207,6 +207,21 @@ def test_batch_geometry_is_checked_naming_both_fields(tmp_path):
         LearnerCore(cfg, tmp_path)
 
 
+def test_learner_device_cuda_without_a_gpu_fails_at_start_naming_the_field(tmp_path,
+                                                                           monkeypatch):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    cfg = tiny(tmp_path, "services.learner_device=cuda")
+    with pytest.raises(ConfigError, match="services.learner_device"):
+        LearnerCore(cfg, tmp_path / "run")
+    assert not (tmp_path / "run" / "checkpoints").exists()  # nothing written
+    with pytest.raises(ConfigError, match="learner_device"):
+        tiny(tmp_path, "services.learner_device=tpu")
+    core = LearnerCore(tiny(tmp_path), tmp_path / "cpu")  # the default: the CPU
+    assert core.device.type == "cpu"
+    assert all(p.device.type == "cpu" for p in core.model.parameters())
+    assert all(isinstance(v, np.ndarray) for v in core.weights().state.values())  # CPU
+
+
 # --------------------------------------------------------------------------------------------
 # The services over Zenoh
 # --------------------------------------------------------------------------------------------

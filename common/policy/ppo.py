@@ -100,9 +100,13 @@ def ppo_loss(new_logprob: Tensor, old_logprob: Tensor, advantages: Tensor, new_v
 class PPOTrainer:
     """Adam + :func:`ppo_loss` over a :class:`RolloutBuffer` (module docstring)."""
 
-    def __init__(self, model: PolicyNetwork, config: PPOConfig, seed: int = 0) -> None:
+    def __init__(self, model: PolicyNetwork, config: PPOConfig, seed: int = 0,
+                 device: torch.device | str = "cpu") -> None:
+        """``device``: where ``model`` lives; each minibatch is moved there (the rollout
+        buffer and the shuffling generator stay on the CPU)."""
         self.model = model
         self.config = config
+        self.device = torch.device(device)
         self.optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, eps=config.adam_eps)
         self.generator = torch.Generator().manual_seed(int(seed))
         self.updates = 0
@@ -118,6 +122,8 @@ class PPOTrainer:
         for _ in range(cfg.epochs):
             epochs_run += 1
             for mb in buffer.minibatches(cfg.num_minibatches, self.generator):
+                if self.device.type != "cpu":
+                    mb = mb.to(self.device)
                 out = model.forward_sequence(mb.obs, mb.hidden0, mb.starts)
                 dist = action_distribution(out.logits, mb.log_priors)
                 aux = room_type_loss(out.room_logits, mb.obs.graph.y)

@@ -72,6 +72,12 @@ class Minibatch:
     returns: Tensor  #: (T·b,)
     log_priors: Tensor  #: (T·b, G²)
 
+    def to(self, device: torch.device | str) -> Minibatch:
+        """The same minibatch on ``device`` (the learner's, ``services.learner_device``)."""
+        return Minibatch(self.obs.to(device), *(getattr(self, k).to(device) for k in (
+            "starts", "hidden0", "actions", "logprobs", "values", "advantages", "returns",
+            "log_priors")))
+
 
 class RolloutBuffer:
     """``num_steps`` × ``num_envs`` global steps (module docstring)."""

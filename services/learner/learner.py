@@ -147,6 +147,19 @@ class UpdateResult:
     lags: list[int]  #: learner version at update time minus each chunk's version
 
 
+def learner_device(config: SSAGConfig) -> torch.device:
+    """The learner's torch device (``services.learner_device``); ``cuda`` without a usable GPU
+    is a :class:`ConfigError` naming the setting (at start, not at the first update)."""
+    name = config.services.learner_device
+    if name == "cuda" and not torch.cuda.is_available():
+        build = torch.version.cuda or "none (a CPU-only build)"
+        raise ConfigError(f"services.learner_device: 'cuda' requested but no CUDA device is "
+                          f"usable (torch {torch.__version__}, CUDA build: {build}); install a "
+                          "CUDA build of torch on the learner host or set "
+                          "services.learner_device=cpu")
+    return torch.device(name)
+
+
 class LearnerCore:
     """Module docstring. ``run_dir`` holds the checkpoints."""
 
@@ -155,10 +168,12 @@ class LearnerCore:
         self.config = config
         self.run_dir = Path(run_dir)
         g = config.goals.goal_grid_size
+        self.device = learner_device(config)
         with torch.random.fork_rng(devices=[]):  # initial weights from config.seed
             torch.manual_seed(config.seed)
             self.model = PolicyNetwork(config.policy, config.reasoning, g)
-        self.trainer = PPOTrainer(self.model, config.ppo, seed=config.seed)
+        self.model.to(self.device)  # made on the CPU first: the same weights on every device
+        self.trainer = PPOTrainer(self.model, config.ppo, seed=config.seed, device=self.device)
         self.rejects = RejectCounter()
         self.filter = PolicyLagFilter(config.transport.max_policy_lag, self.rejects)
         self.version = self.updates = self.env_steps = self.samples = self.chunks = 0
