@@ -15,6 +15,7 @@ BENCHMARKS: dict[str, str] = {
     "nav": "bench.nav",
     "agent": "bench.agent",
     "train": "bench.train",
+    "memory": "bench.memory",
 }
 
 
