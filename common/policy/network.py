@@ -172,7 +172,8 @@ class PolicyNetwork(nn.Module):
             return None
         g = self.goal_grid_size
         view = F.adaptive_max_pool2d(batch.maps[:, :NUM_CHANNELS].float() / 255.0, g)
-        goal = view[torch.arange(view.shape[0]), SEMANTIC_START + batch.goal].unsqueeze(1)
+        rows = torch.arange(view.shape[0], device=view.device)
+        goal = view[rows, SEMANTIC_START + batch.goal].unsqueeze(1)
         return self.block_head(torch.cat([view, goal], dim=1)).reshape(-1, g * g)
 
     def forward(self, batch: PolicyBatch, hidden: Tensor, starts: Tensor) -> PolicyOutput:
