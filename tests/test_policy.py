@@ -521,3 +521,17 @@ def test_config_sections_validate_with_field_names() -> None:
         load_config(overrides=["policy.local_crop=60"])
     with pytest.raises(ConfigError, match="reward.room_coef"):
         load_config(overrides=["reward.room_coef=-1"])
+
+
+def test_map_encoder_pools_the_uint8_codes_to_the_same_numbers():
+    """MapEncoder max-pools the uint8 maps before scaling them by 1/255 (cheaper): max commutes
+    with an increasing map, so the features equal those of the plain trunk on x / 255."""
+    from common.config import PolicyConfig
+    from common.policy.network import MapEncoder
+
+    cfg = PolicyConfig()
+    torch.manual_seed(0)
+    enc = MapEncoder(7, 48, cfg.cnn_channels, 16)
+    x = torch.randint(0, 256, (3, 7, 48, 48), dtype=torch.uint8)
+    assert torch.equal(enc(x), enc.fc(enc.trunk(x.float() / 255.0)))
+    assert torch.equal(enc(x.float()), enc(x))

@@ -90,6 +90,11 @@ class MapEncoder(nn.Module):
         self.flat_size = flat
 
     def forward(self, maps: Tensor) -> Tensor:
+        first = self.trunk[0]
+        if isinstance(first, nn.MaxPool2d):
+            # max commutes with the increasing x / 255: pool the uint8 codes first (a quarter
+            # of the values to convert; the same numbers, no gradient flows into the maps)
+            return self.fc(self.trunk[1:](first(maps).float() / 255.0))
         return self.fc(self.trunk(maps.float() / 255.0))
 
 
