@@ -105,6 +105,7 @@ def run(args: argparse.Namespace) -> dict:
     log = Path(f"/tmp/{run_id}.log")
     with log.open("wb") as out:
         proc = subprocess.Popen(cmd, cwd=root, stdout=out, stderr=subprocess.STDOUT)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # → KeyboardInterrupt
     samples: list[dict] = []
     print(f"{'minute':>6} {'learner MiB':>12} {'actor MiB':>10} {'evaluator MiB':>14}",
           flush=True)
@@ -126,8 +127,8 @@ def run(args: argparse.Namespace) -> dict:
                       flush=True)
                 next_at += args.interval
             time.sleep(min(1.0, max(0.05, next_at - now)))
-    except KeyboardInterrupt:
-        proc.send_signal(signal.SIGINT)
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: stop the run cleanly (it handles SIGTERM;
+        proc.terminate()        # SIGINT is ignored by a run started in the background)
     finally:
         try:
             proc.wait(timeout=120)

@@ -158,3 +158,37 @@ def test_bad_actions_and_options_are_rejected_clearly():
         env.reset(options={"episode": {"scene": "two_room"}})
     with pytest.raises(ValueError, match="render_mode"):
         make(render_mode="human")
+
+
+def test_an_env_sampling_from_a_catalog_keeps_at_most_loaded_scenes_in_memory():
+    """A training env samples episodes over many scenes; it keeps only the
+    ``env.loaded_scenes`` most recently used ones (and their renderers), so a long-lived
+    actor's memory stays flat, and still plays every scene."""
+    import dataclasses
+
+    base = two_room_house()
+    loads: list[str] = []
+
+    class Ref:
+        def __init__(self, name):
+            self.name = name
+
+    class FakeCatalog:
+        def refs(self, split):
+            return [Ref(f"house{i}") for i in range(6)]
+
+        def load_name(self, name):
+            loads.append(name)
+            return dataclasses.replace(base, name=name)
+
+    cfg = load_config(overrides=[*QUIET, "env.loaded_scenes=2"])
+    env = ObjectNavEnv(cfg, catalog=FakeCatalog(), split="train")
+    seen = set()
+    for seed in range(12):
+        _, info = env.reset(seed=seed)
+        seen.add(info["scene"])
+        env.step(1)
+        assert len(env._loaded) <= 2 and len(env._renderers) <= 2
+        assert info["scene"] in env._loaded and info["scene"] in env._renderers
+    assert len(seen) >= 3  # more scenes played than kept
+    assert len(loads) > len(set(loads))  # evicted ones are loaded again when drawn again

@@ -185,5 +185,9 @@ class EnvConfig(Strict):
     noise: NoiseConfig = NoiseConfig()
     detector: DetectorConfig = DetectorConfig()
     render_rgb: bool = True
+    loaded_scenes: int = Field(4, ge=1, le=100_000, description="scenes (with their renderers) "
+                               "an env sampling from a catalog keeps in memory, least recently "
+                               "used dropped first; scenes given to the env are always kept "
+                               "(ours: a training actor over ~850 scenes grew by ~50 MB/min)")
 
 

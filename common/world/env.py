@@ -25,6 +25,7 @@ Reward: the privileged part of Eq. (10), see :class:`common.config.EnvRewardConf
 
 from __future__ import annotations
 
+import collections
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -76,7 +77,9 @@ class ObjectNavEnv(gym.Env):
             raise ValueError(f"unknown render_mode {render_mode!r}; use 'rgb_array' or None")
         self.render_mode = render_mode
         self.split = split
-        self._scenes: dict[str, Scene] = {s.name: s for s in scenes or ()}
+        self._scenes: dict[str, Scene] = {s.name: s for s in scenes or ()}  # given: kept
+        #: scenes loaded from the catalog, least recently used first (``env.loaded_scenes``)
+        self._loaded: collections.OrderedDict[str, Scene] = collections.OrderedDict()
         self._catalog = catalog
         if not self._scenes and self._catalog is None:
             kw = {} if sources is None else {"sources": tuple(sources)}
@@ -127,10 +130,18 @@ class ObjectNavEnv(gym.Env):
     # ---- scenes and episodes --------------------------------------------------------------
 
     def _scene(self, name: str) -> Scene:
+        if name in self._loaded:
+            self._loaded.move_to_end(name)
+            return self._loaded[name]
         if name not in self._scenes:
             if self._catalog is None:
                 raise KeyError(f"episode scene {name!r} is not among the env's scenes")
-            self._scenes[name] = self._catalog.load_name(name)
+            self._loaded[name] = self._catalog.load_name(name)
+            while len(self._loaded) > self.env_config.loaded_scenes:  # bounded memory
+                old, _ = self._loaded.popitem(last=False)
+                self._renderers.pop(old, None)
+                self._navigable.pop(old, None)
+            return self._loaded[name]
         return self._scenes[name]
 
     def _sample_episode(self) -> Episode:
