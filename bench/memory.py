@@ -9,7 +9,9 @@ one table row per sample and, at the end, whether each role's RSS stayed within
 for the learner and the actor; the evaluator gets the same figures, outside the goal.
 
 ``flat_<role>``: every sample from the reference minute on lies within the tolerance of the
-reference value; ``max_drift_<role>``: the largest relative difference (signed) seen.
+reference value; ``max_drift_<role>``: the largest relative difference (signed) seen;
+``slope_mib_per_min_<role>``: the least-squares trend over those samples (a leak shows as a
+steady slope, one high sample as a drift without one).
 The run's own folder is ``runs/<RUN>/`` (``services.runs_dir``); it is left there.
 """
 
@@ -88,7 +90,21 @@ def judge(samples: list[dict], reference_minute: float, tolerance: float,
         out[f"reference_rss_mib_{role}"] = round(ref / 1024, 1)
         out[f"max_drift_{role}"] = round(worst, 4)
         out[f"flat_{role}"] = bool(abs(worst) <= tolerance)
+        out[f"slope_mib_per_min_{role}"] = _slope(later)
     return out
+
+
+def _slope(series: list[tuple[float, float]]) -> float | None:
+    """Least-squares MiB per minute of ``(minute, KiB)`` samples: a leak grows steadily, while
+    an allocator's ups and downs (a PPO update's tensors) average out."""
+    if len(series) < 2:
+        return None
+    n = len(series)
+    mx = sum(m for m, _ in series) / n
+    my = sum(v for _, v in series) / n
+    sxx = sum((m - mx) ** 2 for m, _ in series)
+    sxy = sum((m - mx) * (v - my) for m, v in series)
+    return round(sxy / sxx / 1024, 3) if sxx else None
 
 
 def run(args: argparse.Namespace) -> dict:

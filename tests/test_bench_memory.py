@@ -27,6 +27,8 @@ def test_flat_within_tolerance_of_the_reference_minute_and_drift_is_signed():
     assert got["flat_learner"] is True and got["max_drift_learner"] == 0.099
     assert got["flat_actor"] is False and got["max_drift_actor"] == 0.15  # 230 vs 200
     assert judge(samples[:1], 5.0, 0.10, ("learner",)) == {"flat_learner": None}
+    line = [{"minute": m, "actor": 1024 * (100 + 2 * m)} for m in range(5, 31)]  # 2 MiB/min
+    assert judge(line, 5.0, 0.10, ("actor",))["slope_mib_per_min_actor"] == 2.0
 
 
 def test_spawn_children_are_found_in_start_order():
