@@ -90,6 +90,11 @@ class MapEncoder(nn.Module):
         self.flat_size = flat
 
     def forward(self, maps: Tensor) -> Tensor:
+        first = self.trunk[0]
+        if isinstance(first, nn.MaxPool2d):
+            # max commutes with the increasing x / 255: pool the uint8 codes first (a quarter
+            # of the values to convert; the same numbers, no gradient flows into the maps)
+            return self.fc(self.trunk[1:](first(maps).float() / 255.0))
         return self.fc(self.trunk(maps.float() / 255.0))
 
 
@@ -172,7 +177,8 @@ class PolicyNetwork(nn.Module):
             return None
         g = self.goal_grid_size
         view = F.adaptive_max_pool2d(batch.maps[:, :NUM_CHANNELS].float() / 255.0, g)
-        goal = view[torch.arange(view.shape[0]), SEMANTIC_START + batch.goal].unsqueeze(1)
+        rows = torch.arange(view.shape[0], device=view.device)
+        goal = view[rows, SEMANTIC_START + batch.goal].unsqueeze(1)
         return self.block_head(torch.cat([view, goal], dim=1)).reshape(-1, g * g)
 
     def forward(self, batch: PolicyBatch, hidden: Tensor, starts: Tensor) -> PolicyOutput:
