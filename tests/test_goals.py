@@ -641,3 +641,25 @@ def test_distance_expert_turns_the_choice_to_the_near_room_when_lambda_is_small(
     np.testing.assert_allclose(near.distribution, expect / expect.sum(), rtol=1e-9)
     with pytest.raises(ConfigError, match="distance_scale"):
         load_config(overrides=["goals.distance_scale=-1"])
+
+
+def test_goal_min_distance_leaves_out_the_cells_next_to_the_agent() -> None:
+    """Agent at (20, 10); room 1's frontier is row 28 cols 7..18. Within 0.5 m (10 cells,
+    centre to centre) lie cols 5..15 of row 28 (8² + 5² < 10²), so cols 16..18 are left, and
+    block (2,0) (cols 7..9) has no frontier. With room 1 the likely room, the goal is the
+    frontier cell of block (2,1) nearest its centre among those left: (28, 16)."""
+    g, lab = house()
+    table = table_with_bed_row([0.9, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1])
+    probs = np.stack([one_hot(BEDROOM), one_hot(BATHROOM)])  # room 1 is the bedroom
+    base = poe_goal(g, lab, probs, table, BED, AGENT, RES, CFG)
+    assert base.block == (2, 1) and base.goal_cell == (28, 14)
+    r = poe_goal(g, lab, probs, table, BED, AGENT, RES,
+                 CFG.model_copy(update={"goal_min_distance": 0.5}))
+    row28 = {c for (rr, c) in cells(r.frontier) if rr == 28}
+    assert row28 == {16, 17, 18}
+    assert r.block == (2, 1) and r.goal_cell == (28, 16)
+    assert math.dist(r.goal_cell, (20, 10)) * RES >= 0.5
+    # a radius that would leave nothing traversable leaves the masks as they were
+    far = poe_goal(g, lab, probs, table, BED, AGENT, RES,
+                   CFG.model_copy(update={"goal_min_distance": 5.0}))
+    assert cells(far.frontier) == cells(base.frontier)

@@ -38,6 +38,14 @@ class GoalConfig(Strict):
     # distribution; "eps" = ε.
     outside_room: OutsideRoomValue = Field("marginal", description="Eq. (12) outside rooms")
     selection: GoalSelectionMode = Field("argmax", description="argmax or sample of Eq. (11)")
+    # Candidate goal cells (and the frontier of M_geo) closer than this to the agent are left
+    # out (ours; the frontier baseline's frontier_min_distance plays the same part). With 0 the
+    # argmax block is often the agent's own and its goal is "reached" the next step (240 of 403
+    # selections on 12 val_std episodes), retiring frontier the agent never explored. Default
+    # 0 by measurement: 1.0 m gives ΔSPL +0.004 [-0.032, +0.037], ΔSR -0.02 (ssag, first 100
+    # of val_std, paired against 0).
+    goal_min_distance: float = Field(0.0, ge=0, le=10.0,
+                                     description="m; no long-term goal nearer the agent")
     # A fourth expert in the product of Eq. (11) (ours, not the paper's): exp(-d/λ) of the
     # geodesic distance d from the agent to the block's nearest candidate cell, so that
     # between equally promising blocks the near one wins (`bench phases`: with the paper's

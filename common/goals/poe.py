@@ -3,7 +3,8 @@
 :func:`poe_goal` does, in order (``S×S`` map, ``G = GoalConfig.goal_grid_size``):
 
 1. Cells (:mod:`common.goals.frontier`): traversable, frontier ``F_frt`` and, with
-   ``reachable_only``, both restricted to the agent's reachable component.
+   ``reachable_only``, both restricted to the agent's reachable component; with
+   ``goal_min_distance`` > 0, both without the cells closer than that to the agent (ours).
 2. Cell experts: ``M_geo`` (Eq. 13, :func:`~common.goals.frontier.geometric_expert`) on the
    reachable frontier; ``P(o_goal | R_g)`` (Eq. 12, :func:`~common.goals.heatmap.
    semantic_heatmap`).
@@ -167,6 +168,26 @@ def distance_expert(blocked: np.ndarray, traversable: np.ndarray, frontier: np.n
     return np.where(np.isfinite(d), np.exp(-np.where(np.isfinite(d), d, 0.0) / scale), 0.0)
 
 
+def _beyond(traversable: np.ndarray, frontier: np.ndarray, cell: tuple[int, int],
+            radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Both masks without the cells whose centre lies within ``radius`` cells of the agent's
+    ``cell`` (``GoalConfig.goal_min_distance``); unchanged when that would leave no
+    traversable cell (a map that small has nowhere else to go)."""
+    size = traversable.shape[0]
+    k = int(math.ceil(radius))
+    r, c = cell
+    r0, r1, c0, c1 = max(r - k, 0), min(r + k + 1, size), max(c - k, 0), min(c + k + 1, size)
+    rr, cc = np.ogrid[r0:r1, c0:c1]
+    near = (rr - r) ** 2 + (cc - c) ** 2 < radius * radius
+    t = traversable.copy()
+    t[r0:r1, c0:c1] &= ~near
+    if not t.any():
+        return traversable, frontier
+    f = frontier.copy()
+    f[r0:r1, c0:c1] &= ~near
+    return t, f
+
+
 def check_policy(policy: np.ndarray | None, g: int) -> np.ndarray:
     """``π_θ(g|s)`` (G, G), a distribution; uniform when ``None``. float64."""
     if policy is None:
@@ -267,6 +288,8 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
         reachable = reachable_mask(blocked, cell, res)
         traversable &= reachable
         frontier &= reachable
+    if config.goal_min_distance > 0:
+        traversable, frontier = _beyond(traversable, frontier, cell, config.goal_min_distance / res)
 
     geo_cells = geometric_expert(frontier, config.eps)
     heat_cells = semantic_heatmap(labels, room_probs, object_given_room, goal,
