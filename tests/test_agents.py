@@ -395,3 +395,27 @@ def test_oracle_graph_needs_truth_and_finds_the_bed():
     r = run_episode(env, agent, episode(env, 1.5, 1.0, 3.0, goal="bed"))
     assert r.agent == "oracle-graph"
     assert r.stopped and r.metrics["success"] == 1.0, r.metrics
+
+
+def test_final_graph_of_oracle_graph_is_its_true_graph_and_ssag_draws_its_own(tmp_path):
+    """The episode PNG draws the graph an agent navigated by: oracle-graph's explored true
+    rooms (labels = Room.id + 1, one-hot true types), ssag's own segments with GAT types."""
+    from common.agents.harness import save_agent_map_png
+    from common.categories import room_index
+
+    cfg = load_config(overrides=QUIET)
+    env = make(QUIET)
+    agent = make_agent("oracle-graph", cfg)
+    run_episode(env, agent, episode(env, 1.5, 1.0, 3.0, goal="bed"))
+    labels, graph, probs = agent.final_graph()
+    assert np.array_equal(labels, graph.labels)
+    assert set(graph.room_ids.tolist()) <= {1, 2}
+    true_type = {1: room_index("living room"), 2: room_index("bedroom")}
+    assert probs.argmax(axis=1).tolist() == [true_type[int(i)] for i in graph.room_ids]
+    save_agent_map_png(agent, str(tmp_path / "oracle.png"), "oracle-graph")
+    assert (tmp_path / "oracle.png").stat().st_size > 0
+    ssag = make_agent("ssag", cfg)
+    run_episode(make(QUIET), ssag, episode(env, 1.5, 1.0, 3.0, goal="bed"))
+    labels, graph, probs = ssag.final_graph()
+    assert labels is ssag.perception.rooms and graph.num_nodes >= 1
+    assert probs.shape == (graph.num_nodes, 7) and np.allclose(probs.sum(axis=1), 1.0)

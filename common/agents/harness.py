@@ -297,15 +297,14 @@ def _worker(job_json: str) -> str:
 
 def save_agent_map_png(agent, path: str, title: str) -> None:
     """The agent's final semantic map, rooms and room graph, nodes labelled with the room-type
-    distribution the agent used (its :attr:`room_types`: GAT fusion for ``ssag``, true types
-    for ``oracle-rooms``; the prior for agents without one)."""
+    distribution the agent used (``agent.final_graph()``: GAT fusion for ``ssag``, true types
+    for ``oracle-rooms``, the explored true rooms for ``oracle-graph``; the prior for agents
+    without a room-type source)."""
     from common.ssag.draw import save_perception_png
 
-    per = agent.perception
-    graph = per.refresh()  # the episode is over: segment the final map once more
-    room_types = getattr(agent, "room_types", None)
-    probs = room_types.probs(graph) if room_types is not None and graph.num_nodes else None
-    save_perception_png(per.map.grid, per.rooms, graph, path, title=title, room_probs=probs)
+    labels, graph, probs = agent.final_graph()
+    save_perception_png(agent.perception.map.grid, labels, graph, path, title=title,
+                        room_probs=probs)
 
 
 def run_many(agent_names: Sequence[str], config: SSAGConfig, episodes: Sequence[Episode],

@@ -310,6 +310,14 @@ class ModularAgent:
         pose = self.perception.map.pose
         return self._nearest_frontier(grid, pose) or self._random_cell(grid.shape[1], pose)
 
+    def final_graph(self) -> tuple[np.ndarray, RoomGraph, np.ndarray | None]:
+        """Room labels (S, S), room graph and P(room_c | R_i) of the final map (the episode
+        PNG): the map segmented once more and :attr:`room_types` (``None``: none)."""
+        per = self.perception
+        graph = per.refresh()
+        rt = self.room_types
+        return per.rooms, graph, rt.probs(graph) if rt is not None and graph.num_nodes else None
+
     def _goal_graph(self, truth: Truth | None) -> tuple[RoomGraph, np.ndarray]:
         """The room graph the PoE reads and its P(room_c | R_i): the perception's graph and
         :attr:`room_types` (``oracle-graph`` replaces both by the true rooms)."""

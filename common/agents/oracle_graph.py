@@ -47,6 +47,12 @@ class OracleGraphAgent(ModularAgent):
         self._oracle = (per.graph, graph, probs)
         return graph, probs
 
+    def final_graph(self) -> tuple[np.ndarray, RoomGraph, np.ndarray]:
+        """The graph this agent navigates by, on the final map: the explored true rooms."""
+        self.perception.refresh()
+        graph, probs = self.true_graph(self.start_truth)
+        return graph.labels, graph, probs
+
     def true_graph(self, truth: Truth | None) -> tuple[RoomGraph, np.ndarray]:
         """The true-room graph of the current map and its one-hot true types (n, 7)."""
         from common.mapping.frames import map_from_world
