@@ -419,3 +419,18 @@ def test_final_graph_of_oracle_graph_is_its_true_graph_and_ssag_draws_its_own(tm
     labels, graph, probs = ssag.final_graph()
     assert labels is ssag.perception.rooms and graph.num_nodes >= 1
     assert probs.shape == (graph.num_nodes, 7) and np.allclose(probs.sum(axis=1), 1.0)
+
+
+@pytest.mark.parametrize("expiry", [0, 10])
+def test_rejected_blobs_are_forgotten_after_reject_expiry_steps(expiry):
+    cfg = load_config(overrides=[*QUIET, f"goals.reject_expiry_steps={expiry}"])
+    agent = make_agent("frontier", cfg)
+    agent.rejected = np.zeros((4, 4), dtype=bool)
+    agent.rejected[1, 1] = True
+    agent.rejected_at = 5
+    agent.steps = 15  # 10 steps after: kept
+    agent._forget_rejections()
+    assert agent.rejected is not None
+    agent.steps = 16
+    agent._forget_rejections()
+    assert (agent.rejected is None) == (expiry == 10)

@@ -91,6 +91,7 @@ class ModularAgent:
         self.rng = np.random.default_rng(self.seed)
         self.retired: np.ndarray | None = None  # bool (S, S): frontier cells given up on
         self.rejected: np.ndarray | None = None  # bool (S, S): goal cells that failed a check
+        self.rejected_at = 0  # the step of the last rejection
         self.verify_failures = 0
         self.verify_turns = 0  # verification steps spent on the current blob
         self.verify_passes = 0  # facing frames that showed it
@@ -174,9 +175,19 @@ class ModularAgent:
         if self.rejected is None:
             self.rejected = np.zeros_like(goal_mask)
         self.rejected |= blob
+        self.rejected_at = self.steps
         self.rejections += 1
         self.verify_failures = self.verify_turns = self.verify_passes = 0
         return None
+
+    def _forget_rejections(self) -> None:
+        """Rejected goal blobs are forgotten ``goals.reject_expiry_steps`` steps after the last
+        rejection (0: never), so a true goal that failed one look before STOP (missed by the
+        detector in the facing frames) can be checked again later; a confusion is rejected
+        again by the same vote."""
+        expiry = self.config.goals.reject_expiry_steps
+        if self.rejected is not None and expiry and self.steps - self.rejected_at > expiry:
+            self.rejected = None
 
     def act(self, obs: Mapping[str, Any], truth: Truth | None, collided: bool) -> Action:
         per = self.perception
@@ -192,6 +203,7 @@ class ModularAgent:
         pose = per.map.pose
         t0 = time.perf_counter()
         det = detect_goal(grid, self.goal, self.res, self.config.goals)
+        self._forget_rejections()
         goal_mask = det.mask if self.rejected is None else det.mask & ~self.rejected
         found = bool(goal_mask.any())
         if found:

@@ -88,6 +88,12 @@ class GoalConfig(Strict):
     verify_min_passes: int = Field(1, ge=1, description="frames that must show the goal")
     verify_heading_deg: float = Field(20.0, gt=0, le=180, description="deg, facing the goal")
     verify_depth_slack: float = Field(1.0, ge=0, description="m beyond the blob's distance")
+    # Rejected goal blobs are forgotten this many steps after the last rejection (ours), so a
+    # true goal that failed one look before STOP can be checked again. Default 0 (final) by
+    # measurement, ssag on val_std paired against 0: 60 steps gives ΔSR +0.020 [0.000, +0.050]
+    # on the first 100 episodes (chosen there), -0.010 [-0.030, 0.000] on the next 100;
+    # ΔSPL +0.002 [-0.001, +0.006] over the 200.
+    reject_expiry_steps: int = Field(0, ge=0, description="steps; 0 = rejections are final")
     # The steps spent verifying one blob are bounded by 2·verify_frames (turn away and back per
     # frame) + this slack for facing it first: a blob the agent cannot face (the pose estimate
     # moves while turning) is rejected like one it cannot see (ours).
