@@ -48,7 +48,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_scene_args(p, default_split="val")
     p.add_argument("--agents", default="frontier,ssag-prior,ssag,oracle-graph")
     p.add_argument("--episodes-file", default="bench/episodes/val_std.json")
-    p.add_argument("--episodes", type=int, default=60, help="the first N of the file")
+    p.add_argument("--episodes", type=int, default=60, help="N episodes of the file")
+    p.add_argument("--skip", type=int, default=0, help="start after the first K (a second run)")
     p.add_argument("--min-start-distance", type=float, default=0.0,
                    help="m: only episodes of the file starting at least this far")
     p.add_argument("--workers", type=int, default=2)
@@ -188,7 +189,9 @@ def run(args: argparse.Namespace) -> dict:
     cfg = config_from_args(args)
     episodes, _ = load_episode_file(args.episodes_file)
     episodes = [e for e in episodes if e.start_distance >= args.min_start_distance]
-    episodes = episodes[: args.episodes]
+    if args.skip < 0 or args.episodes < 1:
+        raise SystemExit("error: --skip must be >= 0 and --episodes >= 1")
+    episodes = episodes[args.skip: args.skip + args.episodes]
     if not episodes:
         raise SystemExit("error: no episodes (check --episodes-file and --min-start-distance)")
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
