@@ -69,6 +69,7 @@ Usability
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -288,7 +289,6 @@ def load_r2v(path: str | Path, world: WorldConfig) -> Scene:
     s = est.m_per_px
     res, thick = world.resolution, world.wall_thickness
     raster = rasterise_plan(plan, s, res, thick, cfg.margin_m, cfg.gap_close_m)
-    regions = raster.regions
     labels = region_labels(plan, raster)
     outdoor_labels = [lab for r, labs in labels.items() if r in raster.outdoor for lab in labs]
     named = sorted({lab for lab in outdoor_labels if LABEL_TO_ROOM[lab] != "None"})
@@ -296,86 +296,17 @@ def load_r2v(path: str | Path, world: WorldConfig) -> Scene:
         raise SceneRejected("open_envelope", f"{path}: room label(s) {named} lie in a region "
                             f"open to the outside (the walls leave a gap)")
     cell_area = res * res
-    # ---- classify regions -------------------------------------------------------------------
-    kind: dict[int, str] = {}  # region -> "room" | "balcony" | "sliver"
-    for r in range(1, raster.n_regions):
-        if r in raster.outdoor:
-            continue
-        labs = labels.get(r, [])
-        if labs and cfg.balcony_outdoors and set(labs) == {"balcony"}:
-            kind[r] = "balcony"
-        elif labs or raster.area_cells[r] * cell_area >= cfg.min_room_area_m2:
-            kind[r] = "room"
-        else:
-            kind[r] = "sliver"
+    kind = _classify_regions(raster, labels, cfg, cell_area)
     door_sides = [_door_sides(raster, d, thick) for d in plan.doors]
-    # slivers join the largest room they open to through a door
-    merge: dict[int, int] = {}
-    for r in [r for r, k in kind.items() if k == "sliver"]:
-        nbrs = {b if a == r else a for a, b in door_sides if r in (a, b)}
-        nbrs = [q for q in nbrs if kind.get(q) == "room"]
-        if nbrs:
-            merge[r] = max(nbrs, key=lambda q: (raster.area_cells[q], -q))
-    walled = np.zeros(raster.n_regions, dtype=bool)
-    walled[[r for r, k in kind.items() if k == "sliver" and r not in merge]] = True
-    walls = raster.walls | walled[regions]
-    # pipe spaces are full-height walls; a room they cover entirely is no room
-    ps = np.zeros(walls.shape, dtype=bool)
-    for it in plan.of("PS"):
-        ps |= _box_cells(raster, it)
-    ps &= ~walls & (regions > 0)
-    walls |= ps
-    free = np.bincount(regions[~walls].ravel(), minlength=raster.n_regions)
-    room_regions = [r for r in sorted(kind) if kind[r] == "room" and free[r] > 0]
-    if not room_regions:
+    rr = _room_regions(plan, raster, kind, door_sides)
+    if not rr.room_regions:
         raise SceneRejected("no_rooms", f"{path}: no enclosed room at {s * 1000:.2f} mm/px")
-    region_room = np.full(raster.n_regions, -1, dtype=np.int64)
-    for i, r in enumerate(room_regions):
-        region_room[r] = i
-    for r, q in merge.items():
-        region_room[r] = region_room[q]
-        if region_room[q] < 0:  # merged into a room that pipe space covered: wall as well
-            walls |= regions == r
-    room_map = region_room[regions]
-    room_map[walls] = -1
-    # ---- doors ------------------------------------------------------------------------------
-    doors: list[Door] = []
-    door_open = np.zeros(walls.shape, dtype=bool)
-    dropped_doors = 0
-    exterior: list[dict] = []
-    closed = np.zeros(walls.shape, dtype=bool)  # doors kept shut become wall
-    for it, cells, (ra, rb) in zip(plan.doors, raster.door_cells, door_sides, strict=True):
-        a, b = int(region_room[ra]), int(region_room[rb])
-        if a < 0 and b < 0:
-            dropped_doors += 1
-            closed |= cells
-            continue
-        (x0, y0), (x1, y1) = raster.frame.to_world(it.x1, it.y1), raster.frame.to_world(it.x2,
-                                                                                         it.y2)
-        door = Door(center=((x0 + x1) / 2, (y0 + y1) / 2), width=max(it.length * s, res),
-                    yaw=math.atan2(y1 - y0, x1 - x0), rooms=(a, b))
-        if min(a, b) < 0 and not cfg.open_exterior_doors:
-            exterior.append({"center": list(door.center), "width": door.width, "yaw": door.yaw,
-                             "rooms": [a, b], "line": it.line})
-            closed |= cells
-            continue
-        door_open |= cells | _through_wall(raster, it, walls, thick)
-        doors.append(door)
-    walls = (walls | closed) & ~door_open
-    room_map[door_open] = -1
-    room_map[walls] = -1
-    # ---- fixtures ---------------------------------------------------------------------------
-    specs = _fixture_specs(cfg)
-    objects: list[ObjectInstance] = []
-    dropped: dict[str, int] = {}
-    for it in plan.of(*specs):
-        cat, height = specs[it.category]
-        obj = _fixture(raster, it, room_map, len(objects) + 1, cat, height,
-                       cfg.min_fixture_inside)
-        if obj is None:
-            dropped[it.category] = dropped.get(it.category, 0) + 1
-        else:
-            objects.append(obj)
+    walls, room_map, merge, ps, room_regions = (rr.walls, rr.room_map, rr.merge, rr.pipe_space,
+                                                rr.room_regions)
+    dr = _place_doors(plan, raster, door_sides, rr.region_room, walls, room_map, cfg, s,
+                      res, thick)
+    walls, doors, door_open = dr.walls, dr.doors, dr.door_open
+    objects, dropped = _place_fixtures(plan, raster, room_map, cfg)
     # ---- rooms, connectivity ----------------------------------------------------------------
     rooms = []
     for i, r in enumerate(room_regions):
@@ -404,11 +335,144 @@ def load_r2v(path: str | Path, world: WorldConfig) -> Scene:
         "balcony_regions": sum(1 for k in kind.values() if k == "balcony"),
         "labels_on_walls": len(labels.get(0, [])),
         "labels_outdoors": len(outdoor_labels),
-        "exterior_doors": exterior,
-        "doors_dropped": dropped_doors,
+        "exterior_doors": dr.exterior,
+        "doors_dropped": dr.dropped,
         "fixtures_dropped": dropped,
         "pipe_space_cells": int(ps.sum()),
     }
     return Scene(name=path.stem, source=SOURCE, resolution=res, walls=walls, floor=floor,
                  room_map=room_map.astype(np.int16), rooms=tuple(rooms), doors=tuple(doors),
                  objects=tuple(objects), ceiling_height=world.ceiling_height, metadata=metadata)
+
+
+def _classify_regions(raster, labels: dict[int, list[str]], cfg, cell_area: float
+                      ) -> dict[int, str]:
+    """Each enclosed region (not outdoors) as ``"room"`` (labelled, or at least
+    ``min_room_area_m2``), ``"balcony"`` (labelled only balcony, when balconies count as
+    outdoors) or ``"sliver"`` (a small unlabelled region)."""
+    kind: dict[int, str] = {}
+    for r in range(1, raster.n_regions):
+        if r in raster.outdoor:
+            continue
+        labs = labels.get(r, [])
+        if labs and cfg.balcony_outdoors and set(labs) == {"balcony"}:
+            kind[r] = "balcony"
+        elif labs or raster.area_cells[r] * cell_area >= cfg.min_room_area_m2:
+            kind[r] = "room"
+        else:
+            kind[r] = "sliver"
+    return kind
+
+
+@dataclass(frozen=True)
+class _RoomRegions:
+    """The regions that become rooms: ``walls`` with walled slivers and pipe spaces,
+    ``room_map`` (room index per cell, -1 elsewhere), ``region_room`` (room index per region),
+    ``merge`` (sliver -> the room region it joins), ``pipe_space`` cells and ``room_regions``
+    (regions in room-index order; empty: no room)."""
+
+    walls: np.ndarray
+    room_map: np.ndarray
+    region_room: np.ndarray
+    merge: dict[int, int]
+    pipe_space: np.ndarray
+    room_regions: list[int]
+
+
+def _room_regions(plan, raster, kind: dict[int, str],
+                  door_sides: list[tuple[int, int]]) -> _RoomRegions:
+    """Slivers join the largest room they open to through a door (else become wall); pipe
+    spaces are full-height walls, and a room they cover entirely is no room."""
+    regions = raster.regions
+    merge: dict[int, int] = {}
+    for r in [r for r, k in kind.items() if k == "sliver"]:
+        nbrs = {b if a == r else a for a, b in door_sides if r in (a, b)}
+        nbrs = [q for q in nbrs if kind.get(q) == "room"]
+        if nbrs:
+            merge[r] = max(nbrs, key=lambda q: (raster.area_cells[q], -q))
+    walled = np.zeros(raster.n_regions, dtype=bool)
+    walled[[r for r, k in kind.items() if k == "sliver" and r not in merge]] = True
+    walls = raster.walls | walled[regions]
+    ps = np.zeros(walls.shape, dtype=bool)
+    for it in plan.of("PS"):
+        ps |= _box_cells(raster, it)
+    ps &= ~walls & (regions > 0)
+    walls |= ps
+    free = np.bincount(regions[~walls].ravel(), minlength=raster.n_regions)
+    room_regions = [r for r in sorted(kind) if kind[r] == "room" and free[r] > 0]
+    region_room = np.full(raster.n_regions, -1, dtype=np.int64)
+    if not room_regions:
+        return _RoomRegions(walls, region_room[regions], region_room, merge, ps, room_regions)
+    for i, r in enumerate(room_regions):
+        region_room[r] = i
+    for r, q in merge.items():
+        region_room[r] = region_room[q]
+        if region_room[q] < 0:  # merged into a room that pipe space covered: wall as well
+            walls |= regions == r
+    room_map = region_room[regions]
+    room_map[walls] = -1
+    return _RoomRegions(walls, room_map, region_room, merge, ps, room_regions)
+
+
+@dataclass(frozen=True)
+class _Doors:
+    """The doors kept (``doors``), their open cells (``door_open``), the walls with shut
+    doors closed and open ones cut, ``exterior`` doors kept shut (metadata) and how many
+    doors joined no room (``dropped``)."""
+
+    walls: np.ndarray
+    doors: list[Door]
+    door_open: np.ndarray
+    exterior: list[dict]
+    dropped: int
+
+
+def _place_doors(plan, raster, door_sides, region_room: np.ndarray, walls: np.ndarray,
+                 room_map: np.ndarray, cfg, s: float, res: float, thick: float) -> _Doors:
+    """Doors between rooms are cut open (through the wall's thickness); a door that joins no
+    room, or leads outside (unless ``open_exterior_doors``), stays shut as wall. ``room_map``
+    is cleared (-1) on door openings and walls, in place."""
+    doors: list[Door] = []
+    door_open = np.zeros(walls.shape, dtype=bool)
+    dropped_doors = 0
+    exterior: list[dict] = []
+    closed = np.zeros(walls.shape, dtype=bool)  # doors kept shut become wall
+    for it, cells, (ra, rb) in zip(plan.doors, raster.door_cells, door_sides, strict=True):
+        a, b = int(region_room[ra]), int(region_room[rb])
+        if a < 0 and b < 0:
+            dropped_doors += 1
+            closed |= cells
+            continue
+        (x0, y0), (x1, y1) = raster.frame.to_world(it.x1, it.y1), raster.frame.to_world(it.x2,
+                                                                                         it.y2)
+        door = Door(center=((x0 + x1) / 2, (y0 + y1) / 2), width=max(it.length * s, res),
+                    yaw=math.atan2(y1 - y0, x1 - x0), rooms=(a, b))
+        if min(a, b) < 0 and not cfg.open_exterior_doors:
+            exterior.append({"center": list(door.center), "width": door.width, "yaw": door.yaw,
+                             "rooms": [a, b], "line": it.line})
+            closed |= cells
+            continue
+        door_open |= cells | _through_wall(raster, it, walls, thick)
+        doors.append(door)
+    walls = (walls | closed) & ~door_open
+    room_map[door_open] = -1
+    room_map[walls] = -1
+    return _Doors(walls, doors, door_open, exterior, dropped_doors)
+
+
+def _place_fixtures(plan, raster, room_map: np.ndarray, cfg
+                    ) -> tuple[list[ObjectInstance], dict[str, int]]:
+    """The plan's fixtures (toilets, sinks, bathtubs, counters) as objects inside their rooms,
+    and how many of each category were dropped (not inside a room enough)."""
+    specs = _fixture_specs(cfg)
+    objects: list[ObjectInstance] = []
+    dropped: dict[str, int] = {}
+    for it in plan.of(*specs):
+        cat, height = specs[it.category]
+        obj = _fixture(raster, it, room_map, len(objects) + 1, cat, height,
+                       cfg.min_fixture_inside)
+        if obj is None:
+            dropped[it.category] = dropped.get(it.category, 0) + 1
+        else:
+            objects.append(obj)
+    return objects, dropped
