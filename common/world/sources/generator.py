@@ -91,38 +91,9 @@ def generate_house(seed: int, world: WorldConfig) -> Scene:
         rects, variant = _compact(rng, g, cfg, dining, private)
     openings = _doors(rng, g, cfg, rects)
 
-    margin = math.ceil(cfg.outdoor_margin / g.res - 1e-9)
-    o = margin + g.lo
-    h = o + max(r.y1 for r in rects) + g.hi + margin
-    w = o + max(r.x1 for r in rects) + g.hi + margin
-    walls = np.zeros((h, w), dtype=bool)
-    for r in rects:
-        y0, y1, x0, x1 = r.y0 + o, r.y1 + o, r.x0 + o, r.x1 + o
-        walls[y0 - g.lo:y0 + g.hi, x0 - g.lo:x1 + g.hi] = True
-        walls[y1 - g.lo:y1 + g.hi, x0 - g.lo:x1 + g.hi] = True
-        walls[y0 - g.lo:y1 + g.hi, x0 - g.lo:x0 + g.hi] = True
-        walls[y0 - g.lo:y1 + g.hi, x1 - g.lo:x1 + g.hi] = True
-    interiors = [(r.y0 + o + g.hi, r.y1 + o - g.lo, r.x0 + o + g.hi, r.x1 + o - g.lo)
-                 for r in rects]
-    door_boxes = [(op.rows[0] + o, op.rows[1] + o, op.cols[0] + o, op.cols[1] + o)
-                  for op in openings]
-    opening = np.zeros((h, w), dtype=bool)
-    for r0, r1, c0, c1 in door_boxes:
-        walls[r0:r1, c0:c1] = False
-        opening[r0:r1, c0:c1] = True
-
-    flip_r, flip_c, transpose = (bool(b) for b in rng.random(3) < 0.5)
-    shape = (h, w)
-    walls = np.flip(walls, 0) if flip_r else walls
-    walls = np.flip(walls, 1) if flip_c else walls
-    opening = np.flip(opening, 0) if flip_r else opening
-    opening = np.flip(opening, 1) if flip_c else opening
-    if transpose:
-        walls, opening = walls.T, opening.T
-    walls, opening = np.ascontiguousarray(walls), np.ascontiguousarray(opening)
-    interiors = [_box_transform(b, shape, flip_r, flip_c, transpose) for b in interiors]
-    door_boxes = [_box_transform(b, shape, flip_r, flip_c, transpose) for b in door_boxes]
-
+    walls, opening, interiors, door_boxes = _raster_plan(g, cfg, rects, openings)
+    walls, opening, interiors, door_boxes = _random_symmetry(rng, walls, opening, interiors,
+                                                             door_boxes)
     order = sorted(range(len(rects)), key=lambda i: (interiors[i][0], interiors[i][2]))
     new_id = {old: new for new, old in enumerate(order)}
     room_map = np.full(walls.shape, -1, dtype=np.int16)
@@ -159,6 +130,52 @@ def generate_house(seed: int, world: WorldConfig) -> Scene:
                  walls=walls, floor=floor, room_map=room_map, rooms=tuple(rooms),
                  doors=tuple(doors), objects=(), ceiling_height=world.ceiling_height,
                  metadata=meta)
+
+
+def _raster_plan(g: _Grid, cfg, rects: list, openings: list
+                 ) -> tuple[np.ndarray, np.ndarray, list[tuple], list[tuple]]:
+    """The plan on a grid with an outdoor margin: walls around every room rectangle with the
+    door openings cut out, the door cells, and the room interiors and door boxes as
+    (r0, r1, c0, c1) cell boxes."""
+    margin = math.ceil(cfg.outdoor_margin / g.res - 1e-9)
+    o = margin + g.lo
+    h = o + max(r.y1 for r in rects) + g.hi + margin
+    w = o + max(r.x1 for r in rects) + g.hi + margin
+    walls = np.zeros((h, w), dtype=bool)
+    for r in rects:
+        y0, y1, x0, x1 = r.y0 + o, r.y1 + o, r.x0 + o, r.x1 + o
+        walls[y0 - g.lo:y0 + g.hi, x0 - g.lo:x1 + g.hi] = True
+        walls[y1 - g.lo:y1 + g.hi, x0 - g.lo:x1 + g.hi] = True
+        walls[y0 - g.lo:y1 + g.hi, x0 - g.lo:x0 + g.hi] = True
+        walls[y0 - g.lo:y1 + g.hi, x1 - g.lo:x1 + g.hi] = True
+    interiors = [(r.y0 + o + g.hi, r.y1 + o - g.lo, r.x0 + o + g.hi, r.x1 + o - g.lo)
+                 for r in rects]
+    door_boxes = [(op.rows[0] + o, op.rows[1] + o, op.cols[0] + o, op.cols[1] + o)
+                  for op in openings]
+    opening = np.zeros((h, w), dtype=bool)
+    for r0, r1, c0, c1 in door_boxes:
+        walls[r0:r1, c0:c1] = False
+        opening[r0:r1, c0:c1] = True
+    return walls, opening, interiors, door_boxes
+
+
+def _random_symmetry(rng: np.random.Generator, walls: np.ndarray, opening: np.ndarray,
+                     interiors: list[tuple], door_boxes: list[tuple]
+                     ) -> tuple[np.ndarray, np.ndarray, list[tuple], list[tuple]]:
+    """The plan flipped along rows and/or columns and transposed, each with probability 1/2
+    (one of the 8 symmetries of the square), grids and boxes alike."""
+    flip_r, flip_c, transpose = (bool(b) for b in rng.random(3) < 0.5)
+    shape = walls.shape
+    walls = np.flip(walls, 0) if flip_r else walls
+    walls = np.flip(walls, 1) if flip_c else walls
+    opening = np.flip(opening, 0) if flip_r else opening
+    opening = np.flip(opening, 1) if flip_c else opening
+    if transpose:
+        walls, opening = walls.T, opening.T
+    walls, opening = np.ascontiguousarray(walls), np.ascontiguousarray(opening)
+    interiors = [_box_transform(b, shape, flip_r, flip_c, transpose) for b in interiors]
+    door_boxes = [_box_transform(b, shape, flip_r, flip_c, transpose) for b in door_boxes]
+    return walls, opening, interiors, door_boxes
 
 
 def generate_furnished_house(seed: int, world: WorldConfig, agent: AgentConfig) -> Scene:
