@@ -1,6 +1,6 @@
 """Functions small enough to read (the brief: none over ~80 lines), read with ``ast``: numba
-kernels are exempt (one loop nest is clearer whole), and so, until they are split, the two
-scene builders listed in :data:`NOT_YET_SPLIT` (their modules are hashed into the scene cache
+kernels are exempt (one loop nest is clearer whole), and so, until it is split, the
+scene builder listed in :data:`NOT_YET_SPLIT` (their modules are hashed into the scene cache
 key, so splitting them rebuilds every cached scene: to be done with the common/world move)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 MAX_LINES = 80
-NOT_YET_SPLIT = {("generator_layout.py", "_spine"), ("placement_state.py", "_try")}
+NOT_YET_SPLIT = {("generator_layout.py", "_spine")}
 
 
 def long_functions(root: Path = ROOT) -> list[tuple[str, str, int]]:

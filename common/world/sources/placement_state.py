@@ -198,37 +198,52 @@ def _back_on_wall(st: _State, c: _Cand) -> bool:
     return False
 
 
+def _in_door_zone(st: _State, c: _Cand, corners: np.ndarray) -> bool:
+    """Check 1 (door clearance): the footprint reaches into a door's zone (``door_zone``
+    "disc": within a door's radius of its centre; "box": overlapping its rectangle)."""
+    if not st.doors.size:
+        return False
+    if st.cfg.door_zone == "disc":
+        d = point_rect_distance(st.doors[:, 0], st.doors[:, 1], c.cx, c.cy, c.depth, c.width,
+                                c.yaw)
+        return bool((d <= st.doors[:, 2]).any())
+    lo, hi = corners.min(0), corners.max(0)
+    bb = st.door_aabbs
+    near = (bb[:, 0] <= hi[0]) & (bb[:, 1] <= hi[1]) & (bb[:, 2] >= lo[0]) & (bb[:, 3] >= lo[1])
+    return any(separation(corners, st.door_boxes[k]) <= 0 for k in np.flatnonzero(near))
+
+
+def _overlaps(st: _State, c: _Cand, corners: np.ndarray, floor: bool) -> bool:
+    """Check 2 (no collision): another object (not the candidate's support) overlaps it in
+    3-D, or, both standing on the floor, lies closer than ``object_gap``."""
+    if not st.objs:
+        return False
+    lo, hi = corners.min(0), corners.max(0)
+    box = st.boxes()
+    both_floor = floor & box[:, 6].astype(bool)
+    gaps = np.where(both_floor, st.cfg.object_gap, 0.005)
+    # floor-standing objects exclude each other at any height (a table top has legs)
+    near = ((((c.z_min < box[:, 5]) & (box[:, 4] < c.z_max)) | both_floor)
+            & (box[:, 0] <= hi[0] + gaps) & (box[:, 1] <= hi[1] + gaps)
+            & (box[:, 2] >= lo[0] - gaps) & (box[:, 3] >= lo[1] - gaps))
+    for k in np.flatnonzero(near):
+        o = st.objs[k]
+        if o is not c.support and separation(corners, o.corners) < gaps[k]:
+            return True
+    return False
+
+
 def _try(st: _State, room: _RoomCtx, c: _Cand) -> bool:
     """Run every check on a candidate; on success add it to the state and return True."""
     res, agent = st.res, st.agent
     corners = rect_corners(c.cx, c.cy, c.depth, c.width, c.yaw)
-    lo, hi = corners.min(0), corners.max(0)
-    if st.doors.size and st.cfg.door_zone == "disc":
-        d = point_rect_distance(st.doors[:, 0], st.doors[:, 1], c.cx, c.cy, c.depth, c.width,
-                                c.yaw)
-        if (d <= st.doors[:, 2]).any():
-            return _reject(st, "door")
-    elif st.doors.size:
-        bb = st.door_aabbs
-        near = (bb[:, 0] <= hi[0]) & (bb[:, 1] <= hi[1]) & (bb[:, 2] >= lo[0]) & (bb[:, 3] >= lo[1])
-        for k in np.flatnonzero(near):
-            if separation(corners, st.door_boxes[k]) <= 0:
-                return _reject(st, "door")
+    if _in_door_zone(st, c, corners):
+        return _reject(st, "door")
     floor = c.support is None and c.z_min < agent.height
     if floor and room.fill + c.depth * c.width > st.cfg.max_fill * room.area:
         return _reject(st, "fill")
-    if st.objs:
-        box = st.boxes()
-        both_floor = floor & box[:, 6].astype(bool)
-        gaps = np.where(both_floor, st.cfg.object_gap, 0.005)
-        # floor-standing objects exclude each other at any height (a table top has legs)
-        near = ((((c.z_min < box[:, 5]) & (box[:, 4] < c.z_max)) | both_floor)
-                & (box[:, 0] <= hi[0] + gaps) & (box[:, 1] <= hi[1] + gaps)
-                & (box[:, 2] >= lo[0] - gaps) & (box[:, 3] >= lo[1] - gaps))
-        for k in np.flatnonzero(near):
-            o = st.objs[k]
-            if o is not c.support and separation(corners, o.corners) < gaps[k]:
-                return _reject(st, "overlap")
+    if _overlaps(st, c, corners, floor):
+        return _reject(st, "overlap")
     i0, j0, fp = footprint_crop(c.cx, c.cy, c.depth, c.width, c.yaw, res, st.shape)
     if fp.size == 0 or (st.room_map[i0:i0 + fp.shape[0], j0:j0 + fp.shape[1]][fp]
                         != room.rid).any():
