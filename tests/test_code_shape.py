@@ -1,7 +1,5 @@
 """Functions small enough to read (the brief: none over ~80 lines), read with ``ast``: numba
-kernels are exempt (one loop nest is clearer whole), and so, until it is split, the
-scene builder listed in :data:`NOT_YET_SPLIT` (their modules are hashed into the scene cache
-key, so splitting them rebuilds every cached scene: to be done with the common/world move)."""
+kernels are exempt (one loop nest is clearer whole)."""
 
 from __future__ import annotations
 
@@ -10,7 +8,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 MAX_LINES = 80
-NOT_YET_SPLIT = {("generator_layout.py", "_spine")}
 
 
 def long_functions(root: Path = ROOT) -> list[tuple[str, str, int]]:
@@ -38,5 +35,4 @@ def test_the_reader_measures_a_long_function_and_spares_a_kernel(tmp_path):
 
 
 def test_no_function_over_80_lines():
-    found = {(Path(p).name, name) for p, name, _ in long_functions()}
-    assert found - NOT_YET_SPLIT == set()
+    assert long_functions() == []

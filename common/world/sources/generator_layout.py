@@ -121,6 +121,32 @@ def _spine(rng: np.random.Generator, g: _Grid, cfg: GeneratorConfig, dining: boo
     y_s1 = y_c1 + dep["S"] + t
     band = {"N": (0, y_n1), "S": (y_c1, y_s1)}
     full = y_s1 - t  # interior depth of a full-depth room
+    rects, first, x, chosen = _public_wing(rng, g, cfg, dining, dep, band, full,
+                                           (y_n1, y_c1, y_s1))
+    x_wing = x
+    strips, widths = _private_strips(rng, g, cfg, private, first, dep)
+    wing = 0
+    for s in ("N", "S"):
+        xs = x_wing
+        y0, y1 = band[s]
+        for kind, w in zip(strips[s], widths[s], strict=True):
+            rects.append(_Rect(kind, xs, xs + w + t, y0, y1))
+            xs += w + t
+        wing = max(wing, xs - x_wing)
+    rects.append(_Rect("corridor", x_wing, x_wing + wing, y_n1, y_c1))
+    return rects, chosen
+
+
+def _public_wing(rng: np.random.Generator, g: _Grid, cfg: GeneratorConfig, dining: bool,
+                 dep: dict[str, int], band: dict[str, tuple[int, int]], full: int,
+                 ys: tuple[int, int, int]
+                 ) -> tuple[list[_Rect], dict[str, list[str]], int, str]:
+    """The public rooms at the corridor's west end by the first feasible variant of a random
+    order (A1/A2 without a dining room, B1-B4 with one; A1 or B3 always fits): their
+    rectangles, the public rooms that open each strip (``first``), the x where the private
+    wing starts and the variant chosen."""
+    t = g.t
+    y_n1, y_c1, y_s1 = ys
     variants = ["B1", "B2", "B3", "B4"] if dining else ["A1", "A2"]
     order = [str(v) for v in rng.permutation(variants)]
     order.append("B3" if dining else "A1")  # always feasible
@@ -181,8 +207,17 @@ def _spine(rng: np.random.Generator, g: _Grid, cfg: GeneratorConfig, dining: boo
                 first[side].append("kitchen")
         chosen = var
         break
-    x_wing = x
-    # assign private rooms to the strips
+    return rects, first, x, chosen
+
+
+def _private_strips(rng: np.random.Generator, g: _Grid, cfg: GeneratorConfig,
+                    private: list[str], first: dict[str, list[str]], dep: dict[str, int]
+                    ) -> tuple[dict[str, list[str]], dict[str, list[int]]]:
+    """The rooms of the north and south strips (the public ones of ``first``, then the
+    private rooms: an L-shaped wing, or each to the shorter strip) and their widths in cells,
+    balanced (the shorter strip's rooms widened, then the longer one's narrowed) unless
+    L-shaped."""
+    t = g.t
     strips = {"N": list(first["N"]), "S": list(first["S"])}
     widths: dict[str, list[int]] = {"N": [], "S": []}
 
@@ -225,16 +260,7 @@ def _spine(rng: np.random.Generator, g: _Grid, cfg: GeneratorConfig, dining: boo
                 step = max(0, min(diff, room))
                 widths[s][i] += sign * step
                 diff -= step
-    wing = 0
-    for s in ("N", "S"):
-        xs = x_wing
-        y0, y1 = band[s]
-        for kind, w in zip(strips[s], widths[s], strict=True):
-            rects.append(_Rect(kind, xs, xs + w + t, y0, y1))
-            xs += w + t
-        wing = max(wing, xs - x_wing)
-    rects.append(_Rect("corridor", x_wing, x_wing + wing, y_n1, y_c1))
-    return rects, chosen
+    return strips, widths
 
 
 # ---- compact layout (no corridor) --------------------------------------------------------------
