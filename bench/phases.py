@@ -93,14 +93,8 @@ def play(env, agent, episode, min_cells: int) -> EpisodePhases:
     m = agent.perception.map
     frame = map_from_world(Pose(*run.info["pose"]), m.size, m.resolution)
     mask = goal_room_mask(env.scene, episode.goal, frame)
-    rooms = env.scene.room_map
-    res = env.scene.resolution
-    x, y = run.info["pose"][:2]
-    r, c = int(y / res), int(x / res)
-    in_room = 0 <= r < rooms.shape[0] and 0 <= c < rooms.shape[1] and rooms[r, c] >= 0
-    goal_rooms = {o.room for o in env.scene.objects if o.category == episode.goal}
     out = EpisodePhases(agent.name, episode.source, episode.episode_id,
-                        start_in_goal_room=bool(in_room and int(rooms[r, c]) in goal_rooms))
+                        start_in_goal_room=bool(mask[m.agent_cell]))
     while True:
         done = run.step()
         k = run.steps
@@ -148,12 +142,6 @@ def summarise(rows: list[EpisodePhases]) -> dict:
     }
 
 
-def _init_worker(threads: int) -> None:
-    from common.agents.harness import _init_worker as init
-
-    init(threads)
-
-
 def _job(job) -> EpisodePhases:
     from common.agents.harness import _worker_scene
     from common.agents.registry import make_agent
@@ -184,10 +172,15 @@ def paired_phase_steps(base: list[EpisodePhases], other: list[EpisodePhases]) ->
 
 
 def run(args: argparse.Namespace) -> dict:
-    from common.world.task.episodes import load_episode_file
+    from common.agents.harness import _init_worker
+    from common.agents.registry import AGENTS
+    from common.world.task.episodes import EpisodeFileError, load_episode_file
 
     cfg = config_from_args(args)
-    episodes, _ = load_episode_file(args.episodes_file)
+    try:
+        episodes, _ = load_episode_file(args.episodes_file)
+    except (EpisodeFileError, OSError) as e:
+        raise SystemExit(f"error: --episodes-file {args.episodes_file}: {e}") from None
     episodes = [e for e in episodes if e.start_distance >= args.min_start_distance]
     if args.skip < 0 or args.episodes < 1:
         raise SystemExit("error: --skip must be >= 0 and --episodes >= 1")
@@ -195,6 +188,10 @@ def run(args: argparse.Namespace) -> dict:
     if not episodes:
         raise SystemExit("error: no episodes (check --episodes-file and --min-start-distance)")
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
+    unknown = sorted(set(agents) - set(AGENTS))
+    if not agents or unknown:
+        raise SystemExit(f"error: --agents: unknown {unknown or 'none given'}; known agents: "
+                         f"{sorted(AGENTS)}")
     res = cfg.perception.mapping.resolution
     min_cells = int(math.ceil(cfg.perception.segmentation.min_room_area / (res * res) - 1e-9))
     jobs = [(cfg.model_dump_json(), list(sources_from_args(args)), ep, name, min_cells)

@@ -49,7 +49,6 @@ class OracleGraphAgent(ModularAgent):
 
     def final_graph(self) -> tuple[np.ndarray, RoomGraph, np.ndarray]:
         """The graph this agent navigates by, on the final map: the explored true rooms."""
-        self.perception.refresh()
         graph, probs = self.true_graph(self.start_truth)
         return graph.labels, graph, probs
 

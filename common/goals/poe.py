@@ -135,9 +135,11 @@ def block_distances(blocked: np.ndarray, traversable: np.ndarray, frontier: np.n
     cand = np.where(has_frontier, frontier, traversable)
     if not cand.any():
         return np.full((g, g), np.inf)
-    x, y, w, h = cv2.boundingRect((traversable | _one_cell(size, cell)).view(np.uint8))
-    r0, r1 = max(y - 1, 0), min(y + h + 1, size)
-    c0, c1 = max(x - 1, 0), min(x + w + 1, size)
+    x, y, w, h = cv2.boundingRect(traversable.view(np.uint8))
+    if w == 0:  # no traversable cell: the box is the agent's cell alone
+        x, y = cell[1], cell[0]
+    r0, r1 = max(min(y, cell[0]) - 1, 0), min(max(y + h, cell[0] + 1) + 1, size)
+    c0, c1 = max(min(x, cell[1]) - 1, 0), min(max(x + w, cell[1] + 1) + 1, size)
     src = np.zeros((r1 - r0, c1 - c0), dtype=bool)
     src[cell[0] - r0, cell[1] - c0] = True
     d = np.full((size, size), np.inf, dtype=np.float32)
@@ -149,12 +151,6 @@ def block_distances(blocked: np.ndarray, traversable: np.ndarray, frontier: np.n
 def _block_index(size: int, g: int) -> np.ndarray:
     """int (S,): the block row (or column) of every cell row (or column)."""
     return np.searchsorted(block_edges(size, g), np.arange(size), side="right") - 1
-
-
-def _one_cell(size: int, cell: tuple[int, int]) -> np.ndarray:
-    m = np.zeros((size, size), dtype=bool)
-    m[cell] = True
-    return m
 
 
 def distance_expert(blocked: np.ndarray, traversable: np.ndarray, frontier: np.ndarray,
