@@ -434,3 +434,34 @@ def test_rejected_blobs_are_forgotten_after_reject_expiry_steps(expiry):
     agent.steps = 16
     agent._forget_rejections()
     assert (agent.rejected is None) == (expiry == 10)
+
+
+def test_oracle_decision_needs_truth_and_heads_for_the_goal():
+    """Two-room house, bed in the far room, start facing the open door: oracle-decision's
+    first decision is a block whose goal cell is truly nearer the success region than the
+    start (progress through the door), and the episode succeeds."""
+    from common.agents.agent import Truth
+
+    cfg = load_config(overrides=QUIET)
+    env = make(QUIET)
+    ep = episode(env, 2.0, 2.5, 0.0, goal="bed")
+    agent = make_agent("oracle-decision", cfg)
+    assert agent.privileged
+    obs, info = env.reset(seed=0, options={"episode": ep})
+    agent.reset(obs, None)
+    with pytest.raises(ValueError, match="privileged"):
+        agent.decision(None)
+    truth = Truth(env.scene, env.goal_field, info["pose"])
+    agent.reset(obs, truth)
+    block, cells = agent.decision(truth)
+    assert block is not None and cells[block, 0] >= 0
+    from common.mapping.frames import map_from_world
+    from common.world.sim.noise import Pose
+
+    frame = map_from_world(Pose(*info["pose"]), agent.perception.map.size, 0.05)
+    r, c = cells[block]
+    wx, wy = frame.map_to_world((c + 0.5) * 0.05, (r + 0.5) * 0.05)
+    assert env.goal_field.at(float(wx), float(wy)) < env.goal_field.at(2.0, 2.5) - 1.0
+    res = run_episode(make(QUIET), make_agent("oracle-decision", cfg), ep)
+    assert res.agent == "oracle-decision"
+    assert res.stopped and res.metrics["success"] == 1.0, res.metrics

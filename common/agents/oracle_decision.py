@@ -1,0 +1,72 @@
+"""``oracle-decision``: the warm start's target taken as the decision (privileged: the ceiling
+of a perfectly learned π_θ under :mod:`common.policy.labels`).
+
+It is ``ssag-ppo`` with π_θ replaced by its supervision: at every policy decision (graph
+rebuild, every ``graph_interval`` steps, and the start; ``PolicyConfig.decide_at_interval``)
+every block of the G×G goal grid gets the goal cell the agent would drive to
+(:func:`~common.policy.labels.block_cells`) and its TRUE distances from the agent and to the
+success region (:func:`~common.policy.labels.block_distances`); the agent takes the block the
+target ``PretrainConfig.target`` rates best (``horizon``, the default: least remaining
+distance ``d_goal + max(d_agent − L, 0)`` after one interval of ``L`` =
+``PretrainConfig.interval_distance`` m; ``detour``: least ``d_agent + d_goal``; ``potential``:
+PONI's highest object potential), ties to the block with the smaller index. Between decisions
+it drives to the nearest frontier, as ``ssag-ppo`` does. Goal detection, look-before-STOP and
+the planner are the ``ssag`` agent's, so ``oracle-decision`` − ``ssag`` on the same episodes
+is what a policy that learned its labels perfectly could gain, and ``ssag-ppo`` − ``ssag`` is
+how much of it the warm start reaches.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from common.agents.agent import Truth
+from common.agents.modular import ModularAgent
+
+
+class OracleDecisionAgent(ModularAgent):
+    """The PoE agent whose policy decisions are the warm start's privileged target (module
+    docstring)."""
+
+    name: ClassVar[str] = "oracle-decision"
+    privileged: ClassVar[bool] = True
+
+    def _needs_new_goal(self, rebuilt: bool, pose) -> bool:
+        self._decide_now = rebuilt or not self.config.policy.decide_at_interval
+        return super()._needs_new_goal(rebuilt, pose)
+
+    def _select(self, truth: Truth | None) -> tuple[int, int] | None:
+        if not getattr(self, "_decide_now", True):
+            return self._frontier_goal()
+        block, cells = self.decision(truth)
+        if block is None:
+            return self._frontier_goal()
+        return int(cells[block, 0]), int(cells[block, 1])
+
+    def decision(self, truth: Truth | None) -> tuple[int | None, np.ndarray]:
+        """The block the target rates best (None when no block has a finite cost) and every
+        block's goal cell (G², 2) (``-1`` where a block has none)."""
+        from common.mapping.frames import map_from_world
+        from common.policy.labels import block_cells, block_distances, target_distribution
+        from common.world.sim.noise import Pose
+
+        start = getattr(self, "start_truth", None)
+        if start is None or truth is None:
+            raise ValueError("oracle-decision is privileged: it needs the episode's Truth")
+        per = self.perception
+        m = per.map
+        sel = self._poe_selection(truth)
+        cells = block_cells(m.grid, sel, m.pose, per.resolution, self.config.goals,
+                            self._retired_mask())
+        frame = map_from_world(Pose(*start.pose), m.size, m.resolution)
+        pcfg = self.config.policy.pretrain
+        d_agent, d_goal = block_distances(cells, frame, truth.goal_field, truth.pose[:2],
+                                          pcfg.snap)
+        d_agent = np.where(sel.selectable.ravel(), d_agent, np.inf)
+        q = target_distribution(pcfg.target, d_agent, d_goal, pcfg.tau, pcfg.potential_horizon,
+                                pcfg.potential_tau, pcfg.interval_distance)
+        if q is None:
+            return None, cells
+        return int(np.argmax(q)), cells
