@@ -288,6 +288,14 @@ def test_checkpoint_to_metrics_over_zenoh(setup, tmp_path, capsys):
         assert latest["training"]["env_steps"] == 240 and latest["training"]["updates"] == 1
         assert latest["checkpoint"]["sha256"] == _sha(ckpt)
         assert latest["evaluator_counters"]["evaluated"] == 1
+        # and in the run's TensorBoard file at the checkpoint's env steps, with the paired SPL
+        from common.eventfile import read_scalars
+
+        (events,) = (run_dir / "tb").glob("events.out.tfevents.*")
+        scalars = {tag: (step, v) for step, tag, v in read_scalars(events)}
+        assert scalars["eval/SPL"] == (240, pytest.approx(latest["SPL"], abs=1e-6))
+        d = latest["paired_vs_baseline"]["SPL"]["diff"]
+        assert scalars["eval/dSPL_vs_frontier"] == (240, pytest.approx(d, abs=1e-6))
 
         # the numbers are those of the same greedy agent run directly on the same episodes
         from common.agents.policy_agent import PolicyAgent

@@ -255,6 +255,13 @@ def test_in_process_run_actor_learner_weights_checkpoint_and_resume(tmp_path):
     assert [ln["version"] for ln in lines] == [1, 2, 3, 4]
     assert max(max(ln["chunk_versions"]) for ln in lines) >= 1
     assert all(ln["max_lag"] <= cfg.transport.max_policy_lag for ln in lines)
+    # the same numbers in the run's TensorBoard event file, stepped by env steps
+    from common.eventfile import read_scalars
+
+    (events,) = (res.run_dir / "tb").glob("events.out.tfevents.*")
+    kl = [(step, v) for step, tag, v in read_scalars(events) if tag == "learner/approx_kl"]
+    assert [s for s, _ in kl] == [ln["env_steps"] for ln in lines]
+    assert [v for _, v in kl] == pytest.approx([ln["approx_kl"] for ln in lines], rel=1e-6)
     # checkpoint notices crossed Zenoh and name the files by their SHA-256
     assert [n.version for n in res.notices] == [1, 2, 3, 4]
     last = res.notices[-1]

@@ -121,6 +121,7 @@ class Evaluator:
                                 else self.run_dir / "checkpoints")
         self.fetch_timeout_s = fetch_timeout_s
         self.store = EvalStore(self.run_dir / "eval")
+        self._tb = None  # <run>/tb/ event file, opened at the first evaluated version
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
         self.replies = MetricsReplies(self.keys, self.store, self.stats)
         self._lock = threading.RLock()  # store + counters: evaluation vs. Zenoh callbacks
@@ -303,10 +304,25 @@ class Evaluator:
             self.store.put(record, self.counters)
             self.counters["evaluated"] += 1
         self._write_index()
+        self._tensorboard(record)
         self._publish(record)
         log.info("v%d: SR %.3f SPL %.3f DTS %.2f over %d %s episodes", v, record["SR"] or 0.0,
                  record["SPL"] or 0.0, record["DTS"] or 0.0, record["episodes"], self.split)
         return Outcome("evaluated", v, record=record)
+
+    def _tensorboard(self, record: dict[str, Any]) -> None:
+        """The version's headline metrics in the run's TensorBoard files (``<run>/tb/``),
+        stepped by the checkpoint's env steps like the learner's; a failed write is logged."""
+        from common.eventfile import ScalarEventWriter
+        from services.evaluator.records import record_scalars
+
+        try:
+            if self._tb is None:
+                self._tb = ScalarEventWriter(self.run_dir / "tb")
+            step = record.get("training", {}).get("env_steps", record["version"])
+            self._tb.add_scalars(int(step), record_scalars(record))
+        except OSError as e:
+            log.warning("tensorboard: %s", e)
 
     def _write_index(self) -> None:
         counters = self.stats()

@@ -76,3 +76,20 @@ def category_record(record: Mapping[str, Any], goal: str) -> dict[str, Any] | No
 
 __all__ = ["AGENT_NAME", "RECORD_SCHEMA", "RECORD_SCHEMA_VERSION", "category_record",
            "headline", "version_record"]
+
+
+def record_scalars(record: Mapping[str, Any]) -> dict[str, float | None]:
+    """The TensorBoard scalars of one version record: ``eval/SR``, ``eval/SPL``, ``eval/DTS``
+    and, with a baseline, ``eval/dSPL_vs_<agent>`` (and its interval ends) and ``dSR``."""
+    out: dict[str, float | None] = {f"eval/{k}": record.get(k) for k in ("SR", "SPL", "DTS")}
+    paired = record.get("paired_vs_baseline")
+    if paired:
+        agent = paired.get("agent", "baseline")
+        for name in ("SPL", "SR"):
+            d = paired.get(name) or {}
+            out[f"eval/d{name}_vs_{agent}"] = d.get("diff")
+            lo, hi = (d.get("ci95") or [None, None])[:2]
+            out[f"eval/d{name}_vs_{agent}_ci_low"] = lo
+            out[f"eval/d{name}_vs_{agent}_ci_high"] = hi
+    return out
+

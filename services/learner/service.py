@@ -9,7 +9,9 @@
   ``(incarnation, number)``: every start of the learner has a higher incarnation;
 * every ``services.checkpoint_every`` updates (and at shutdown, when anything was learned
   since the last one) a checkpoint and a :class:`CheckpointNotice` on ``ssag/<run>/checkpoint``;
-* ``<run>/learner.jsonl`` gets one line per update (losses, KL, rewards, counters, rates);
+* ``<run>/learner.jsonl`` gets one line per update (losses, KL, rewards, counters, rates),
+  and the same numbers go to a TensorBoard event file in ``<run>/tb/`` (``tensorboard
+  --logdir runs/``; :mod:`common.eventfile`);
   ``<run>/learner_status.json`` is rewritten about once a second (progress displays);
   ``<run>/config.json`` is the configuration it runs with.
 """
@@ -23,6 +25,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from common.config import SSAGConfig
+from common.eventfile import ScalarEventWriter
 from common.transport.keys import RunKeys
 from common.transport.messages import MSGPACK_ENCODING
 from common.transport.session import TransportSession, open_session
@@ -64,6 +67,7 @@ class LearnerService:
         self.disk_errors: dict[str, int] = {}  # failed writes per file (disk full, ...)
         self._disk_logged: dict[str, float] = {}
         self.ready = threading.Event()  # session open, queryable declared
+        self._tb: ScalarEventWriter | None = None  # <run>/tb/, opened at the first update
 
     def _weights_payload(self) -> bytes:
         with self._lock:
@@ -110,10 +114,15 @@ class LearnerService:
         yield self.keys.weights, self._weights_payload(), MSGPACK_ENCODING
 
     def run(self, stop: threading.Event, session: TransportSession | None = None) -> LearnerCore:
-        if session is None:
-            with open_session(self.config.transport) as s:
-                return self._run(s, stop)
-        return self._run(session, stop)
+        try:
+            if session is None:
+                with open_session(self.config.transport) as s:
+                    return self._run(s, stop)
+            return self._run(session, stop)
+        finally:
+            if self._tb is not None:
+                self._tb.close()
+                self._tb = None
 
     def _disk(self, what: str, write, *args) -> bool:
         """Run one file write; an OSError (disk full, folder unwritable) is logged (at most
@@ -216,11 +225,22 @@ class LearnerService:
         log.info("checkpoint v%d: %s", notice.version, Path(notice.path).name)
 
     def _log(self, res: UpdateResult) -> None:
-        self._disk("learner.jsonl", append_jsonl, self.metrics_path, {
+        row = {
             "time": time.time(), "version": res.version, "updates": res.updates,
             "samples": res.samples, "update_s": round(res.update_s, 4),
             "samples_per_s": round(res.samples / res.update_s, 3) if res.update_s else None,
             "mean_reward": res.mean_reward, "episode_ends": res.episode_ends,
             "max_lag": max(res.lags), "chunk_versions": res.chunk_versions,
             "env_steps": self.core.env_steps,
-            "rejects": self.core.rejects.total, **res.stats})
+            "rejects": self.core.rejects.total, **res.stats}
+        self._disk("learner.jsonl", append_jsonl, self.metrics_path, row)
+        self._disk("tensorboard", self._tensorboard, row)
+
+    def _tensorboard(self, row: dict) -> None:
+        """The numbers of a learner.jsonl line as ``learner/<name>`` scalars of the run's
+        TensorBoard event file (``<run>/tb/``), stepped by env steps (cleanrl's global_step)."""
+        if self._tb is None:
+            self._tb = ScalarEventWriter(self.dir / "tb")
+        self._tb.add_scalars(int(row["env_steps"]), {
+            f"learner/{k}": v for k, v in row.items() if k not in ("time", "env_steps")},
+            wall_time=row["time"])
