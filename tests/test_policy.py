@@ -535,3 +535,20 @@ def test_map_encoder_pools_the_uint8_codes_to_the_same_numbers():
     x = torch.randint(0, 256, (3, 7, 48, 48), dtype=torch.uint8)
     assert torch.equal(enc(x), enc.fc(enc.trunk(x.float() / 255.0)))
     assert torch.equal(enc(x.float()), enc(x))
+
+
+def test_critic_warmup_moves_only_the_critic_then_the_actor_learns() -> None:
+    model = net()
+    buf = synthetic_buffer(model, 5)
+    cfg = PPOConfig(lr=1e-3, num_minibatches=2, critic_warmup_updates=1)
+    trainer = PPOTrainer(model, cfg, seed=0)
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    stats = trainer.update(buf)
+    assert stats["warmup"] == 1.0
+    after = model.state_dict()
+    moved = {k for k in before if not torch.equal(before[k], after[k])}
+    assert moved and all(k.startswith("critic.") for k in moved), moved
+    mid = {k: v.clone() for k, v in after.items()}
+    stats = trainer.update(buf)
+    assert stats["warmup"] == 0.0
+    assert not torch.equal(mid["actor.weight"], model.state_dict()["actor.weight"])

@@ -154,7 +154,8 @@ def synthetic_rows(n: int, g: int = 4, k: int = 16, channels: int = 38, seed: in
             "selectable": rng.random(g * g) < 0.7,
             "log_w": -rng.random(g * g) * 5, "d_agent": rng.random(g * g) * 5,
             "d_goal": rng.random(g * g) * 8, "episode": i % episodes, "step": 25 * i,
-            "scene": f"scene{i % episodes}", "x": rng.random((nodes, 31)),
+            "scene": f"scene{i % episodes}", "decision": i % 3 != 1,
+            "x": rng.random((nodes, 31)),
             "edge_index": edges, "edge_attr": rng.random((edges.shape[1], 8)),
         })
     return rows
@@ -387,3 +388,62 @@ def test_dihedral_augmentation_moves_map_pose_and_grid_together():
         assert rc == (math.floor(y * k), math.floor(x * k))
         a = tuple(int(v) for v in torch.nonzero(m[0, 1])[0])
         assert (a[0] - rc[0], a[1] - rc[1]) == (round(s), round(c))  # heading (sin, cos)
+
+
+def test_an_extra_state_is_one_gru_step_after_the_decisions_before_it():
+    """Sequence [decision, extra, decision]: the extra state's logits are those of a decision
+    taken there after the first one; the second decision's are those of the sequence without
+    the extra state (an extra never enters the GRU chain)."""
+    from dataclasses import replace
+
+    from common.policy.network import PolicyNetwork
+    from common.policy.pretrain import sequence_logits
+
+    rows = synthetic_rows(3, episodes=1)
+    for r, d in zip(rows, (True, False, True), strict=True):
+        r["decision"] = d
+    ds = DecisionSet.concat(rows, meta=meta())
+    cfg = tiny_config()
+    torch.manual_seed(0)
+    net = PolicyNetwork(cfg.policy, cfg.reasoning, 4)
+    net.eval()  # no dropout: the function that acts
+    with torch.no_grad():
+        net.actor.weight.normal_()  # non-uniform, so the GRU state shows in the logits
+        logits, flat = sequence_logits(net, ds, [np.array([0, 1, 2])])
+        as_decision = replace(ds, decision=np.array([True, True, True]))
+        a, _ = sequence_logits(net, as_decision, [np.array([0, 1])])
+        b, _ = sequence_logits(net, as_decision, [np.array([0, 2])])
+    assert flat.tolist() == [0, 1, 2]
+    torch.testing.assert_close(logits[1], a[1])
+    torch.testing.assert_close(logits[2], b[1])
+    torch.testing.assert_close(logits[0], a[0])
+    assert not torch.allclose(logits[1], logits[2])
+
+
+def test_extra_states_leave_the_collecting_agent_unchanged():
+    """Two-room house: collecting with extra states every 3 steps keeps exactly the
+    decision states of a collection without them, and adds states only while no goal is
+    on the map, at multiples of 3 steps, with true distances like the decisions'."""
+    from common.agents.policy_agent import PolicyAgent
+    from common.policy.pretrain_data import collect_episode, driver_network
+    from common.ssag.cooccurrence import load_cooccurrence
+    from tests.test_env import QUIET, make
+
+    out = {}
+    for every in (0, 3):
+        over = [*QUIET, "perception.graph_interval=5", "env.task.max_steps=60",
+                f"policy.pretrain.state_every={every}"]
+        cfg = load_config(overrides=over)
+        agent = PolicyAgent(cfg, load_cooccurrence(), network=driver_network(cfg, None),
+                            sample=False)
+        out[every] = collect_episode(make(over), agent, cfg, seed=0, k=0)
+    plain, extra = out[0], out[3]
+    decisions = [r for r in extra if r["decision"]]
+    assert len(decisions) == len(plain) >= 2 and all(r["decision"] for r in plain)
+    for a, b in zip(plain, decisions, strict=True):
+        assert a["step"] == b["step"]
+        np.testing.assert_array_equal(a["maps"], b["maps"])
+        np.testing.assert_array_equal(a["d_goal"], b["d_goal"])
+    extras = [r for r in extra if not r["decision"]]
+    assert extras and all(r["step"] % 3 == 0 for r in extras)
+    assert all(np.isfinite(r["d_goal"][r["selectable"]]).any() for r in extras)

@@ -27,6 +27,7 @@ true rooms (:meth:`ModularAgent._goal_graph`).
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections import deque
@@ -87,6 +88,7 @@ class ModularAgent:
         self.ltg: tuple[int, int] | None = None
         self.ltg_set_at = 0
         self.selection: GoalSelection | None = None
+        self.searching = True  #: no goal on the map at the last step
         self.goal_seen_at: int | None = None
         self.rng = np.random.default_rng(self.seed)
         self.retired: np.ndarray | None = None  # bool (S, S): frontier cells given up on
@@ -206,6 +208,7 @@ class ModularAgent:
         self._forget_rejections()
         goal_mask = det.mask if self.rejected is None else det.mask & ~self.rejected
         found = bool(goal_mask.any())
+        self.searching = not found  # no goal on the map: long-term goals drive the agent
         if found:
             if self.goal_seen_at is None:
                 self.goal_seen_at = self.steps
@@ -314,6 +317,17 @@ class ModularAgent:
                 self._memo = _SelectionMemo(grid, graph, probs, cell, self.retired, sel)
         self.selection = sel
         return sel
+
+    def poe_selection_now(self) -> GoalSelection:
+        """The PoE selection of the current map without acting on it (the warm start's extra
+        states, :mod:`common.policy.pretrain_data`): the agent's :attr:`selection` and random
+        generator are left as they were, so its behaviour does not change."""
+        kept, rng = self.selection, self.rng
+        self.rng = copy.deepcopy(rng)
+        try:
+            return self._poe_selection(None)
+        finally:
+            self.selection, self.rng = kept, rng
 
     def _frontier_goal(self) -> tuple[int, int]:
         """The nearest frontier cell (:meth:`_nearest_frontier`), or a random cell when the

@@ -47,6 +47,10 @@ class PretrainConfig(Strict):
     potential_horizon: float = Field(10.0, gt=0, description="m, H of PONI's object "
                                      "potential clamp((H − d)/H, 0, 1)")
     potential_tau: float = Field(0.1, gt=0, description="temperature of the potential target")
+    state_every: int = Field(5, ge=0, le=1000, description="steps between the extra states "
+                             "kept between policy decisions while no goal is on the map "
+                             "(what π_θ would decide there, ~9× the states per episode); 0 = "
+                             "decision states only")
     snap: float = Field(0.25, ge=0, le=2, description="m, a candidate cell takes the best "
                         "true distance within this radius (pose drift, agent radius)")
     holdout: float = Field(0.15, ge=0, lt=1, description="share of the train scenes held out "
@@ -87,6 +91,9 @@ class PolicyConfig(Strict):
     block_head: bool = Field(True, description="add per-block logits of a small conv head "
                              "over the map pooled to the goal grid (ours, PONI-style)")
     block_head_channels: int = Field(32, ge=1, le=1024, description="width of the block head")
+    block_head_distance: bool = Field(False, description="give the block head each block "
+                                      "centre's straight-line distance from the agent (ours: "
+                                      "without it the head cannot prefer near blocks)")
     use_poe: bool = Field(True, description="refine π_θ by the PoE of Eq. (11); False = "
                                             "Table 2 'w/o PoE' (π_θ's cell directly)")
     mask_unselectable: bool = Field(True, description="give 0 probability to goal blocks "
@@ -146,6 +153,10 @@ class PPOConfig(Strict):
     aux_coef: float = Field(0.1, ge=0, description="room-type cross-entropy weight (ours)")
     max_grad_norm: float = Field(0.5, gt=0, description="global grad-norm clip (cleanrl 0.5)")
     normalize_advantages: bool = Field(True, description="per-minibatch advantage norm.")
+    critic_warmup_updates: int = Field(0, ge=0, le=100_000, description="first updates that "
+                                       "train only the critic head, the actor and the shared "
+                                       "trunk frozen (PIRLNav's critic warm-up before "
+                                       "fine-tuning a warm start; 0 = §4.2, none)")
     target_kl: float | None = Field(None, gt=0, description="stop the epochs early above "
                                     "this approx. KL (None: never)")
     init_from: str | None = Field(None, min_length=1, description="policy file (save_policy) "

@@ -15,7 +15,8 @@
   (index ``i·G + j`` = block ``(i, j)``); critic head ``Linear(H, 1)``: V(s_t);
 * with ``PolicyConfig.block_head`` (ours, after PONI's fully convolutional potentials) a
   block head adds per-block logits computed locally: the global view (19 channels) max-pooled
-  onto the G×G grid plus the goal category's channel → Conv 3×3 → ReLU → Conv 3×3 → ReLU →
+  onto the G×G grid plus the goal category's channel (and, with ``block_head_distance``, each
+  block centre's distance from the agent) → Conv 3×3 → ReLU → Conv 3×3 → ReLU →
   Conv 1×1 (last layer zero at init). A linear head from one 256-d state must learn every
   block's evidence separately; the convolution shares it across blocks (and symmetries).
 
@@ -133,7 +134,8 @@ class PolicyNetwork(nn.Module):
         if config.block_head:
             w = config.block_head_channels
             self.block_head = nn.Sequential(
-                nn.Conv2d(NUM_CHANNELS + 1, w, 3, padding=1), nn.ReLU(),
+                nn.Conv2d(NUM_CHANNELS + 1 + int(config.block_head_distance), w, 3,
+                          padding=1), nn.ReLU(),
                 nn.Conv2d(w, w, 3, padding=1), nn.ReLU(), nn.Conv2d(w, 1, 1))
             nn.init.zeros_(self.block_head[-1].weight)  # starts at 0: π_θ near uniform
             nn.init.zeros_(self.block_head[-1].bias)
@@ -178,8 +180,20 @@ class PolicyNetwork(nn.Module):
         g = self.goal_grid_size
         view = F.adaptive_max_pool2d(batch.maps[:, :NUM_CHANNELS].float() / 255.0, g)
         rows = torch.arange(view.shape[0], device=view.device)
-        goal = view[rows, SEMANTIC_START + batch.goal].unsqueeze(1)
-        return self.block_head(torch.cat([view, goal], dim=1)).reshape(-1, g * g)
+        parts = [view, view[rows, SEMANTIC_START + batch.goal].unsqueeze(1)]
+        if self.config.block_head_distance:
+            parts.append(self.block_distance(batch.pose).unsqueeze(1))
+        return self.block_head(torch.cat(parts, dim=1)).reshape(-1, g * g)
+
+    def block_distance(self, pose: Tensor) -> Tensor:
+        """(B, G, G) straight-line distance from the agent to every block centre, in map sides
+        (``pose`` (B, 4): x = column, y = row, normalised to the map side; blocks of equal
+        size, as the goal grid is when G divides the map)."""
+        g = self.goal_grid_size
+        centre = (torch.arange(g, dtype=pose.dtype, device=pose.device) + 0.5) / g
+        dy = centre.view(1, g, 1) - pose[:, 1].view(-1, 1, 1)
+        dx = centre.view(1, 1, g) - pose[:, 0].view(-1, 1, 1)
+        return torch.sqrt(dx * dx + dy * dy)
 
     def forward(self, batch: PolicyBatch, hidden: Tensor, starts: Tensor) -> PolicyOutput:
         """One global step for B envs: ``hidden`` (B, H) from the previous step, ``starts``

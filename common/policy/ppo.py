@@ -15,6 +15,11 @@ One :meth:`PPOTrainer.update` on a finished :class:`~common.policy.rollout.Rollo
 4. Adam step after clipping the global gradient norm to ``max_grad_norm``;
 5. optional early stop of the epochs when the approximate KL exceeds ``target_kl``.
 
+Critic warm-up (``critic_warmup_updates``, PIRLNav's practice when fine-tuning a supervised
+warm start, NOTES.md): the first updates minimise the value loss alone and step only the
+critic head, so a random critic's advantages never move the warm-started actor (or the trunk
+it shares); ``warmup`` is 1 in those updates' results.
+
 The network runs with dropout OFF (``eval()``) while updating, as it does while acting, so
 the ratio compares one function of θ (it is exactly 1 before the first step). Returns the last
 minibatch's losses and the epoch means of KL / clip fraction, plus the explained variance.
@@ -119,6 +124,8 @@ class PPOTrainer:
         clipfracs: list[float] = []
         stats: dict[str, Tensor] = {}
         epochs_run = 0
+        warmup = self.updates < cfg.critic_warmup_updates
+        critic = {id(p) for p in model.critic.parameters()}
         for _ in range(cfg.epochs):
             epochs_run += 1
             for mb in buffer.minibatches(cfg.num_minibatches, self.generator):
@@ -130,7 +137,13 @@ class PPOTrainer:
                 stats = ppo_loss(dist.log_prob(mb.actions), mb.logprobs, mb.advantages,
                                  out.value, mb.values, mb.returns, dist.entropy(), cfg, aux)
                 self.optimizer.zero_grad()
-                stats["loss"].backward()
+                if warmup:
+                    (cfg.value_coef * stats["value"]).backward()
+                    for p in model.parameters():
+                        if id(p) not in critic:
+                            p.grad = None  # Adam skips it: actor and trunk stay as they are
+                else:
+                    stats["loss"].backward()
                 grad_norm = nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
                 self.optimizer.step()
                 kls.append(float(stats["approx_kl"]))
@@ -143,6 +156,7 @@ class PPOTrainer:
         result = {k: float(v.detach()) for k, v in stats.items()}
         result.update(approx_kl_mean=sum(kls) / len(kls),
                       clipfrac_mean=sum(clipfracs) / len(clipfracs), epochs=float(epochs_run),
+                      warmup=float(warmup),
                       explained_variance=explained_variance(buffer.values.flatten(),
                                                             buffer.returns.flatten()))
         return result

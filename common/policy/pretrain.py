@@ -6,8 +6,10 @@ order). Target per state: :func:`common.policy.labels.target_distribution`
 graph stream starts from the packaged reasoner and stays frozen (``freeze_gat``), so the PoE
 semantic expert it feeds is the ``ssag`` agent's.
 
-Loss (:func:`sequence_loss`): the GRU runs over each episode's states in order from a zero
-state, as the agent runs it; per state the cross-entropy ``−Σ_b q_b log P(b)`` of the target q
+Loss (:func:`sequence_loss`): the GRU runs over each episode's decision states in order from a
+zero state, as the agent runs it (an extra state between decisions is one GRU step from the
+hidden state after the decisions before it, :func:`sequence_logits`); per state the
+cross-entropy ``−Σ_b q_b log P(b)`` of the target q
 against
 
 * ``objective = "behaviour"``: the distribution the agent draws from, ``softmax(logits +
@@ -153,28 +155,49 @@ def _grid_rows(a: Tensor, g: int, transform: tuple[bool, bool, bool] | None) -> 
     return dihedral(a.reshape(-1, g, g), transform).reshape(-1, g * g)
 
 
+def _slots(ds: DecisionSet, seqs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per state of ``seqs`` (concatenated): its sequence ``k``, the number ``t`` of decision
+    states before it in its sequence, and whether it is a decision."""
+    ks, ts, dec = [], [], []
+    for k, s in enumerate(seqs):
+        d = ds.decision[s]
+        before = np.concatenate([[0], np.cumsum(d)[:-1]]).astype(np.int64)
+        ks.append(np.full(len(s), k, dtype=np.int64))
+        ts.append(before)
+        dec.append(d)
+    return np.concatenate(ks), np.concatenate(ts), np.concatenate(dec).astype(bool)
+
+
 def sequence_logits(net: PolicyNetwork, ds: DecisionSet, seqs: list[np.ndarray],
                     transform: tuple[bool, bool, bool] | None = None
                     ) -> tuple[Tensor, np.ndarray]:
-    """Actor logits (n, G²) of every state of ``seqs`` (concatenated in order) with the GRU
-    run along each sequence from zero; returns them and the state indices. ``transform``:
-    the states' maps and poses under that :func:`dihedral` symmetry (logits then refer to the
+    """Actor logits (n, G²) of every state of ``seqs`` (concatenated in order) and the state
+    indices. The GRU runs along each sequence's DECISION states from zero, as the agent runs
+    it; an extra state (``decision`` false: what the policy would decide there) is one GRU
+    step from the hidden state after the decisions before it. ``transform``: the states'
+    maps and poses under that :func:`dihedral` symmetry (logits then refer to the
     transformed grid)."""
     flat = np.concatenate(seqs)
     batch = _augmented(state_batch(ds, flat), transform)
     x, _ = net.encode(batch)
-    t_max, b = max(len(s) for s in seqs), len(seqs)
-    grid = x.new_zeros(t_max, b, x.shape[1])
-    pos = [(t, k) for k, s in enumerate(seqs) for t in range(len(s))]
-    tt = torch.tensor([p[0] for p in pos])
-    kk = torch.tensor([p[1] for p in pos])
-    grid = grid.index_put((tt, kk), x)
+    kk, tt, dec = _slots(ds, seqs)
+    b = len(seqs)
+    t_max = int(tt[dec].max()) + 1 if dec.any() else 0
+    rows_d = torch.from_numpy(np.flatnonzero(dec))
+    td, kd = torch.from_numpy(tt[dec]), torch.from_numpy(kk[dec])
+    grid = x.new_zeros(t_max, b, x.shape[1]).index_put((td, kd), x[rows_d])
     h = net.initial_hidden(b)
-    outs = []
+    after = [h]  # after[t]: the hidden state after t decisions
     for t in range(t_max):
         h = net.gru(grid[t], h)
-        outs.append(h)
-    hidden = torch.stack(outs)[tt, kk]
+        after.append(h)
+    states = torch.stack(after)
+    hidden = x.new_zeros(len(flat), net.hidden_size)
+    hidden = hidden.index_put((rows_d,), states[td + 1, kd])
+    if not dec.all():
+        rows_e = torch.from_numpy(np.flatnonzero(~dec))
+        before = states[torch.from_numpy(tt[~dec]), torch.from_numpy(kk[~dec])]
+        hidden = hidden.index_put((rows_e,), net.gru(x[rows_e], before))
     logits = net.actor(hidden)
     block = net.block_logits(batch)
     return (logits if block is None else logits + block), flat

@@ -8,14 +8,20 @@ is the ``ssag`` agent's PoE; in DAgger round ``r > 0`` with the policy trained o
 before (so the states are the ones the learner visits). Every policy decision is a state: one
 per graph rebuild (every ``graph_interval`` = 25 steps) while the goal is not on the map,
 whatever the driving agent then does, i.e. exactly the states ``ssag-ppo`` decides in, in
-order, so the GRU is trained on the sequences it sees. Each state keeps the policy input
+order, so the GRU is trained on the sequences it sees. Between decisions, every
+``PretrainConfig.state_every`` steps while no goal is on the map, an EXTRA state
+(``decision`` false) records what the policy would decide there (the same input, PoE
+experts and labels; the agent's own behaviour is unchanged, :meth:`~common.agents.modular.
+ModularAgent.poe_selection_now`): about five times the states of an episode for 1.4× its
+collection time. Each state keeps the policy input
 (:class:`~common.policy.observation.PolicyObservation`), the PoE experts' log weight
 ``log w`` (Eq. 11, unmasked), the selectable blocks, the agent's map cell and the true
 distances of every block (:func:`common.policy.labels.block_distances`).
 
 Storage (:class:`DecisionSet`, compressed ``.npz``, ``allow_pickle=False``): per state
 ``maps`` uint8 (N, C, K, K), ``goal``, ``pose``, ``cell``, ``selectable`` (N, G²) bool,
-``log_w``, ``d_agent``, ``d_goal`` (N, G²) float16 (inf kept), ``episode``, ``step``, ``scene``;
+``log_w``, ``d_agent``, ``d_goal`` (N, G²) float16 (inf kept), ``episode``, ``step``, ``scene``,
+``decision`` (N,) bool;
 graphs as concatenated node / edge arrays with offsets; ``meta`` JSON (version, grid, map
 shape, key). :func:`cached_decision_set` writes chunks of ``chunk_episodes`` episodes under
 ``<cache_dir>/policy/`` named by a hash of everything that shapes them (config, reasoner and
@@ -46,7 +52,7 @@ from common.ssag.edge_features import EDGE_DIM
 from common.ssag.node_features import NODE_DIM
 
 #: Bump when anything that changes stored decision sets changes (collection, labels, layout).
-DATA_VERSION = 1
+DATA_VERSION = 2
 
 __all__ = ["DATA_VERSION", "DecisionSet", "PretrainDataError", "cached_decision_set",
            "collect_episode", "data_key"]
@@ -57,7 +63,7 @@ class PretrainDataError(ValueError):
 
 
 _STATE = ("maps", "goal", "pose", "cell", "selectable", "log_w", "d_agent", "d_goal",
-          "episode", "step", "scene")
+          "episode", "step", "scene", "decision")
 _GRAPH = ("x", "edge_index", "edge_attr", "node_ptr", "edge_ptr")
 
 
@@ -76,6 +82,7 @@ class DecisionSet:
     episode: np.ndarray
     step: np.ndarray
     scene: np.ndarray
+    decision: np.ndarray
     x: np.ndarray
     edge_index: np.ndarray
     edge_attr: np.ndarray
@@ -93,7 +100,7 @@ class DecisionSet:
         edges = int(self.edge_ptr[-1]) if len(self.edge_ptr) else -1
         checks = {"pose": (n, 4), "cell": (n, 2), "selectable": (n, a), "log_w": (n, a),
                   "d_agent": (n, a), "d_goal": (n, a), "episode": (n,), "step": (n,),
-                  "scene": (n,), "x": (nodes, NODE_DIM), "edge_index": (2, edges),
+                  "scene": (n,), "decision": (n,), "x": (nodes, NODE_DIM), "edge_index": (2, edges),
                   "edge_attr": (edges, EDGE_DIM), "node_ptr": (n + 1,), "edge_ptr": (n + 1,)}
         for name, shape in checks.items():
             got = getattr(self, name).shape
@@ -150,6 +157,7 @@ class DecisionSet:
             d_agent=stack("d_agent", np.float16), d_goal=stack("d_goal", np.float16),
             episode=stack("episode", np.int64), step=stack("step", np.int64),
             scene=np.array([str(p["scene"]) for p in parts], dtype=np.str_),
+            decision=stack("decision", bool),
             x=np.concatenate([np.asarray(p["x"], np.float32).reshape(-1, NODE_DIM)
                               for p in parts]),
             edge_index=np.concatenate([np.asarray(p["edge_index"], np.int64).reshape(2, -1)
@@ -168,6 +176,7 @@ class DecisionSet:
                    selectable=z((0, a), bool), log_w=z((0, a), np.float16),
                    d_agent=z((0, a), np.float16), d_goal=z((0, a), np.float16),
                    episode=z(0, np.int64), step=z(0, np.int64), scene=np.array([], np.str_),
+                   decision=z(0, bool),
                    x=z((0, NODE_DIM), np.float32), edge_index=z((2, 0), np.int64),
                    edge_attr=z((0, EDGE_DIM), np.float32), node_ptr=z(1, np.int64),
                    edge_ptr=z(1, np.int64), meta=meta)
@@ -261,31 +270,43 @@ class _DecisionStates(EpisodeHooks):
         self.frame = map_from_world(Pose(*run.episode.start), m.map_size_cells, m.resolution)
 
     def act(self, run: EpisodeRun):
-        from common.policy.actions import expert_log_prior
-        from common.policy.labels import block_cells, block_distances
+        from common.policy.observation import observation_from_perception
 
         agent, config = run.agent, self.config
         agent.last_decision = None
         true_xy = run.info["pose"][:2]
         action = super().act(run)
         d = agent.last_decision
+        every = config.policy.pretrain.state_every
         if d is not None:
-            per = agent.perception
-            cells = block_cells(per.map.grid, d.selection, per.map.pose, per.resolution,
-                                config.goals, d.retired)
-            da, dg = block_distances(cells, self.frame, run.env.goal_field, true_xy,
-                                     config.policy.pretrain.snap)
-            g = d.obs.graph
-            row, col = per.map.agent_cell
-            self.out.append({
-                "maps": d.obs.maps, "goal": d.obs.goal, "pose": d.obs.pose,
-                "cell": (row, col), "selectable": d.selection.selectable.ravel(),
-                "log_w": expert_log_prior(d.selection, config.goals.eps, self.poe_only),
-                "d_agent": da, "d_goal": dg, "episode": self.k, "step": run.steps,
-                "scene": run.env.scene.name, "x": g.x.numpy(),
-                "edge_index": g.edge_index.numpy(), "edge_attr": g.edge_attr.numpy(),
-            })
+            self._keep(run, d.obs, d.selection, d.retired, true_xy, decision=True)
+        elif every and agent.searching and run.steps % every == 0:
+            # what the policy would decide if it decided here (not an agent decision: the
+            # agent's behaviour is the same with or without these states)
+            sel = agent.poe_selection_now()
+            obs = observation_from_perception(agent.perception, agent.goal, config.policy)
+            self._keep(run, obs, sel, agent._retired_mask(), true_xy, decision=False)
         return action
+
+    def _keep(self, run: EpisodeRun, obs, selection, retired, true_xy, decision: bool) -> None:
+        from common.policy.actions import expert_log_prior
+        from common.policy.labels import block_cells, block_distances
+
+        per, config = run.agent.perception, self.config
+        cells = block_cells(per.map.grid, selection, per.map.pose, per.resolution,
+                            config.goals, retired)
+        da, dg = block_distances(cells, self.frame, run.env.goal_field, true_xy,
+                                 config.policy.pretrain.snap)
+        g = obs.graph
+        row, col = per.map.agent_cell
+        self.out.append({
+            "maps": obs.maps, "goal": obs.goal, "pose": obs.pose,
+            "cell": (row, col), "selectable": selection.selectable.ravel(),
+            "log_w": expert_log_prior(selection, config.goals.eps, self.poe_only),
+            "d_agent": da, "d_goal": dg, "episode": self.k, "step": run.steps,
+            "scene": run.env.scene.name, "decision": decision, "x": g.x.numpy(),
+            "edge_index": g.edge_index.numpy(), "edge_attr": g.edge_attr.numpy(),
+        })
 
 
 def collect_episode(env, agent, config: SSAGConfig, seed: int, k: int) -> list[dict[str, Any]]:
@@ -370,7 +391,8 @@ def data_key(config: SSAGConfig, seed: int, weights: str | None) -> str:
                  config.env.model_dump_json(), config.perception.model_dump_json(),
                  config.goals.model_dump_json(), config.planning.model_dump_json(),
                  config.reasoning.model_dump_json(exclude={"dataset", "training"}), pol,
-                 str(config.policy.pretrain.snap), _file_digest(DEFAULT_CHECKPOINT),
+                 str(config.policy.pretrain.snap), str(config.policy.pretrain.state_every),
+                 _file_digest(DEFAULT_CHECKPOINT),
                  _file_digest(weights) if weights else "uniform"):
         h.update(part.encode())
         h.update(b"\0")
