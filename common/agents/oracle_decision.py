@@ -24,6 +24,7 @@ import numpy as np
 
 from common.agents.agent import Truth
 from common.agents.modular import ModularAgent
+from common.policy.actions import expert_log_prior, greedy_block
 
 
 class OracleDecisionAgent(ModularAgent):
@@ -48,8 +49,21 @@ class OracleDecisionAgent(ModularAgent):
     def decision(self, truth: Truth | None) -> tuple[int | None, np.ndarray]:
         """The block the target rates best (None when no block has a finite cost) and every
         block's goal cell (G², 2) (``-1`` where a block has none)."""
+        from common.policy.labels import target_distribution
+
+        sel, cells, d_agent, d_goal = self._labels(truth)
+        pcfg = self.config.policy.pretrain
+        q = target_distribution(pcfg.target, d_agent, d_goal, pcfg.tau, pcfg.potential_horizon,
+                                pcfg.potential_tau, pcfg.interval_distance)
+        if q is None:
+            return None, cells
+        return int(np.argmax(q)), cells
+
+    def _labels(self, truth: Truth | None):
+        """The PoE selection, every block's goal cell and its true distances from the agent
+        (``inf`` for unselectable blocks) and to the success region."""
         from common.mapping.frames import map_from_world
-        from common.policy.labels import block_cells, block_distances, target_distribution
+        from common.policy.labels import block_cells, block_distances
         from common.world.sim.noise import Pose
 
         start = getattr(self, "start_truth", None)
@@ -64,9 +78,24 @@ class OracleDecisionAgent(ModularAgent):
         pcfg = self.config.policy.pretrain
         d_agent, d_goal = block_distances(cells, frame, truth.goal_field, truth.pose[:2],
                                           pcfg.snap)
-        d_agent = np.where(sel.selectable.ravel(), d_agent, np.inf)
-        q = target_distribution(pcfg.target, d_agent, d_goal, pcfg.tau, pcfg.potential_horizon,
-                                pcfg.potential_tau, pcfg.interval_distance)
-        if q is None:
+        return sel, cells, np.where(sel.selectable.ravel(), d_agent, np.inf), d_goal
+
+
+class OracleReachableAgent(OracleDecisionAgent):
+    """``oracle-reachable``: the ``ssag`` PoE's own choice (Eq. 11, uniform π) among the blocks
+    whose goal cell is TRULY on a path from the agent and to the goal (finite true distances),
+    ties to the block nearest the agent; privileged. Against ``ssag`` it measures what the PoE
+    loses to picks that its map shows reachable but the world does not (map artefacts: free
+    cells seen outdoors or inside walls), against ``oracle-decision`` what goal knowledge adds."""
+
+    name: ClassVar[str] = "oracle-reachable"
+
+    def decision(self, truth: Truth | None) -> tuple[int | None, np.ndarray]:
+        sel, cells, d_agent, d_goal = self._labels(truth)
+        ok = np.isfinite(d_agent) & np.isfinite(d_goal)
+        if not ok.any():
             return None, cells
-        return int(np.argmax(q)), cells
+        log_w = expert_log_prior(sel, self.config.goals.eps, self.config.policy)
+        w = np.where(ok, np.exp(log_w - log_w[ok].max()), 0.0)
+        m = self.perception.map
+        return greedy_block(w, sel.edges, m.agent_cell), cells

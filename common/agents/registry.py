@@ -10,6 +10,7 @@ explored with their true types (privileged: the ceiling of a perfect room graph,
 :mod:`common.agents.oracle_graph`); ``oracle-path``: follows the true geodesic (privileged: the
 SPL ceiling); ``oracle-decision``: ``ssag-ppo`` deciding by the warm start's privileged
 target (the ceiling of a perfectly learned π_θ, :mod:`common.agents.oracle_decision`);
+``oracle-reachable``: the ``ssag`` PoE's choice among the truly reachable blocks only;
 ``ssag-ppo`` / ``semexp``: a trained policy with / without the graph stream and
 PoE (``policy.checkpoint``, default the packaged warm start of :mod:`common.policy.defaults`).
 """
@@ -21,7 +22,7 @@ from typing import Any, ClassVar
 
 from common.agents.agent import Agent, Truth
 from common.agents.modular import ModularAgent
-from common.agents.oracle_decision import OracleDecisionAgent
+from common.agents.oracle_decision import OracleDecisionAgent, OracleReachableAgent
 from common.agents.oracle_path import OraclePathAgent
 from common.agents.random_actions import RandomActionsAgent
 from common.agents.room_types import GATRoomTypes, PriorRoomTypes, RoomTypes, TrueRoomTypes
@@ -126,6 +127,7 @@ AGENTS: dict[str, Callable[[SSAGConfig, int], Agent]] = {
     "oracle-graph": _oracle_graph,
     "oracle-path": _oracle_path,
     "oracle-decision": _modular(OracleDecisionAgent, "poe", GATRoomTypes.from_config),
+    "oracle-reachable": _modular(OracleReachableAgent, "poe", GATRoomTypes.from_config),
     "ssag-ppo": _policy_agent(semexp=False),
     "semexp": _policy_agent(semexp=True),
 }
