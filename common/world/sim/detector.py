@@ -161,7 +161,11 @@ class Detections:
 
 @njit(cache=True)
 def _scan(inst, depth, lut):  # pragma: no cover - compiled
-    """Areas and bounding boxes per object index, plus the first bad depth / id."""
+    """Areas and bounding boxes per object index, plus the first bad depth / id.
+
+    Per row: a branch-free count of the bad depths (vectorised; the row is searched only when
+    it holds one), then the ids run by run (an object's pixels of one row are mostly one run),
+    so each run costs one lookup and one box update."""
     h, w = inst.shape
     n = lut.max() + 1 if lut.size else 0
     area = np.zeros(n, np.int64)
@@ -176,34 +180,47 @@ def _scan(inst, depth, lut):  # pragma: no cover - compiled
     n_bad_id = 0
     nl = lut.size
     for r in range(h):
+        drow = depth[r]
+        n_bad_row = 0
         for c in range(w):
-            d = depth[r, c]
-            if not (d >= 0.0 and d < np.inf):  # NaN fails the first comparison
-                if n_bad_depth == 0:
-                    bad_depth[0] = r
-                    bad_depth[1] = c
-                    bad_depth[2] = d
-                n_bad_depth += 1
-            v = inst[r, c]
-            if v == 0:
-                continue
-            k = lut[v] if 0 < v < nl else -1
-            if k < 0:
-                if n_bad_id == 0:
-                    bad_id[0] = r
-                    bad_id[1] = c
-                    bad_id[2] = v
-                n_bad_id += 1
-                continue
-            area[k] += 1
-            if r < box[k, 0]:
-                box[k, 0] = r
-            if c < box[k, 1]:
-                box[k, 1] = c
-            if r + 1 > box[k, 2]:
-                box[k, 2] = r + 1
-            if c + 1 > box[k, 3]:
-                box[k, 3] = c + 1
+            d = drow[c]
+            n_bad_row += np.int64(not ((d >= 0.0) & (d < np.inf)))  # NaN fails both
+        if n_bad_row:
+            if n_bad_depth == 0:
+                for c in range(w):
+                    d = drow[c]
+                    if not (d >= 0.0 and d < np.inf):
+                        bad_depth[0] = r
+                        bad_depth[1] = c
+                        bad_depth[2] = d
+                        break
+            n_bad_depth += n_bad_row
+        irow = inst[r]
+        c = 0
+        while c < w:
+            v = irow[c]
+            c1 = c + 1
+            while c1 < w and irow[c1] == v:
+                c1 += 1
+            if v != 0:
+                k = lut[v] if 0 < v < nl else -1
+                if k < 0:
+                    if n_bad_id == 0:
+                        bad_id[0] = r
+                        bad_id[1] = c
+                        bad_id[2] = v
+                    n_bad_id += c1 - c
+                else:
+                    area[k] += c1 - c
+                    if r < box[k, 0]:
+                        box[k, 0] = r
+                    if c < box[k, 1]:
+                        box[k, 1] = c
+                    if r + 1 > box[k, 2]:
+                        box[k, 2] = r + 1
+                    if c1 > box[k, 3]:
+                        box[k, 3] = c1
+            c = c1
     return area, box, n_bad_depth, bad_depth, n_bad_id, bad_id
 
 

@@ -1,0 +1,101 @@
+"""The simulator's numba kernels against plain-numpy statements of what they compute.
+
+``_scan`` (the detector's per-frame pass) must give, for every object index, the pixel count
+and the half-open bounding box of its pixels, and the first (raster order) bad depth and bad
+id with their counts, exactly; the references below are written with ``np.nonzero`` and
+``np.bincount``, independently of the kernel's run-by-run loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from common.world.sim.detector import _scan
+
+
+def scan_reference(inst: np.ndarray, depth: np.ndarray, lut: np.ndarray):
+    h, w = inst.shape
+    n = int(lut.max()) + 1 if lut.size else 0
+    v = inst.astype(np.int64)
+    k = np.where((v > 0) & (v < lut.size), lut[np.clip(v, 0, lut.size - 1)], -1)
+    good = (v != 0) & (k >= 0)
+    bad_id = (v != 0) & (k < 0)
+    area = np.bincount(k[good], minlength=n)[:n]
+    box = np.empty((n, 4), np.int64)
+    box[:] = (h, w, 0, 0)
+    for j in range(n):
+        rr, cc = np.nonzero(good & (k == j))
+        if rr.size:
+            box[j] = (rr.min(), cc.min(), rr.max() + 1, cc.max() + 1)
+    with np.errstate(invalid="ignore"):
+        bad_d = ~((depth >= 0) & (depth < np.inf))
+    first_d = np.full(3, -1.0)
+    if bad_d.any():
+        r, c = divmod(int(np.argmax(bad_d.ravel())), w)
+        first_d[:] = (r, c, depth[r, c])
+    first_id = np.full(3, -1, np.int64)
+    if bad_id.any():
+        r, c = divmod(int(np.argmax(bad_id.ravel())), w)
+        first_id[:] = (r, c, inst[r, c])
+    return area, box, int(bad_d.sum()), first_d, int(bad_id.sum()), first_id
+
+
+def assert_same_scan(got, want) -> None:
+    for g, e in zip(got, want, strict=True):
+        if isinstance(e, np.ndarray):
+            np.testing.assert_array_equal(g, e)
+        else:
+            assert g == e
+
+
+@st.composite
+def frames(draw):
+    h = draw(st.integers(1, 24))
+    w = draw(st.integers(1, 40))
+    n_obj = draw(st.integers(0, 6))
+    ids = draw(st.lists(st.integers(1, 60), min_size=n_obj, max_size=n_obj, unique=True))
+    lut = np.full(max(ids, default=0) + 1 + draw(st.integers(0, 3)), -1, np.int32)
+    lut[ids] = np.arange(len(ids), dtype=np.int32)
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    # runs of one id along rows (as rendered boxes give), plus scattered single pixels
+    inst = np.zeros((h, w), np.int32)
+    pool = np.array([0, *ids, 99, -3], np.int32)
+    for r in range(h):
+        c = 0
+        while c < w:
+            n = int(rng.integers(1, 12))
+            inst[r, c:c + n] = pool[rng.integers(pool.size)]
+            c += n
+    spots = rng.random((h, w)) < 0.05
+    inst[spots] = rng.choice(pool, int(spots.sum()))
+    depth = rng.uniform(0.0, 10.0, (h, w)).astype(np.float32)
+    bad = rng.random((h, w)) < draw(st.sampled_from([0.0, 0.01, 0.2]))
+    depth[bad] = rng.choice(np.array([np.nan, -0.5, np.inf, -np.inf], np.float32),
+                            int(bad.sum()))
+    return inst, depth, lut
+
+
+@settings(max_examples=300, deadline=None)
+@given(frames())
+def test_scan_equals_reference_on_random_frames(frame) -> None:
+    inst, depth, lut = frame
+    assert_same_scan(_scan(inst, depth, lut), scan_reference(inst, depth, lut))
+
+
+def test_scan_equals_reference_on_a_rendered_frame() -> None:
+    from common.config import SensorConfig
+    from common.world.sim.render import Renderer
+    from tests.test_render import box, room_scene
+
+    objects = (box(3, (1.6, 1.2), (0.6, 0.4), 0.0, 0.9), box(7, (2.4, 1.5), (0.5, 0.5), 0.3, 1.8,
+               yaw=0.4, cat="tv"), box(11, (0.9, 2.2), (0.8, 0.3), 0.0, 0.5, cat=None))
+    scene = room_scene((4, 70), (4, 60), (64, 74), objects)
+    frame = Renderer(scene, SensorConfig()).render(0.5, 0.5, 0.6)
+    lut = np.full(12, -1, np.int32)
+    lut[[3, 7, 11]] = (0, 1, 2)
+    got = _scan(frame.semantic, frame.depth, lut)
+    assert got[0].sum() == np.count_nonzero(frame.semantic) > 1000
+    assert_same_scan(got, scan_reference(frame.semantic, frame.depth, lut))
