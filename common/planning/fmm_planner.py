@@ -192,26 +192,37 @@ def nearest_reachable_cell(trav: np.ndarray, goal: np.ndarray, agent: tuple[int,
     """The cell of the agent's 4-connected component of ``trav`` nearest (Euclidean) to a goal
     cell (the first in row-major order among equals): the stand-in target when the goal cannot
     be reached. ``labels``: the labelling of ``trav | goal`` from :func:`agent_component` when
-    no goal cell is connected to the agent (then the agent's component is the same in both)."""
+    no goal cell is connected to the agent (then the agent's component is the same in both).
+
+    Only the goal cells' bounding box grown by the agent's own distance to the goal is
+    searched: the agent is on its component, so the nearest cell is no farther than that, and
+    every such cell lies in the box (same cell as a search of the whole grid: row-major order
+    inside the box is row-major order of the grid, and every goal cell lies in the box)."""
     if labels is None or not trav[agent]:
         _, labels = cv2.connectedComponents(trav.astype(np.uint8), connectivity=4)
-    comp = np.flatnonzero(labels == labels[agent])
-    w = trav.shape[1]
     gr, gc = mask_cells(goal)
+    h, w = trav.shape
+    r0, r1, c0, c1 = 0, h, 0, w
+    if gr.size:
+        reach = math.isqrt(int(((gr - agent[0]) ** 2 + (gc - agent[1]) ** 2).min())) + 1
+        r0, r1 = max(0, int(gr.min()) - reach), min(h, int(gr.max()) + reach + 1)
+        c0, c1 = max(0, int(gc.min()) - reach), min(w, int(gc.max()) + reach + 1)
+    box_w = c1 - c0
+    comp = np.flatnonzero(labels[r0:r1, c0:c1] == labels[agent])  # indices inside the box
     if gr.size <= FEW_GOAL_CELLS:
         # a few goal cells (a long-term goal is one): squared distances of the component's
-        # cells to each, exact in integers, instead of a distance transform of the whole map
-        cr, cc = np.divmod(comp, w)
+        # cells to each, exact in integers, instead of a distance transform of the box
+        cr, cc = np.divmod(comp, box_w)
         d2 = np.full(comp.shape, np.iinfo(np.int64).max, dtype=np.int64)
-        for r0, c0 in zip(gr.tolist(), gc.tolist(), strict=True):
-            np.minimum(d2, (cr - r0) ** 2 + (cc - c0) ** 2, out=d2)
+        for gr0, gc0 in zip((gr - r0).tolist(), (gc - c0).tolist(), strict=True):
+            np.minimum(d2, (cr - gr0) ** 2 + (cc - gc0) ** 2, out=d2)
         k = comp[int(np.argmin(d2))]
     else:
-        to_goal = cv2.distanceTransform((~goal).view(np.uint8), cv2.DIST_L2,
+        to_goal = cv2.distanceTransform((~goal[r0:r1, c0:c1]).view(np.uint8), cv2.DIST_L2,
                                         cv2.DIST_MASK_PRECISE)
         k = comp[int(np.argmin(to_goal.ravel()[comp]))]
-    r, c = divmod(int(k), w)
-    return r, c
+    r, c = divmod(int(k), box_w)
+    return r + r0, c + c0
 
 
 #: Up to this many goal cells, :func:`nearest_reachable_cell` compares squared distances to
