@@ -99,3 +99,55 @@ def test_scan_equals_reference_on_a_rendered_frame() -> None:
     got = _scan(frame.semantic, frame.depth, lut)
     assert got[0].sum() == np.count_nonzero(frame.semantic) > 1000
     assert_same_scan(got, scan_reference(frame.semantic, frame.depth, lut))
+
+
+def test_block_pool_reuses_only_unreferenced_blocks() -> None:
+    from common.world.sim.buffers import BlockPool
+
+    pool = BlockPool(64, keep=2)
+    a = pool.take()
+    view = a[8:16].view(np.float32)
+    b = pool.take()
+    assert a is not b and not np.shares_memory(a, b)
+    del a
+    c = pool.take()  # a's block is still referenced by ``view``: a fresh one
+    assert not np.shares_memory(c, view) and not np.shares_memory(c, b)
+    del view, b
+    d = pool.take()  # now the first pooled block is free again
+    assert d.size == 64 and not np.shares_memory(d, c)
+
+
+def test_detections_are_never_overwritten_while_referenced() -> None:
+    """The detector's pooled label/confidence images: results kept alive stay intact while
+    later frames are detected, and equal a fresh detector's results on the same draws."""
+    from common.config import DetectorConfig
+    from common.world.scene import ObjectInstance
+    from common.world.sim.detector import SimulatedDetector
+
+    objects = [ObjectInstance(id=i + 1, category=i % 6, center=(1.0, 1.0), size=(0.5, 0.5),
+                              yaw=0.0, z_min=0.0, z_max=1.0) for i in range(6)]
+    inst = np.zeros((120, 160), np.int32)
+    depth = np.full((120, 160), 2.0, np.float32)
+    for k in range(6):
+        inst[10 + 15 * k:22 + 15 * k, 5 + 20 * k:30 + 20 * k] = k + 1
+    cfg = DetectorConfig(preset="strong", false_positives_per_frame=2.0)
+
+    def play(det: SimulatedDetector, n: int, keep: bool):
+        rng = np.random.default_rng(3)
+        det.reset(rng)
+        out = []
+        for _ in range(n):
+            d = det.detect(inst, depth, rng)
+            out.append((d, d.labels.copy(), d.confidence.copy()) if keep else
+                       (None, d.labels.copy(), d.confidence.copy()))
+        return out
+
+    kept = play(SimulatedDetector(cfg, objects), 12, keep=True)  # more alive than pooled
+    for det, labels, conf in kept:
+        np.testing.assert_array_equal(det.labels, labels)
+        np.testing.assert_array_equal(det.confidence, conf)
+    dropped = play(SimulatedDetector(cfg, objects), 12, keep=False)  # blocks reused
+    for (_, l0, c0), (_, l1, c1) in zip(kept, dropped, strict=True):
+        np.testing.assert_array_equal(l0, l1)
+        np.testing.assert_array_equal(c0, c1)
+    assert any((labels >= 0).any() for _, labels, _ in kept)

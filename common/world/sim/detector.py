@@ -71,10 +71,14 @@ from numba import njit
 from common.categories import NUM_OBJECT_CLASSES, OBJECT_CLASSES, OTHER_OBJECT, object_index
 from common.config import DetectorConfig
 from common.world.scene import ObjectInstance
+from common.world.sim.buffers import BlockPool
 
 #: Masks larger than this take their median depth from a regular subsample of this many pixels
 #: (the quantile error of such a sample is ~0.4 %; the exact median of 300k px costs ~3 ms).
 MEDIAN_SAMPLE = 16384
+
+#: Output blocks (labels + confidence, 1.8 MB at 640 × 480) a detector keeps for reuse.
+POOL_BLOCKS = 4
 
 #: Lowest confidence a mask can have, so that confidence 0 always means "no detection".
 CONFIDENCE_FLOOR = 1e-3
@@ -251,6 +255,8 @@ class SimulatedDetector:
         self._z_det: np.ndarray | None = None
         self._z_conf = np.zeros(len(ids))
         self._confused_to = np.full(len(ids), -1, dtype=np.int64)
+        self._pool: BlockPool | None = None  # output images, made at the first frame's shape
+        self._pool_shape = (0, 0)
 
     # ---- episode state ---------------------------------------------------------------------
 
@@ -351,9 +357,7 @@ class SimulatedDetector:
         if not cfg.enabled:
             return self._perfect(inst, order, area, box, depth_m)
 
-        h, w = inst.shape
-        labels = np.full((h, w), -1, dtype=np.int16)
-        conf = np.zeros((h, w), dtype=np.float32)
+        labels, conf = self._empty_outputs(inst.shape)
         m = len(order)
         eps_det = rng.standard_normal(m)
         eps_conf = rng.standard_normal(m)
@@ -382,6 +386,21 @@ class SimulatedDetector:
         out.extend(self._false_positives(dep, labels, conf, rng))
         return Detections(labels, conf, out)
 
+    def _empty_outputs(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """A label image of −1 (int16) and a confidence image of 0 (float32) of ``shape``,
+        views of one pooled block that no earlier, still referenced detection uses."""
+        h, w = shape
+        n = h * w
+        if self._pool is None or self._pool_shape != (h, w):
+            self._pool = BlockPool(6 * n, POOL_BLOCKS)
+            self._pool_shape = (h, w)
+        block = self._pool.take()
+        conf = block[: 4 * n].view(np.float32).reshape(h, w)
+        labels = block[4 * n :].view(np.int16).reshape(h, w)
+        conf.fill(0.0)
+        labels.fill(-1)
+        return labels, conf
+
     def _median_depth(self, inst: np.ndarray, dep: np.ndarray, b: np.ndarray, iid: int) -> float:
         r0, c0, r1, c1 = (int(v) for v in b)
         vals = dep[r0:r1, c0:c1][inst[r0:r1, c0:c1] == iid]
@@ -409,8 +428,7 @@ class SimulatedDetector:
 
     def _perfect(self, inst: np.ndarray, order: np.ndarray, area: np.ndarray, box: np.ndarray,
                  depth_m: np.ndarray) -> Detections:
-        labels = np.full(inst.shape, -1, dtype=np.int16)
-        conf = np.zeros(inst.shape, dtype=np.float32)
+        labels, conf = self._empty_outputs(inst.shape)
         out = []
         for j, k in enumerate(order):
             cat = int(self._cats[k])

@@ -55,7 +55,6 @@ The column-wise algorithm is described in :mod:`common.world.sim.render_kernels`
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,6 +63,7 @@ from common.categories import NUM_OBJECT_CLASSES, NUM_ROOM_CLASSES, OTHER_OBJECT
 from common.config import SensorConfig
 from common.world.scene import Scene, SceneError
 from common.world.sim import render_kernels as rk
+from common.world.sim.buffers import BlockPool
 
 #: Object colours by category index (SemExp's 15 classes), RGB 0..255.
 OBJECT_PALETTE: tuple[tuple[int, int, int], ...] = (
@@ -194,18 +194,19 @@ class Renderer:
         self._col_id = np.zeros(self.height, dtype=np.int32)
         self._col_rgb = np.zeros((self.height, 3), dtype=np.float32)
         self._dummy_rgb = np.zeros((1, 1, 3), dtype=np.uint8)
-        self._pool: list[np.ndarray] = []
+        self._pool = BlockPool(self.height * self.width * 11, _POOL_BLOCKS)
 
     def render(self, x: float, y: float, yaw: float, *, rgb: bool = True) -> Frame:
         """Render the view from ``(x, y)`` (metres) facing ``yaw`` (radians).
 
         With ``rgb=False`` no colour is computed and ``Frame.rgb`` is all zeros. The three
         arrays are views of one memory block that no earlier, still referenced frame uses
-        (see :meth:`_free_block`): a frame's arrays are never overwritten while it is alive.
+        (:class:`~common.world.sim.buffers.BlockPool`): a frame's arrays are never
+        overwritten while it is alive.
         """
         h, w = self.height, self.width
         n = h * w
-        block = self._free_block()
+        block = self._pool.take()
         depth = block[: 4 * n].view(np.float32).reshape(h, w)
         sem = block[4 * n : 8 * n].view(np.int32).reshape(h, w)
         img = block[8 * n :].reshape(h, w, 3)
@@ -213,23 +214,6 @@ class Renderer:
             img.fill(0)
         self.render_into(x, y, yaw, depth, sem, img if rgb else None)
         return Frame(rgb=img, depth=depth, semantic=sem)
-
-    def _free_block(self) -> np.ndarray:
-        """A 11·H·W-byte block for the three output arrays that nobody else references.
-
-        Fresh 3.3 MB allocations are page-faulted in by the OS on every frame (≈ 1.5 ms, half
-        the frame time, measured), so the renderer keeps a few blocks and hands one out again
-        once no array of an earlier frame refers to it: every numpy view holds a reference to
-        its base block, so a reference count of 3 (the pool, the loop variable, the
-        ``getrefcount`` argument) means that no frame, view or buffer export is alive.
-        """
-        for block in self._pool:
-            if sys.getrefcount(block) == 3:
-                return block
-        block = np.empty(self.height * self.width * 11, dtype=np.uint8)
-        if len(self._pool) < _POOL_BLOCKS:
-            self._pool.append(block)
-        return block
 
     def render_into(
         self,
