@@ -151,3 +151,54 @@ def test_detections_are_never_overwritten_while_referenced() -> None:
         np.testing.assert_array_equal(l0, l1)
         np.testing.assert_array_equal(c0, c1)
     assert any((labels >= 0).any() for _, labels, _ in kept)
+
+
+def _render_both(renderer, x: float, y: float, yaw: float, rgb: bool):
+    from tests.reference_render_kernel import render_frame_reference
+
+    h, w = renderer.height, renderer.width
+    depth = np.empty((h, w), np.float32)
+    sem = np.empty((h, w), np.int32)
+    img = np.zeros((h, w, 3), np.uint8)
+    s = renderer.sensor
+    render_frame_reference(
+        renderer._info, renderer._res, x + renderer._res, y + renderer._res, yaw,
+        float(s.camera_height), float(s.render_range), float(s.min_depth), float(s.max_depth),
+        renderer.focal, renderer._row_yc, renderer._row_s, renderer._row_kind, renderer._objs,
+        renderer._ids, renderer._palette, renderer._spans.copy(), np.zeros(h),
+        np.zeros(h, np.int8), np.zeros(h, np.int32), np.zeros((h, 3), np.float32),
+        depth, sem, img, rgb)
+    return renderer.render(x, y, yaw, rgb=rgb), (depth, sem, img)
+
+
+def _furnished_renderer():
+    from common.config import SensorConfig
+    from common.world.sim.render import Renderer
+    from tests.test_render import box, room_scene
+
+    objects = (box(3, (1.6, 1.2), (0.6, 0.4), 0.0, 0.9), box(7, (2.4, 1.5), (0.5, 0.5), 0.3, 1.8,
+               yaw=0.4, cat="tv"), box(11, (0.9, 2.2), (0.8, 0.3), 0.0, 0.5, cat=None),
+               box(12, (3.0, 0.6), (0.4, 0.4), 1.2, 1.5, cat="bed"))
+    return Renderer(room_scene((4, 70), (4, 60), (64, 74), objects), SensorConfig())
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.25, 3.4), st.floats(0.25, 2.9), st.floats(-7.0, 7.0), st.booleans())
+def test_render_equals_the_reference_kernel_pixel_for_pixel(x, y, yaw, rgb) -> None:
+    """Floor, ceiling, walls (skirting included), boxes and fog: the colour tables give
+    exactly the colours the column kernel shaded pixel by pixel, and the same depth/ids."""
+    frame, (depth, sem, img) = _render_both(_RENDERER, x, y, yaw, rgb)
+    np.testing.assert_array_equal(frame.depth, depth)
+    np.testing.assert_array_equal(frame.semantic, sem)
+    np.testing.assert_array_equal(frame.rgb, img)
+
+
+_RENDERER = _furnished_renderer()
+
+
+def test_render_reference_comparison_sees_every_surface() -> None:
+    """A pose of the comparison above that sees structure and several boxes, shaded."""
+    frame, (_, _, img) = _render_both(_RENDERER, 0.5, 0.5, 0.6, True)
+    np.testing.assert_array_equal(frame.rgb, img)
+    assert len(np.unique(frame.semantic)) >= 3  # structure and at least two boxes
+    assert len(np.unique(frame.rgb.reshape(-1, 3), axis=0)) > 100  # shaded, attenuated

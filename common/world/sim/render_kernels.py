@@ -15,6 +15,9 @@ column, and ``s`` IS the pixel's depth along the optical axis (the forward compo
    exactly: the side face at ``s_in`` where ``z_min ≤ h + y_c·s_in ≤ z_max``, else the top
    (bottom) face at ``(z − h)/y_c`` when that is still ``≤ s_out``;
 4. the column is written out: clipped depth, instance id and, when asked, the shaded colour.
+   A floor or ceiling pixel's depth is its row's plane depth and a wall pixel's the column's
+   ``s_wall``, so their attenuation (and the ceiling's and walls' whole colours) come from
+   per-frame row and per-column values, computed by the same expressions as per pixel.
 
 Everything is float64 inside; ``fastmath`` is on except the no-NaN/no-Inf assumptions, and no
 infinity is ever produced (``BIG`` stands for "no hit").
@@ -353,6 +356,17 @@ def render_frame(
     ceil_g = palette[P_CEIL, 1] * CEIL_SHADE
     ceil_b = palette[P_CEIL, 2] * CEIL_SHADE
     floor_shade = _shade(0.0, 0.0, 1.0)
+    # a floor or ceiling pixel's depth is its row's plane depth (step 2), so its distance
+    # attenuation, and a ceiling pixel's whole colour, are the same along the row
+    row_atten = np.empty(height)
+    ceil_px = np.empty((height, 3), dtype=np.uint8)
+    if do_rgb:
+        for v in range(height):
+            a = 1.0 / (1.0 + ATTEN_PER_M * row_s[v])
+            row_atten[v] = a
+            ceil_px[v, 0] = np.uint8(min(ceil_r * a, 255.0) + 0.5)
+            ceil_px[v, 1] = np.uint8(min(ceil_g * a, 255.0) + 0.5)
+            ceil_px[v, 2] = np.uint8(min(ceil_b * a, 255.0) + 0.5)
     for u in range(width):
         xc = (u + 0.5 - half_w) / focal
         dx = fx + xc * rx
@@ -385,6 +399,14 @@ def render_frame(
             wall_b = palette[P_WALL + room, 2] * wshade
         else:
             wall_r = wall_g = wall_b = 0.0
+        # a wall pixel's depth is the column's s_wall: its colour is one of two per column
+        wall_a = 1.0 / (1.0 + ATTEN_PER_M * s_wall)
+        wall_px0 = np.uint8(min(wall_r * wall_a, 255.0) + 0.5)
+        wall_px1 = np.uint8(min(wall_g * wall_a, 255.0) + 0.5)
+        wall_px2 = np.uint8(min(wall_b * wall_a, 255.0) + 0.5)
+        skirt_px0 = np.uint8(min(wall_r * 0.7 * wall_a, 255.0) + 0.5)
+        skirt_px1 = np.uint8(min(wall_g * 0.7 * wall_a, 255.0) + 0.5)
+        skirt_px2 = np.uint8(min(wall_b * 0.7 * wall_a, 255.0) + 0.5)
         for v in range(height):
             s = col_s[v]
             kind = col_kind[v]
@@ -397,17 +419,27 @@ def render_frame(
                 rgb[v, u, 1] = np.uint8(fog[1] + 0.5)
                 rgb[v, u, 2] = np.uint8(fog[2] + 0.5)
                 continue
+            if kind == K_CEIL:
+                rgb[v, u, 0] = ceil_px[v, 0]
+                rgb[v, u, 1] = ceil_px[v, 1]
+                rgb[v, u, 2] = ceil_px[v, 2]
+                continue
+            if kind == K_WALL:
+                if cam_h + row_yc[v] * s < SKIRTING_M:
+                    rgb[v, u, 0] = skirt_px0
+                    rgb[v, u, 1] = skirt_px1
+                    rgb[v, u, 2] = skirt_px2
+                else:
+                    rgb[v, u, 0] = wall_px0
+                    rgb[v, u, 1] = wall_px1
+                    rgb[v, u, 2] = wall_px2
+                continue
             if kind == K_FLOOR:
                 r, g, b = _floor_colour(info, res, palette, x + s * dx, y + s * dy, floor_shade)
-            elif kind == K_CEIL:
-                r, g, b = ceil_r, ceil_g, ceil_b
-            elif kind == K_WALL:
-                r, g, b = wall_r, wall_g, wall_b
-                if cam_h + row_yc[v] * s < SKIRTING_M:
-                    r, g, b = r * 0.7, g * 0.7, b * 0.7
+                a = row_atten[v]
             else:
                 r, g, b = col_rgb[v, 0], col_rgb[v, 1], col_rgb[v, 2]
-            a = 1.0 / (1.0 + ATTEN_PER_M * s)
+                a = 1.0 / (1.0 + ATTEN_PER_M * s)
             rgb[v, u, 0] = np.uint8(min(r * a, 255.0) + 0.5)
             rgb[v, u, 1] = np.uint8(min(g * a, 255.0) + 0.5)
             rgb[v, u, 2] = np.uint8(min(b * a, 255.0) + 0.5)
