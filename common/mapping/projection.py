@@ -289,7 +289,8 @@ def _scatter_row(drow: np.ndarray, lrow: np.ndarray, crow: np.ndarray, ycv: floa
         c = cells[1, j]
         if fill:
             if code & K_FLOOR:
-                if codes[1, j]:
+                # (adjacent floor points leave no gap: _mark_segment would return at once)
+                if codes[1, j] and (abs(r - cells[2, j]) > 1 or abs(c - cells[3, j]) > 1):
                     _mark_segment(grid, ch_explored, cells[2, j], cells[3, j], r, c)
                 cells[2, j] = r
                 cells[3, j] = c
