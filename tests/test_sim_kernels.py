@@ -202,3 +202,50 @@ def test_render_reference_comparison_sees_every_surface() -> None:
     np.testing.assert_array_equal(frame.rgb, img)
     assert len(np.unique(frame.semantic)) >= 3  # structure and at least two boxes
     assert len(np.unique(frame.rgb.reshape(-1, 3), axis=0)) > 100  # shaded, attenuated
+
+
+@st.composite
+def projection_frames(draw):
+    """Depth images with floor-like rows (depth growing towards the horizon, so sparse far
+    rows leave gaps), walls, holes and NaN; random labels and confidences; any pose."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    h, w = 48, 64
+    v = np.arange(h)[:, None] + 0.5
+    floor_depth = np.where(v > h / 2, 0.88 * (h / 2 * 1.2) / np.maximum(v - h / 2, 0.5), 9.0)
+    depth = np.broadcast_to(floor_depth, (h, w)).astype(np.float32).copy()
+    depth *= rng.uniform(0.7, 1.3, (1, w)).astype(np.float32)
+    walls = rng.random(w) < 0.3
+    depth[:, walls] = np.minimum(depth[:, walls], rng.uniform(0.5, 4.0, walls.sum()))
+    depth[rng.random((h, w)) < 0.03] = np.nan
+    depth[rng.random((h, w)) < 0.03] = 0.0
+    labels = np.where(rng.random((h, w)) < 0.2, rng.integers(0, 15, (h, w)), -1).astype(np.int16)
+    conf = rng.uniform(0.8, 1.0, (h, w)).astype(np.float32)
+    pose = (draw(st.floats(0.5, 9.5)), draw(st.floats(0.5, 9.5)), draw(st.floats(-4.0, 4.0)))
+    return depth, labels, conf, pose, draw(st.sampled_from([1, 2, 3]))
+
+
+@settings(max_examples=80, deadline=None)
+@given(projection_frames(), st.booleans())
+def test_projection_equals_the_reference_kernel(frame, fill) -> None:
+    from common.config import MappingConfig, SensorConfig
+    from common.mapping import projection as pj
+    from tests.reference_projection_kernel import project_frame_reference
+
+    depth, labels, conf, (x, y, yaw), step = frame
+    sensor = SensorConfig(width=64, height=48)
+    table = pj.pixel_table(sensor, step)
+    params = pj.kernel_params(MappingConfig(), sensor)
+    grids, stats = [], []
+    for kernel in (pj.project_frame, project_frame_reference):
+        grid = np.zeros((19, 200, 200), np.float32)
+        grid[1, 90:110, 90:110] = 1.0  # some cells explored already
+        k = pj.ProjectionScratch.for_table(table)
+        st_ = np.zeros(pj.N_STATS, np.int64)
+        for dyaw in (0.0, 0.3):  # two frames into one grid
+            kernel(depth, labels, conf, table.rows, table.yc, table.col0, step, table.xc,
+                   x, y, yaw + dyaw, params, grid, 0, 1, 4, fill, k.dirs, k.cells, k.codes,
+                   k.counts, st_)
+        grids.append(grid)
+        stats.append(st_)
+    np.testing.assert_array_equal(grids[0], grids[1])
+    np.testing.assert_array_equal(stats[0], stats[1])
