@@ -69,3 +69,61 @@ def test_nearest_reachable_cell_many_goal_cells_far_agent() -> None:
     # 11 cells from the blob both north of the wall, (59, 110), and west of it, (70, 99):
     # the first in row-major order
     assert got == (59, 110)
+
+
+_NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
+
+
+def descend_reference(dist: np.ndarray, start: tuple[int, int], max_length_cells: float):
+    """The steepest descent of fmm_planner as of 717d90d, in plain Python (verbatim)."""
+    import math
+
+    h, w = dist.shape
+    path = [start]
+    r, c = start
+    length = 0.0
+    while length < max_length_cells - 1e-9:
+        best, best_rc = dist[r, c], None
+        for dr, dc in _NEIGHBOURS:
+            rr, cc = r + dr, c + dc
+            if not (0 <= rr < h and 0 <= cc < w) or not np.isfinite(dist[rr, cc]):
+                continue
+            if dr and dc and not (np.isfinite(dist[r, cc]) and np.isfinite(dist[rr, c])):
+                continue
+            if dist[rr, cc] < best:
+                best, best_rc = dist[rr, cc], (rr, cc)
+        if best_rc is None:
+            break
+        length += math.hypot(best_rc[0] - r, best_rc[1] - c)
+        r, c = best_rc
+        path.append(best_rc)
+    return path
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 30), st.integers(1, 30), st.integers(0, 2**32 - 1),
+       st.sampled_from([0.5, 1.0, 5.0, 7.3, 1e9, float("inf")]), st.booleans())
+def test_descend_equals_the_python_reference(h, w, seed, length, ties) -> None:
+    from common.planning.fmm_planner import descend
+
+    rng = np.random.default_rng(seed)
+    dist = rng.uniform(0, 10, (h, w)).astype(np.float32)
+    if ties:  # plateaus and equal neighbours: the first lowest neighbour must win
+        dist = np.round(dist / 3).astype(np.float32)
+    dist[rng.random((h, w)) < 0.2] = np.inf
+    start = (int(rng.integers(h)), int(rng.integers(w)))
+    assert descend(dist, start, length) == descend_reference(dist, start, length)
+
+
+def test_descend_real_field_long_path() -> None:
+    """A long path down a true FMM field (more cells than the production subgoal length)."""
+    from common.planning.fmm_planner import descend, distance_field
+
+    trav = np.ones((60, 80), dtype=bool)
+    trav[10:50, 40] = False
+    goal = np.zeros_like(trav)
+    goal[30, 70] = True
+    d = distance_field(trav, goal, 0.05)
+    path = descend(d, (30, 5), 1e9)
+    assert path == descend_reference(d, (30, 5), 1e9)
+    assert path[-1] == (30, 70) and len(path) > 60

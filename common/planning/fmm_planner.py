@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 
 from common.world.sim.actions import Action
 from common.world.sim.noise import wrap_angle
@@ -229,7 +230,8 @@ def nearest_reachable_cell(trav: np.ndarray, goal: np.ndarray, agent: tuple[int,
 #: each instead of running a distance transform of the window (same cell: see the tests).
 FEW_GOAL_CELLS = 16
 
-_NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
+_NEIGHBOURS = np.array(((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)),
+                       dtype=np.int64)
 
 
 def descend(dist: np.ndarray, start: tuple[int, int],
@@ -237,30 +239,56 @@ def descend(dist: np.ndarray, start: tuple[int, int],
     """Cells of the steepest-descent path of ``dist`` from ``start`` (included) until the path is
     ``max_length_cells`` long or no neighbour is lower (a source, or a flat/unreachable start).
 
-    Moves go to the lowest finite 8-neighbour; a diagonal move is allowed only if both orthogonal
-    neighbours are finite (no corner cutting), so consecutive path cells are always joined
-    through reachable cells.
+    Moves go to the lowest finite 8-neighbour (the first of ``_NEIGHBOURS`` among equals); a
+    diagonal move is allowed only if both orthogonal neighbours are finite (no corner cutting),
+    so consecutive path cells are always joined through reachable cells.
     """
+    # every move adds at least one cell to the length and goes strictly downhill (no cell
+    # twice), so the path holds at most ceil(max_length_cells) + 1 cells and never more than
+    # the grid: ``out`` is never too short
+    cap = dist.size
+    if math.isfinite(max_length_cells) and max_length_cells < cap:
+        cap = max(1, math.ceil(max_length_cells) + 2)
+    out = np.empty((cap, 2), dtype=np.int64)
+    n = _descend(dist, int(start[0]), int(start[1]), float(max_length_cells), _NEIGHBOURS, out)
+    return [(int(r), int(c)) for r, c in out[:n]]
+
+
+@njit(cache=True)
+def _descend(dist, r, c, max_length_cells, neighbours, out):  # pragma: no cover - compiled
+    """:func:`descend` into ``out`` (rows of (r, c)); returns the number of cells."""
     h, w = dist.shape
-    path = [start]
-    r, c = start
+    out[0, 0] = r
+    out[0, 1] = c
+    n = 1
     length = 0.0
-    while length < max_length_cells - 1e-9:
-        best, best_rc = dist[r, c], None
-        for dr, dc in _NEIGHBOURS:
-            rr, cc = r + dr, c + dc
+    while length < max_length_cells - 1e-9 and n < out.shape[0]:
+        best = dist[r, c]
+        br = -1
+        bc = -1
+        for k in range(neighbours.shape[0]):
+            dr = neighbours[k, 0]
+            dc = neighbours[k, 1]
+            rr = r + dr
+            cc = c + dc
             if not (0 <= rr < h and 0 <= cc < w) or not np.isfinite(dist[rr, cc]):
                 continue
-            if dr and dc and not (np.isfinite(dist[r, cc]) and np.isfinite(dist[rr, c])):
+            if dr != 0 and dc != 0 and not (np.isfinite(dist[r, cc])
+                                            and np.isfinite(dist[rr, c])):
                 continue
             if dist[rr, cc] < best:
-                best, best_rc = dist[rr, cc], (rr, cc)
-        if best_rc is None:
+                best = dist[rr, cc]
+                br = rr
+                bc = cc
+        if br < 0:
             break
-        length += math.hypot(best_rc[0] - r, best_rc[1] - c)
-        r, c = best_rc
-        path.append(best_rc)
-    return path
+        length += math.hypot(br - r, bc - c)
+        r = br
+        c = bc
+        out[n, 0] = r
+        out[n, 1] = c
+        n += 1
+    return n
 
 
 def heading_action(x: float, y: float, yaw: float, target_x: float, target_y: float,
