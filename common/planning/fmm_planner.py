@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 
 from common.world.sim.actions import Action
 from common.world.sim.noise import wrap_angle
@@ -192,33 +193,45 @@ def nearest_reachable_cell(trav: np.ndarray, goal: np.ndarray, agent: tuple[int,
     """The cell of the agent's 4-connected component of ``trav`` nearest (Euclidean) to a goal
     cell (the first in row-major order among equals): the stand-in target when the goal cannot
     be reached. ``labels``: the labelling of ``trav | goal`` from :func:`agent_component` when
-    no goal cell is connected to the agent (then the agent's component is the same in both)."""
+    no goal cell is connected to the agent (then the agent's component is the same in both).
+
+    Only the goal cells' bounding box grown by the agent's own distance to the goal is
+    searched: the agent is on its component, so the nearest cell is no farther than that, and
+    every such cell lies in the box (same cell as a search of the whole grid: row-major order
+    inside the box is row-major order of the grid, and every goal cell lies in the box)."""
     if labels is None or not trav[agent]:
         _, labels = cv2.connectedComponents(trav.astype(np.uint8), connectivity=4)
-    comp = np.flatnonzero(labels == labels[agent])
-    w = trav.shape[1]
     gr, gc = mask_cells(goal)
+    h, w = trav.shape
+    r0, r1, c0, c1 = 0, h, 0, w
+    if gr.size:
+        reach = math.isqrt(int(((gr - agent[0]) ** 2 + (gc - agent[1]) ** 2).min())) + 1
+        r0, r1 = max(0, int(gr.min()) - reach), min(h, int(gr.max()) + reach + 1)
+        c0, c1 = max(0, int(gc.min()) - reach), min(w, int(gc.max()) + reach + 1)
+    box_w = c1 - c0
+    comp = np.flatnonzero(labels[r0:r1, c0:c1] == labels[agent])  # indices inside the box
     if gr.size <= FEW_GOAL_CELLS:
         # a few goal cells (a long-term goal is one): squared distances of the component's
-        # cells to each, exact in integers, instead of a distance transform of the whole map
-        cr, cc = np.divmod(comp, w)
+        # cells to each, exact in integers, instead of a distance transform of the box
+        cr, cc = np.divmod(comp, box_w)
         d2 = np.full(comp.shape, np.iinfo(np.int64).max, dtype=np.int64)
-        for r0, c0 in zip(gr.tolist(), gc.tolist(), strict=True):
-            np.minimum(d2, (cr - r0) ** 2 + (cc - c0) ** 2, out=d2)
+        for gr0, gc0 in zip((gr - r0).tolist(), (gc - c0).tolist(), strict=True):
+            np.minimum(d2, (cr - gr0) ** 2 + (cc - gc0) ** 2, out=d2)
         k = comp[int(np.argmin(d2))]
     else:
-        to_goal = cv2.distanceTransform((~goal).view(np.uint8), cv2.DIST_L2,
+        to_goal = cv2.distanceTransform((~goal[r0:r1, c0:c1]).view(np.uint8), cv2.DIST_L2,
                                         cv2.DIST_MASK_PRECISE)
         k = comp[int(np.argmin(to_goal.ravel()[comp]))]
-    r, c = divmod(int(k), w)
-    return r, c
+    r, c = divmod(int(k), box_w)
+    return r + r0, c + c0
 
 
 #: Up to this many goal cells, :func:`nearest_reachable_cell` compares squared distances to
 #: each instead of running a distance transform of the window (same cell: see the tests).
 FEW_GOAL_CELLS = 16
 
-_NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
+_NEIGHBOURS = np.array(((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)),
+                       dtype=np.int64)
 
 
 def descend(dist: np.ndarray, start: tuple[int, int],
@@ -226,30 +239,56 @@ def descend(dist: np.ndarray, start: tuple[int, int],
     """Cells of the steepest-descent path of ``dist`` from ``start`` (included) until the path is
     ``max_length_cells`` long or no neighbour is lower (a source, or a flat/unreachable start).
 
-    Moves go to the lowest finite 8-neighbour; a diagonal move is allowed only if both orthogonal
-    neighbours are finite (no corner cutting), so consecutive path cells are always joined
-    through reachable cells.
+    Moves go to the lowest finite 8-neighbour (the first of ``_NEIGHBOURS`` among equals); a
+    diagonal move is allowed only if both orthogonal neighbours are finite (no corner cutting),
+    so consecutive path cells are always joined through reachable cells.
     """
+    # every move adds at least one cell to the length and goes strictly downhill (no cell
+    # twice), so the path holds at most ceil(max_length_cells) + 1 cells and never more than
+    # the grid: ``out`` is never too short
+    cap = dist.size
+    if math.isfinite(max_length_cells) and max_length_cells < cap:
+        cap = max(1, math.ceil(max_length_cells) + 2)
+    out = np.empty((cap, 2), dtype=np.int64)
+    n = _descend(dist, int(start[0]), int(start[1]), float(max_length_cells), _NEIGHBOURS, out)
+    return [(int(r), int(c)) for r, c in out[:n]]
+
+
+@njit(cache=True)
+def _descend(dist, r, c, max_length_cells, neighbours, out):  # pragma: no cover - compiled
+    """:func:`descend` into ``out`` (rows of (r, c)); returns the number of cells."""
     h, w = dist.shape
-    path = [start]
-    r, c = start
+    out[0, 0] = r
+    out[0, 1] = c
+    n = 1
     length = 0.0
-    while length < max_length_cells - 1e-9:
-        best, best_rc = dist[r, c], None
-        for dr, dc in _NEIGHBOURS:
-            rr, cc = r + dr, c + dc
+    while length < max_length_cells - 1e-9 and n < out.shape[0]:
+        best = dist[r, c]
+        br = -1
+        bc = -1
+        for k in range(neighbours.shape[0]):
+            dr = neighbours[k, 0]
+            dc = neighbours[k, 1]
+            rr = r + dr
+            cc = c + dc
             if not (0 <= rr < h and 0 <= cc < w) or not np.isfinite(dist[rr, cc]):
                 continue
-            if dr and dc and not (np.isfinite(dist[r, cc]) and np.isfinite(dist[rr, c])):
+            if dr != 0 and dc != 0 and not (np.isfinite(dist[r, cc])
+                                            and np.isfinite(dist[rr, c])):
                 continue
             if dist[rr, cc] < best:
-                best, best_rc = dist[rr, cc], (rr, cc)
-        if best_rc is None:
+                best = dist[rr, cc]
+                br = rr
+                bc = cc
+        if br < 0:
             break
-        length += math.hypot(best_rc[0] - r, best_rc[1] - c)
-        r, c = best_rc
-        path.append(best_rc)
-    return path
+        length += math.hypot(br - r, bc - c)
+        r = br
+        c = bc
+        out[n, 0] = r
+        out[n, 1] = c
+        n += 1
+    return n
 
 
 def heading_action(x: float, y: float, yaw: float, target_x: float, target_y: float,

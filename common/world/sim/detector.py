@@ -71,10 +71,14 @@ from numba import njit
 from common.categories import NUM_OBJECT_CLASSES, OBJECT_CLASSES, OTHER_OBJECT, object_index
 from common.config import DetectorConfig
 from common.world.scene import ObjectInstance
+from common.world.sim.buffers import BlockPool
 
 #: Masks larger than this take their median depth from a regular subsample of this many pixels
 #: (the quantile error of such a sample is ~0.4 %; the exact median of 300k px costs ~3 ms).
 MEDIAN_SAMPLE = 16384
+
+#: Output blocks (labels + confidence, 1.8 MB at 640 × 480) a detector keeps for reuse.
+POOL_BLOCKS = 4
 
 #: Lowest confidence a mask can have, so that confidence 0 always means "no detection".
 CONFIDENCE_FLOOR = 1e-3
@@ -161,7 +165,11 @@ class Detections:
 
 @njit(cache=True)
 def _scan(inst, depth, lut):  # pragma: no cover - compiled
-    """Areas and bounding boxes per object index, plus the first bad depth / id."""
+    """Areas and bounding boxes per object index, plus the first bad depth / id.
+
+    Per row: a branch-free count of the bad depths (vectorised; the row is searched only when
+    it holds one), then the ids run by run (an object's pixels of one row are mostly one run),
+    so each run costs one lookup and one box update."""
     h, w = inst.shape
     n = lut.max() + 1 if lut.size else 0
     area = np.zeros(n, np.int64)
@@ -176,34 +184,47 @@ def _scan(inst, depth, lut):  # pragma: no cover - compiled
     n_bad_id = 0
     nl = lut.size
     for r in range(h):
+        drow = depth[r]
+        n_bad_row = 0
         for c in range(w):
-            d = depth[r, c]
-            if not (d >= 0.0 and d < np.inf):  # NaN fails the first comparison
-                if n_bad_depth == 0:
-                    bad_depth[0] = r
-                    bad_depth[1] = c
-                    bad_depth[2] = d
-                n_bad_depth += 1
-            v = inst[r, c]
-            if v == 0:
-                continue
-            k = lut[v] if 0 < v < nl else -1
-            if k < 0:
-                if n_bad_id == 0:
-                    bad_id[0] = r
-                    bad_id[1] = c
-                    bad_id[2] = v
-                n_bad_id += 1
-                continue
-            area[k] += 1
-            if r < box[k, 0]:
-                box[k, 0] = r
-            if c < box[k, 1]:
-                box[k, 1] = c
-            if r + 1 > box[k, 2]:
-                box[k, 2] = r + 1
-            if c + 1 > box[k, 3]:
-                box[k, 3] = c + 1
+            d = drow[c]
+            n_bad_row += np.int64(not ((d >= 0.0) & (d < np.inf)))  # NaN fails both
+        if n_bad_row:
+            if n_bad_depth == 0:
+                for c in range(w):
+                    d = drow[c]
+                    if not (d >= 0.0 and d < np.inf):
+                        bad_depth[0] = r
+                        bad_depth[1] = c
+                        bad_depth[2] = d
+                        break
+            n_bad_depth += n_bad_row
+        irow = inst[r]
+        c = 0
+        while c < w:
+            v = irow[c]
+            c1 = c + 1
+            while c1 < w and irow[c1] == v:
+                c1 += 1
+            if v != 0:
+                k = lut[v] if 0 < v < nl else -1
+                if k < 0:
+                    if n_bad_id == 0:
+                        bad_id[0] = r
+                        bad_id[1] = c
+                        bad_id[2] = v
+                    n_bad_id += c1 - c
+                else:
+                    area[k] += c1 - c
+                    if r < box[k, 0]:
+                        box[k, 0] = r
+                    if c < box[k, 1]:
+                        box[k, 1] = c
+                    if r + 1 > box[k, 2]:
+                        box[k, 2] = r + 1
+                    if c1 > box[k, 3]:
+                        box[k, 3] = c1
+            c = c1
     return area, box, n_bad_depth, bad_depth, n_bad_id, bad_id
 
 
@@ -234,6 +255,8 @@ class SimulatedDetector:
         self._z_det: np.ndarray | None = None
         self._z_conf = np.zeros(len(ids))
         self._confused_to = np.full(len(ids), -1, dtype=np.int64)
+        self._pool: BlockPool | None = None  # output images, made at the first frame's shape
+        self._pool_shape = (0, 0)
 
     # ---- episode state ---------------------------------------------------------------------
 
@@ -334,9 +357,7 @@ class SimulatedDetector:
         if not cfg.enabled:
             return self._perfect(inst, order, area, box, depth_m)
 
-        h, w = inst.shape
-        labels = np.full((h, w), -1, dtype=np.int16)
-        conf = np.zeros((h, w), dtype=np.float32)
+        labels, conf = self._empty_outputs(inst.shape)
         m = len(order)
         eps_det = rng.standard_normal(m)
         eps_conf = rng.standard_normal(m)
@@ -365,6 +386,21 @@ class SimulatedDetector:
         out.extend(self._false_positives(dep, labels, conf, rng))
         return Detections(labels, conf, out)
 
+    def _empty_outputs(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """A label image of −1 (int16) and a confidence image of 0 (float32) of ``shape``,
+        views of one pooled block that no earlier, still referenced detection uses."""
+        h, w = shape
+        n = h * w
+        if self._pool is None or self._pool_shape != (h, w):
+            self._pool = BlockPool(6 * n, POOL_BLOCKS)
+            self._pool_shape = (h, w)
+        block = self._pool.take()
+        conf = block[: 4 * n].view(np.float32).reshape(h, w)
+        labels = block[4 * n :].view(np.int16).reshape(h, w)
+        conf.fill(0.0)
+        labels.fill(-1)
+        return labels, conf
+
     def _median_depth(self, inst: np.ndarray, dep: np.ndarray, b: np.ndarray, iid: int) -> float:
         r0, c0, r1, c1 = (int(v) for v in b)
         vals = dep[r0:r1, c0:c1][inst[r0:r1, c0:c1] == iid]
@@ -392,8 +428,7 @@ class SimulatedDetector:
 
     def _perfect(self, inst: np.ndarray, order: np.ndarray, area: np.ndarray, box: np.ndarray,
                  depth_m: np.ndarray) -> Detections:
-        labels = np.full(inst.shape, -1, dtype=np.int16)
-        conf = np.zeros(inst.shape, dtype=np.float32)
+        labels, conf = self._empty_outputs(inst.shape)
         out = []
         for j, k in enumerate(order):
             cat = int(self._cats[k])
