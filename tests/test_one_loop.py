@@ -94,3 +94,27 @@ def test_the_actor_and_the_benchmark_play_one_episode_alike(tmp_path, start):
     assert len(bench_decisions) >= 2
     assert acted[:len(bench_decisions)] == bench_decisions
     assert chunks[0].starts[0] and any(c.dones.any() for c in chunks)
+
+
+def test_training_actor_envs_render_no_colour_and_play_the_same_steps():
+    """The actor's train envs skip the colour image (nothing it runs reads obs['rgb']); the
+    depth, instance image and poses of a seeded episode are those of an env that renders it."""
+    import numpy as np
+
+    from common.config import load_config
+    from common.world.catalog import SceneCatalog
+    from common.world.sim.env import ObjectNavEnv
+    from services.actor.actor import train_envs
+
+    cfg = load_config()
+    (env,) = train_envs(cfg, 1, 0)
+    assert env.env_config.render_rgb is False and cfg.env.render_rgb is True
+    full = ObjectNavEnv(cfg, catalog=SceneCatalog(cfg.world, cfg.env.agent), split="train")
+    a, _ = env.reset(seed=5)
+    b, _ = full.reset(seed=5)
+    for action in (1, 2, 1, 3, 1):
+        assert not a["rgb"].any() and b["rgb"].any()
+        np.testing.assert_array_equal(a["depth"], b["depth"])
+        np.testing.assert_array_equal(a["semantic"], b["semantic"])
+        a, *_ = env.step(action)
+        b, *_ = full.step(action)

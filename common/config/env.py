@@ -184,7 +184,8 @@ class EnvConfig(Strict):
     task: TaskConfig = TaskConfig()
     noise: NoiseConfig = NoiseConfig()
     detector: DetectorConfig = DetectorConfig()
-    render_rgb: bool = True
+    render_rgb: bool = Field(True, description="render the colour image obs['rgb'] (no agent "
+                             "reads it; training actors turn it off, services/actor)")
     loaded_scenes: int = Field(4, ge=1, le=100_000, description="scenes (with their renderers) "
                                "an env sampling from a catalog keeps in memory, least recently "
                                "used dropped first; scenes given to the env are always kept "

@@ -52,11 +52,15 @@ EnvFactory = Callable[[SSAGConfig, int, int], list[ObjectNavEnv]]
 
 
 def train_envs(config: SSAGConfig, count: int, seed: int) -> list[ObjectNavEnv]:
-    """``count`` environments sampling episodes of the TRAIN split (one shared catalog)."""
+    """``count`` environments sampling episodes of the TRAIN split (one shared catalog),
+    without the colour image: nothing an actor runs reads ``obs["rgb"]`` (the detector works
+    from the instance image and depth), and it costs about 1 ms of a ~12 ms step; the
+    trajectories are the same (rendering draws no random numbers)."""
     from common.world.catalog import SceneCatalog
 
     catalog = SceneCatalog(config.world, config.env.agent)
-    return [ObjectNavEnv(config, catalog=catalog, split="train") for _ in range(count)]
+    cfg = config.model_copy(update={"env": config.env.model_copy(update={"render_rgb": False})})
+    return [ObjectNavEnv(cfg, catalog=catalog, split="train") for _ in range(count)]
 
 
 class TrainingAgent(PolicyAgent):
