@@ -101,8 +101,14 @@ def test_multi_host_rehearsal_on_loopback(tmp_path):
             "--episodes", "1", "--sources", "generated", *sets, *addr], logs / "ev.log")
         tail = lambda: {k: (logs / f"{k}.log").read_text()[-1500:]  # noqa: E731
                         for k in ("learner", "a0", "a1", "ev")}
-        assert _wait(lambda: _status(status).get("version", 0) >= 1, 300, procs.values()), \
-            tail()
+        def a1_streams() -> list[dict]:
+            return [v for k, v in _status(status).get("streams", {}).items()
+                    if k.startswith("a1@")]
+
+        # a1's first stream must have reached the learner before it is killed (on a quiet
+        # machine a0 alone can make version 1, and a killed a1 then left no stream to rejoin)
+        assert _wait(lambda: _status(status).get("version", 0) >= 1 and any(
+            v["received"] > 0 for v in a1_streams()), 300, procs.values()), tail()
         procs["a1"].send_signal(signal.SIGKILL)  # mid-episode: its partial chunk is lost
         procs["a1"].wait(30)
         procs["a1"] = _start(actors[1], [
@@ -110,8 +116,7 @@ def test_multi_host_rehearsal_on_loopback(tmp_path):
             "--config", str(ROOT / "deploy" / "actor.toml"), *sets, *addr], logs / "a1.log")
 
         def rejoined() -> bool:  # a second stream of a1 whose chunks the learner took
-            a1 = [v for k, v in _status(status).get("streams", {}).items()
-                  if k.startswith("a1@")]
+            a1 = a1_streams()
             return len(a1) == 2 and min(v["received"] for v in a1) > 0
 
         assert _wait(rejoined, 300, procs.values()), tail()
