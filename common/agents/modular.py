@@ -376,6 +376,27 @@ class ModularAgent:
         return int(rr[k]), int(cc[k])
 
 
+class IntervalDecisionAgent(ModularAgent):
+    """A modular agent whose long-term goals are policy decisions (``ssag-ppo``,
+    ``oracle-decision``): with ``PolicyConfig.decide_at_interval`` one decision per graph
+    rebuild (every ``graph_interval`` steps, and the start), a goal reached or found
+    unreachable in between replaced by the nearest frontier (not a decision). Subclasses
+    implement :meth:`_decide`."""
+
+    def _needs_new_goal(self, rebuilt: bool, pose) -> bool:
+        self._decide_now = rebuilt or not self.config.policy.decide_at_interval
+        return super()._needs_new_goal(rebuilt, pose)
+
+    def _select(self, truth: Truth | None) -> tuple[int, int] | None:
+        if not getattr(self, "_decide_now", True):
+            return self._frontier_goal()
+        return self._decide(truth)
+
+    def _decide(self, truth: Truth | None) -> tuple[int, int] | None:
+        """One policy decision: the map goal cell."""
+        raise NotImplementedError
+
+
 class _SelectionMemo:
     """A PoE selection with the inputs it read (``poe_goal``: the map's explored and obstacle
     channels, the room graph and its P(room_c | R_i), the agent's cell, the retired cells):

@@ -23,24 +23,18 @@ from typing import ClassVar
 import numpy as np
 
 from common.agents.agent import Truth
-from common.agents.modular import ModularAgent
+from common.agents.modular import IntervalDecisionAgent
 from common.policy.actions import expert_log_prior, greedy_block
 
 
-class OracleDecisionAgent(ModularAgent):
+class OracleDecisionAgent(IntervalDecisionAgent):
     """The PoE agent whose policy decisions are the warm start's privileged target (module
     docstring)."""
 
     name: ClassVar[str] = "oracle-decision"
     privileged: ClassVar[bool] = True
 
-    def _needs_new_goal(self, rebuilt: bool, pose) -> bool:
-        self._decide_now = rebuilt or not self.config.policy.decide_at_interval
-        return super()._needs_new_goal(rebuilt, pose)
-
-    def _select(self, truth: Truth | None) -> tuple[int, int] | None:
-        if not getattr(self, "_decide_now", True):
-            return self._frontier_goal()
+    def _decide(self, truth: Truth | None) -> tuple[int, int] | None:
         block, cells = self.decision(truth)
         if block is None:
             return self._frontier_goal()

@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from common.agents.agent import Truth
-from common.agents.modular import ModularAgent
+from common.agents.modular import IntervalDecisionAgent
 from common.agents.room_types import NetworkRoomTypes
 from common.config import SSAGConfig
 from common.goals.checks import agent_cell
@@ -80,7 +80,7 @@ class Decision:
     done: bool = False
 
 
-class PolicyAgent(ModularAgent):
+class PolicyAgent(IntervalDecisionAgent):
     """Modular agent whose long-term goals are PPO policy decisions (module docstring)."""
 
     name: ClassVar[str] = "ssag-ppo"
@@ -145,16 +145,6 @@ class PolicyAgent(ModularAgent):
         self.network.eval()
 
     # ---- the decision --------------------------------------------------------------------
-
-    def _needs_new_goal(self, rebuilt: bool, pose) -> bool:
-        self._decide_now = rebuilt or not self.config.policy.decide_at_interval
-        return super()._needs_new_goal(rebuilt, pose)
-
-    def _select(self, truth: Truth | None) -> tuple[int, int] | None:
-        if not getattr(self, "_decide_now", True):
-            # between decisions (PolicyConfig.decide_at_interval): the nearest frontier
-            return self._frontier_goal()
-        return self._decide(truth)
 
     def _decide(self, truth: Truth | None) -> tuple[int, int] | None:
         """One policy decision (a PPO transition): PoE experts, π_θ, sample, goal cell."""
