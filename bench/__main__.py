@@ -16,6 +16,7 @@ BENCHMARKS: dict[str, str] = {
     "agent": "bench.agent",
     "train": "bench.train",
     "phases": "bench.phases",
+    "frontiers": "bench.frontiers",
     "memory": "bench.memory",
 }
 

@@ -172,26 +172,18 @@ def paired_phase_steps(base: list[EpisodePhases], other: list[EpisodePhases]) ->
 
 
 def run(args: argparse.Namespace) -> dict:
+    from bench.episode_args import agent_names, file_episodes
     from common.agents.harness import _init_worker
-    from common.agents.registry import AGENTS
-    from common.world.task.episodes import EpisodeFileError, load_episode_file
 
     cfg = config_from_args(args)
-    try:
-        episodes, _ = load_episode_file(args.episodes_file)
-    except (EpisodeFileError, OSError) as e:
-        raise SystemExit(f"error: --episodes-file {args.episodes_file}: {e}") from None
+    episodes = file_episodes(args.episodes_file)
     episodes = [e for e in episodes if e.start_distance >= args.min_start_distance]
     if args.skip < 0 or args.episodes < 1:
         raise SystemExit("error: --skip must be >= 0 and --episodes >= 1")
     episodes = episodes[args.skip: args.skip + args.episodes]
     if not episodes:
         raise SystemExit("error: no episodes (check --episodes-file and --min-start-distance)")
-    agents = [a.strip() for a in args.agents.split(",") if a.strip()]
-    unknown = sorted(set(agents) - set(AGENTS))
-    if not agents or unknown:
-        raise SystemExit(f"error: --agents: unknown {unknown or 'none given'}; known agents: "
-                         f"{sorted(AGENTS)}")
+    agents = agent_names(args.agents)
     res = cfg.perception.mapping.resolution
     min_cells = int(math.ceil(cfg.perception.segmentation.min_room_area / (res * res) - 1e-9))
     jobs = [(cfg.model_dump_json(), list(sources_from_args(args)), ep, name, min_cells)

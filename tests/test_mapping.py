@@ -99,6 +99,33 @@ def test_height_slices_floor_band_and_above_camera():
     assert m.grid[OBSTACLE].sum() == 1
 
 
+
+def test_points_above_the_agent_mark_explored_only_in_semexps_setting():
+    """``explored_high_points=False``: a point above the obstacle band (the ceiling, the top
+    of a wardrobe) leaves its cell unknown; floor and band points still mark EXPLORED. A
+    column of one wall 2 m ahead, every pixel: the wall's cell is explored either way (its
+    band points), and a ceiling point 3 m ahead (no band point there) only in SemExp's."""
+    d_wall, d_ceiling = 2.0, 3.0
+    yc = (H / 2 - (np.arange(H) + 0.5)) / F
+    z_wall = 0.88 + yc * d_wall
+    v_ceiling = int(np.argmax(0.88 + yc * d_ceiling < 2.6)) - 1  # the last row above 2.6 m
+    assert 0.88 + yc[v_ceiling] * d_ceiling > 0.89
+    for high, want in ((True, 2), (False, 1)):
+        m = new_map(explored_high_points=high)
+        depth, lab, conf = empty_frame()
+        depth[:, 320] = d_wall
+        depth[v_ceiling, 321] = d_ceiling
+        m.update_first(depth, lab, conf)
+        explored = cells(m.grid[EXPLORED] > 0)
+        wall = {(math.floor(hand_point(320, v, d_wall, CENTRE, CENTRE, 0.0)[1] / RES),
+                 math.floor(hand_point(320, v, d_wall, CENTRE, CENTRE, 0.0)[0] / RES))
+                for v in range(H)}
+        assert wall <= explored and len(wall) == 1
+        assert len(explored) == want, (high, explored)
+        assert cells(m.grid[OBSTACLE] > 0) == wall
+        assert m.stats.projected == H + 1  # both points are projected; only EXPLORED differs
+    assert (z_wall > 0.89).any() and (z_wall < 0.25).any()
+
 def flat_floor_depth() -> np.ndarray:
     """Depth of an endless floor plane: rows below the horizon see it at cam_h / (-y_c)."""
     yc = (H / 2 - (np.arange(H) + 0.5)) / F

@@ -25,7 +25,11 @@ Which pixels count
 
 What a point writes (all channels stay in ``[0, 1]``)
 -------------------------------------------------------
-* EXPLORED ← 1 for every counted point (floor, walls, ceiling, objects).
+* EXPLORED ← 1 for every counted point (floor, walls, ceiling, objects) as SemExp does
+  (``explored_high_points``, the default), else only for points no higher than the obstacle
+  band's top (camera height + margin): a point above the agent (the ceiling, the top of a
+  wall or a wardrobe) says nothing about whether the floor below it is free, so it should
+  not make that cell explored free space.
 * OBSTACLE ← 1 when ``obstacle_min_height ≤ z ≤ camera_height + obstacle_height_margin``.
 * semantic channel of class ``k`` ← ``max(P, min(conf, 1))`` when the pixel's label ``k ≥ 0``,
   ``conf > confidence_threshold`` (strictly, §4.1) and ``z ≥ semantic_min_height``.
@@ -63,8 +67,9 @@ S_OUTSIDE_MAP, S_PROJECTED, S_OBSTACLE, S_SEMANTIC = 5, 6, 7, 8
 N_STATS = 9
 
 # indices into the kernel's parameter array
-P_CAM_H, P_MIN_D, P_MAX_D, P_RANGE, P_OBS_LO, P_OBS_HI, P_SEM_LO, P_CONF, P_INV_RES = range(9)
-N_PARAMS = 9
+P_CAM_H, P_MIN_D, P_MAX_D, P_RANGE, P_OBS_LO, P_OBS_HI, P_SEM_LO, P_CONF, P_INV_RES, \
+    P_EXP_HI = range(10)
+N_PARAMS = 10
 
 
 @dataclass(frozen=True)
@@ -113,6 +118,7 @@ def kernel_params(mapping: MappingConfig, sensor: SensorConfig) -> np.ndarray:
     p[P_SEM_LO] = mapping.semantic_min_height
     p[P_CONF] = mapping.confidence_threshold
     p[P_INV_RES] = 1.0 / mapping.resolution
+    p[P_EXP_HI] = math.inf if mapping.explored_high_points else p[P_OBS_HI]
     return p
 
 
@@ -126,7 +132,7 @@ class ProjectionStats:
     too_near: int  # depth ≤ min_depth: ignored
     beyond_range: int  # depth > vision_range: ignored
     outside_map: int  # point outside the grid: dropped
-    projected: int  # points written into the grid (EXPLORED)
+    projected: int  # points written into the grid (inside it)
     obstacle: int  # of which in the obstacle height band
     semantic: int  # of which passed the semantic tests (label, confidence, height)
 
@@ -202,7 +208,7 @@ def _mark_segment(grid: np.ndarray, ch: int, r0: int, c0: int, r1: int, c1: int)
             grid[ch, rr, cc] = 1.0
 
 
-K_INSIDE, K_OBSTACLE, K_FLOOR = 1, 2, 4  # bits of a pixel's code in ProjectionScratch.codes
+K_INSIDE, K_OBSTACLE, K_FLOOR, K_EXPLORED = 1, 2, 4, 8  # bits of a pixel's code (codes[0])
 
 
 @dataclass(frozen=True)
@@ -232,6 +238,7 @@ def _classify_row(drow: np.ndarray, ycv: float, dirs: np.ndarray, cells: np.ndar
     contiguous at ``frame_downscale`` 1, a strided view otherwise)."""
     cam_h, min_d, max_d = params[P_CAM_H], params[P_MIN_D], params[P_MAX_D]
     vrange, obs_lo, obs_hi = params[P_RANGE], params[P_OBS_LO], params[P_OBS_HI]
+    exp_hi = params[P_EXP_HI]
     n_nonfinite = 0
     n_no_return = 0
     n_near = 0
@@ -251,13 +258,14 @@ def _classify_row(drow: np.ndarray, ycv: float, dirs: np.ndarray, cells: np.ndar
         z = cam_h + ycv * dd
         obstacle = inside & (z >= obs_lo) & (z <= obs_hi)
         floor = valid & (z < obs_lo)
+        explored = inside & (z <= exp_hi)
         ir = np.int64(fr)
         ic = np.int64(fc)
         cells[0, j] = ir
         cells[1, j] = ic
         cells[4, j] = ir * size + ic
         codes[0, j] = (np.uint8(inside) * K_INSIDE) | (np.uint8(obstacle) * K_OBSTACLE) \
-            | (np.uint8(floor) * K_FLOOR)
+            | (np.uint8(floor) * K_FLOOR) | (np.uint8(explored) * K_EXPLORED)
         n_nonfinite += np.int64(not fin)
         n_no_return += np.int64(fin & (d >= max_d))
         n_near += np.int64(fin & (d <= min_d))
@@ -299,7 +307,8 @@ def _scatter_row(drow: np.ndarray, lrow: np.ndarray, crow: np.ndarray, ycv: floa
                 codes[1, j] = 0
         if code & K_INSIDE:
             f = cells[4, j]
-            flat[ch_explored, f] = 1.0
+            if code & K_EXPLORED:
+                flat[ch_explored, f] = 1.0
             if code & K_OBSTACLE:
                 flat[ch_obstacle, f] = 1.0
             lab = lrow[j]
