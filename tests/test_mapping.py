@@ -67,7 +67,8 @@ def test_single_pixel_lands_in_its_cell_and_height_slice(u, v, d):
     m.update_first(depth, lab, conf)
     x, y, z = hand_point(u, v, float(depth[v, u]), CENTRE, CENTRE, 0.0)  # the float32 depth
     cell = (math.floor(y / RES), math.floor(x / RES))
-    assert cells(m.grid[EXPLORED] > 0) == {cell}
+    # explored only up to the band's top (explored_high_points=False, the default)
+    assert cells(m.grid[EXPLORED] > 0) == ({cell} if z <= 0.88 + 0.01 else set())
     expect_obstacle = 0.25 <= z <= 0.88 + 0.01
     assert cells(m.grid[OBSTACLE] > 0) == ({cell} if expect_obstacle else set())
     assert m.stats.projected == 1 and m.stats.obstacle == int(expect_obstacle)
@@ -76,15 +77,16 @@ def test_single_pixel_lands_in_its_cell_and_height_slice(u, v, d):
 
 
 def test_height_slices_floor_band_and_above_camera():
-    """A column of pixels on a wall 2 m ahead: points below 0.25 m and above 0.89 m are only
-    explored; the band in between is obstacle (SemExp's slices, NOTES.md)."""
+    """A column of pixels on a wall 2 m ahead: points below 0.25 m are only explored, the band
+    in between is obstacle (SemExp's slices, NOTES.md), points above 0.89 m are explored only
+    under SemExp's explored rule (``explored_high_points``)."""
     d = 2.0
     zs = {v: 0.88 + (H / 2 - (v + 0.5)) / F * d for v in range(H)}
     for v_edge, want in ((min(v for v, z in zs.items() if z < 0.25), False),
                             (max(v for v, z in zs.items() if z >= 0.25), True),
                             (max(v for v, z in zs.items() if z > 0.89), False),
                             (min(v for v, z in zs.items() if z <= 0.89), True)):
-        m = new_map()
+        m = new_map(explored_high_points=True)
         depth, lab, conf = empty_frame()
         depth[v_edge, 320] = d
         m.update_first(depth, lab, conf)
@@ -207,7 +209,9 @@ def test_point_cloud_is_rigidly_equivariant_and_matches_the_kernel(x, y, yaw, tx
                      table.col0, 8, table.xc, x, y, yaw, pj.kernel_params(mapping, SENSOR),
                      grid, OBSTACLE, EXPLORED, 4, False, scratch.dirs, scratch.cells,
                      scratch.codes, scratch.counts, stats)
-    rc = np.floor(a[ok][:, [1, 0]] / RES).astype(int)
+    # EXPLORED holds the points up to the obstacle band's top (explored_high_points=False)
+    low = ok & (a[..., 2] <= SENSOR.camera_height + mapping.obstacle_height_margin)
+    rc = np.floor(a[low][:, [1, 0]] / RES).astype(int)
     inside = np.all((rc >= 0) & (rc < 480), axis=1)
     want = {tuple(p) for p in rc[inside]}
     got = cells(grid[EXPLORED] > 0)

@@ -234,7 +234,8 @@ def test_projection_equals_the_reference_kernel(frame, fill) -> None:
     depth, labels, conf, (x, y, yaw), step = frame
     sensor = SensorConfig(width=64, height=48)
     table = pj.pixel_table(sensor, step)
-    params = pj.kernel_params(MappingConfig(), sensor)
+    # the reference is the kernel of before explored_high_points: SemExp's explored rule
+    params = pj.kernel_params(MappingConfig(explored_high_points=True), sensor)
     grids, stats = [], []
     for kernel in (pj.project_frame, project_frame_reference):
         grid = np.zeros((19, 200, 200), np.float32)

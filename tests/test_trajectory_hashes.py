@@ -2,12 +2,18 @@
 ``frontier``, ``ssag-prior`` and ``ssag`` on two short ``val_std`` episodes (a generated and an
 R2V house, 54–67 steps of ``ssag``: two graph rebuilds, goal selections, the STOP) hash to the
 values recorded before the one-loop / room-type / config refactor. A change here is a change of
-behaviour: record the new hash only when that change is meant (and say so in the commit)."""
+behaviour: record the new hash only when that change is meant (and say so in the commit).
+
+The truthful explored rule (``perception.mapping.explored_high_points=False``) changed the
+defaults' trajectories on purpose; with SemExp's rule the agents still play the hashes recorded
+before it (:data:`RECORDED_SEMEXP_EXPLORED`)."""
 
 from __future__ import annotations
 
 import hashlib
 import json
+
+import pytest
 
 from common.agents.harness import EpisodeRun
 from common.agents.registry import make_agent
@@ -18,9 +24,15 @@ from tests.scenes import needs_data
 EPISODES = (3, 10)
 #: sha256[:16] of [[actions, trajectory (mm), metrics (6 decimals), collisions, stopped], ...]
 RECORDED = {
+    "frontier": "b99101be75322ac2",  # its choices happen not to change on these two
+    "ssag-prior": "79940fae01350108",
+    "ssag": "79940fae01350108",  # the GAT changes no choice on these two: the prior's path
+}
+#: The same with ``perception.mapping.explored_high_points=True`` (recorded before that field).
+RECORDED_SEMEXP_EXPLORED = {
     "frontier": "b99101be75322ac2",
     "ssag-prior": "9d7f4c1b75419afb",
-    "ssag": "9d7f4c1b75419afb",  # the GAT changes no choice on these two: the prior's path
+    "ssag": "9d7f4c1b75419afb",
 }
 
 
@@ -40,14 +52,17 @@ def played(name: str, episodes, scenes, cfg) -> str:
 
 
 @needs_data
-def test_agents_play_the_recorded_trajectories():
+@pytest.mark.parametrize("overrides,recorded", [
+    ((), RECORDED),
+    (("perception.mapping.explored_high_points=true",), RECORDED_SEMEXP_EXPLORED)])
+def test_agents_play_the_recorded_trajectories(overrides, recorded):
     from common.world.catalog import SceneCatalog
     from common.world.task.episodes import load_episodes
     from tests.test_bench_nav import VAL_STD
 
-    cfg = load_config()
+    cfg = load_config(overrides=list(overrides))
     episodes = [load_episodes(VAL_STD)[k] for k in EPISODES]
     cat = SceneCatalog(cfg.world, cfg.env.agent)
     scenes = {e.scene: cat.load(cat.find(e.scene)) for e in episodes}
-    got = {name: played(name, episodes, scenes, cfg) for name in RECORDED}
-    assert got == RECORDED
+    got = {name: played(name, episodes, scenes, cfg) for name in recorded}
+    assert got == recorded

@@ -91,9 +91,10 @@ class PolicyConfig(Strict):
     block_head: bool = Field(True, description="add per-block logits of a small conv head "
                              "over the map pooled to the goal grid (ours, PONI-style)")
     block_head_channels: int = Field(32, ge=1, le=1024, description="width of the block head")
-    block_head_distance: bool = Field(False, description="give the block head each block "
+    block_head_distance: bool = Field(True, description="give the block head each block "
                                       "centre's straight-line distance from the agent (ours: "
-                                      "without it the head cannot prefer near blocks)")
+                                      "without it the head cannot prefer near blocks; the "
+                                      "packaged policies have it)")
     use_poe: bool = Field(True, description="refine π_θ by the PoE of Eq. (11); False = "
                                             "Table 2 'w/o PoE' (π_θ's cell directly)")
     mask_unselectable: bool = Field(True, description="give 0 probability to goal blocks "

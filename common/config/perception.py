@@ -18,8 +18,8 @@ class MappingConfig(Strict):
 
     Channel layout is fixed in :mod:`common.mapping.channels`. Heights follow SemExp
     (NOTES.md): obstacle = points between ``obstacle_min_height`` and camera height + margin,
-    explored = any projected point within ``vision_range`` (``explored_high_points``; False:
-    only points up to the band's top).
+    explored = projected points within ``vision_range`` up to the band's top (ours; SemExp's
+    any point, the ceiling included, is ``explored_high_points=True``).
     """
 
     map_size_cells: int = Field(480, ge=32, le=4096, description="480 cells = 24 m (§4.1)")
@@ -46,12 +46,15 @@ class MappingConfig(Strict):
     # area; False = SemExp literally (only cells holding a point).
     fill_floor_gaps: bool = Field(True, description="close gaps between far floor rows")
     # SemExp marks a cell explored from any point projected into it, the ceiling included
-    # (its ``all_height_proj``). A point above the agent says nothing about the floor below
-    # it: the ceiling above a wardrobe, a bathtub or the space behind a couch makes those
-    # cells explored and obstacle-free, so frontiers appear inside furniture. False (ours):
-    # only points up to the obstacle band's top (camera height + margin) mark EXPLORED.
-    explored_high_points: bool = Field(True, description="SemExp: points above the agent "
-                                       "mark EXPLORED too")
+    # (its ``all_height_proj``; True here). A point above the agent says nothing about the
+    # floor below it: the ceiling above a wardrobe or a bathtub and the top of a wall behind
+    # furniture make those cells explored and obstacle-free, so 20 % of frontier cells lie
+    # inside furniture and walls (bench frontiers). False (ours, the default): only points up
+    # to the obstacle band's top (camera height + margin) mark EXPLORED; 99.5 % of frontier
+    # cells are then real, the heuristic agents' SPL is unchanged and the warm start learns
+    # more (README, "Are the map's frontiers real?").
+    explored_high_points: bool = Field(False, description="SemExp (True): points above the "
+                                       "agent mark EXPLORED too")
 
 
 SegmentationMode = Literal["paper", "iterative", "adaptive"]

@@ -9,7 +9,7 @@ from __future__ import annotations
 from common.categories import NUM_OBJECT_CLASSES
 
 OBSTACLE = 0  #: 1 where an obstacle point was projected (heights of MappingConfig)
-EXPLORED = 1  #: 1 where any point was projected within the vision range
+EXPLORED = 1  #: 1 where a point no higher than the obstacle band was projected (vision range)
 CURRENT_LOCATION = 2  #: the agent's current cell(s) (a small disk)
 PAST_LOCATIONS = 3  #: every cell the agent has stood on
 SEMANTIC_START = 4  #: first of the 15 semantic channels: P_sem^k of Eq. (1)

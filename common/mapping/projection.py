@@ -25,11 +25,11 @@ Which pixels count
 
 What a point writes (all channels stay in ``[0, 1]``)
 -------------------------------------------------------
-* EXPLORED ← 1 for every counted point (floor, walls, ceiling, objects) as SemExp does
-  (``explored_high_points``, the default), else only for points no higher than the obstacle
-  band's top (camera height + margin): a point above the agent (the ceiling, the top of a
-  wall or a wardrobe) says nothing about whether the floor below it is free, so it should
-  not make that cell explored free space.
+* EXPLORED ← 1 for every counted point no higher than the obstacle band's top (camera height
+  + margin): a point above the agent (the ceiling, the top of a wall or a wardrobe) says
+  nothing about whether the floor below it is free, so it does not make that cell explored
+  free space (ours, the default); with ``explored_high_points`` for every counted point
+  (floor, walls, ceiling, objects), as SemExp does.
 * OBSTACLE ← 1 when ``obstacle_min_height ≤ z ≤ camera_height + obstacle_height_margin``.
 * semantic channel of class ``k`` ← ``max(P, min(conf, 1))`` when the pixel's label ``k ≥ 0``,
   ``conf > confidence_threshold`` (strictly, §4.1) and ``z ≥ semantic_min_height``.

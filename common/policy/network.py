@@ -24,9 +24,10 @@ Recurrence follows cleanrl's recurrent PPO: ``starts[t, b] = 1`` when observatio
 ``b`` is the first of an episode; the hidden state is zeroed before that step.
 
 Parameter counts with the defaults (K = 120, both views, G = 24, reasoning d = 64, 4 heads,
-L = 2): 1,317,224 in total: CNN stream 597,248 (flatten 32·7·7 = 1568 → 256), GAT stream
-(RoomTypeGAT) 29,127, GRU 542,208, actor 148,032 (256 → 576), critic 257, embeddings 352;
-the ``semexp`` variant (``use_graph_stream=False``) has 1,189,793 and no GAT parameters.
+L = 2, block head with the distance channel): 1,332,585 in total: CNN stream 597,248 (flatten
+32·7·7 = 1568 → 256), GAT stream (RoomTypeGAT) 29,127, GRU 542,208, actor 148,032 (256 → 576),
+block head 15,361, critic 257, embeddings 352; the ``semexp`` variant
+(``use_graph_stream=False``) has 1,205,154 and no GAT parameters.
 """
 
 from __future__ import annotations
