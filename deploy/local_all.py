@@ -401,7 +401,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", type=Path, default=None)
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--init-from", default=None, help="start the learner from this policy "
-                        "file (ppo.init_from), e.g. common/policy/data/ssag-ppo.pt")
+                        "file (ppo.init_from), e.g. common/policy/data/ssag-ppo-warmstart.pt")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s %(message)s")
     over = [] if args.no_demo else list(DEMO_OVERRIDES)

@@ -311,6 +311,25 @@ def test_greedy_policy_agent_is_deterministic():
     assert a1 == a2 and info1["metrics"] == info2["metrics"]
 
 
+def test_packaged_warm_start_fits_the_default_network_and_differs_from_the_fine_tuned():
+    """``ssag-ppo-warmstart.pt`` (what ``--init-from`` takes) loads into the default network;
+    the packaged ``ssag-ppo.pt`` is that network after PPO: same shapes, other weights."""
+    import torch
+
+    from common.policy.defaults import DEFAULT_POLICIES, WARM_START
+    from common.policy.network import PolicyNetwork
+    from common.policy.ppo import load_policy
+
+    cfg = load_config()
+    nets = []
+    for path in (WARM_START, DEFAULT_POLICIES["ssag-ppo"]):
+        net = PolicyNetwork(cfg.policy, cfg.reasoning, cfg.goals.goal_grid_size)
+        load_policy(path, net)
+        nets.append(net.state_dict())
+    assert nets[0].keys() == nets[1].keys()
+    assert not torch.equal(nets[0]["actor.weight"].float(), nets[1]["actor.weight"].float())
+
+
 @pytest.mark.parametrize("name", ["ssag-ppo", "semexp"])
 def test_trained_policy_agents_load_their_checkpoint(tmp_path, name):
     from common.policy.network import PolicyNetwork

@@ -329,7 +329,9 @@ def test_packaged_policies_load_with_weights_only_and_fit_the_network(name):
     path = default_policy(name)
     payload = torch.load(path, map_location="cpu", weights_only=True)
     assert payload["format"] == POLICY_FORMAT
-    assert path.stat().st_size < 4_000_000
+    # float16 warm starts ≈ 2.5 MB; the PPO-fine-tuned ssag-ppo is float32 (5.3 MB), so that
+    # it plays exactly the episodes it was evaluated on
+    assert path.stat().st_size < 6_000_000
     cfg = load_config()
     pol = cfg.policy.model_copy(update={"use_graph_stream": name == "ssag-ppo",
                                         "use_poe": name == "ssag-ppo"})

@@ -162,6 +162,7 @@ class PPOConfig(Strict):
                                     "this approx. KL (None: never)")
     init_from: str | None = Field(None, min_length=1, description="policy file (save_policy) "
                                   "whose weights a fresh run starts from, e.g. the warm start "
-                                  "common/policy/data/ssag-ppo.pt (ignored when resuming)")
+                                  "common/policy/data/ssag-ppo-warmstart.pt (ignored when "
+                                  "resuming)")
 
 
