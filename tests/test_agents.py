@@ -366,6 +366,18 @@ def test_policy_decides_once_per_interval_unless_told_otherwise():
     assert len(free.decisions) >= len(agent.decisions)
 
 
+def _privileged_in_the_living_room(name: str):
+    """``(cfg, env, episode, agent, obs, info)``: the privileged agent ``name`` in the two-room
+    house, noise off, reset at (2.0, 2.5) facing the door, goal bed; the agent itself not yet reset."""
+    cfg = load_config(overrides=QUIET)
+    env = make(QUIET)
+    ep = episode(env, 2.0, 2.5, 0.0, goal="bed")
+    agent = make_agent(name, cfg)
+    assert agent.privileged
+    obs, info = env.reset(seed=0, options={"episode": ep})
+    return cfg, env, ep, agent, obs, info
+
+
 def test_oracle_graph_nodes_are_the_explored_true_rooms_with_their_types():
     """Two-room house, noise off, start in the living room facing the door: after a few
     steps only the explored part of the true rooms are nodes, with their true types, and
@@ -375,12 +387,7 @@ def test_oracle_graph_nodes_are_the_explored_true_rooms_with_their_types():
     from common.mapping.frames import map_from_world
     from common.world.sim.noise import Pose
 
-    cfg = load_config(overrides=QUIET)
-    env = make(QUIET)
-    ep = episode(env, 2.0, 2.5, 0.0, goal="bed")
-    agent = make_agent("oracle-graph", cfg)
-    assert agent.privileged
-    obs, info = env.reset(seed=0, options={"episode": ep})
+    cfg, env, ep, agent, obs, info = _privileged_in_the_living_room("oracle-graph")
     from common.agents.agent import Truth
 
     truth = Truth(env.scene, env.goal_field, info["pose"])
@@ -461,12 +468,7 @@ def test_oracle_decision_needs_truth_and_heads_for_the_goal():
     start (progress through the door), and the episode succeeds."""
     from common.agents.agent import Truth
 
-    cfg = load_config(overrides=QUIET)
-    env = make(QUIET)
-    ep = episode(env, 2.0, 2.5, 0.0, goal="bed")
-    agent = make_agent("oracle-decision", cfg)
-    assert agent.privileged
-    obs, info = env.reset(seed=0, options={"episode": ep})
+    cfg, env, ep, agent, obs, info = _privileged_in_the_living_room("oracle-decision")
     agent.reset(obs, None)
     with pytest.raises(ValueError, match="privileged"):
         agent.decision(None)
