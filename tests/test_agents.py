@@ -368,7 +368,7 @@ def test_policy_decides_once_per_interval_unless_told_otherwise():
 
 def _privileged_in_the_living_room(name: str):
     """``(cfg, env, episode, agent, obs, info)``: the privileged agent ``name`` in the two-room
-    house, noise off, reset at (2.0, 2.5) facing the door, goal bed; the agent itself not yet reset."""
+    house, noise off, reset at (2.0, 2.5) facing the door, goal bed; the agent not yet reset."""
     cfg = load_config(overrides=QUIET)
     env = make(QUIET)
     ep = episode(env, 2.0, 2.5, 0.0, goal="bed")
