@@ -18,6 +18,7 @@ BENCHMARKS: dict[str, str] = {
     "phases": "bench.phases",
     "frontiers": "bench.frontiers",
     "memory": "bench.memory",
+    "table2": "bench.table2",
 }
 
 

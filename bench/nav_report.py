@@ -144,6 +144,11 @@ def load_nav_json(path: str | Path) -> dict[str, Any]:
     return data
 
 
+def nav_results(path: str | Path) -> dict[str, list[EpisodeResult]]:
+    """Per agent, the episode results of the ``nav.json`` at ``path`` (refused naming it)."""
+    return _results(load_nav_json(path), Path(path))
+
+
 def _results(data: dict, path: Path) -> dict[str, list[EpisodeResult]]:
     out = {}
     for agent, rows in data["episodes"].items():

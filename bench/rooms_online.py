@@ -59,17 +59,14 @@ class _Scorer:
     """Scores every mode on one map of one episode and accumulates per (step, mode, source)."""
 
     def __init__(self, cfg: SSAGConfig, modes: dict[str, SegmentationConfig]) -> None:
-        from common.reasoning import load_default_reasoner
-        from common.reasoning.checkpoint import load_checkpoint
+        from common.reasoning import load_reasoner
         from common.ssag.cooccurrence import load_cooccurrence
 
         self.cfg = cfg
         self.modes = tuple(modes)
         self.seg = dict(modes)
         self.cooc = load_cooccurrence().matrix
-        self.model = (load_checkpoint(cfg.reasoning.checkpoint).model if cfg.reasoning.checkpoint
-                      else load_default_reasoner())
-        self.model.eval()
+        self.model = load_reasoner(cfg.reasoning.checkpoint)
         self.lam = float(cfg.reasoning.fusion_lambda)
         # acc[step][mode][source] -> lists / counters
         self.acc: dict = defaultdict(lambda: defaultdict(lambda: defaultdict(

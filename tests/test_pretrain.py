@@ -449,3 +449,40 @@ def test_extra_states_leave_the_collecting_agent_unchanged():
     extras = [r for r in extra if not r["decision"]]
     assert extras and all(r["step"] % 3 == 0 for r in extras)
     assert all(np.isfinite(r["d_goal"][r["selectable"]]).any() for r in extras)
+
+
+def test_table2_ablations_collect_with_their_own_room_types_and_reasoner(tmp_path):
+    """Table 2's "w/o GAT" warm start is collected by the PoE on the heuristic prior (a driver
+    network without graph stream), "w/o Edge Features" by its own reasoner file; both give
+    other cache keys, and so does the same reasoner path with other weights."""
+    from common.agents.policy_agent import PolicyAgent
+    from common.policy.pretrain_data import collect_episode, data_key, driver_network
+    from common.reasoning import load_default_reasoner, load_reasoner
+    from common.reasoning.checkpoint import save_checkpoint
+    from common.ssag.cooccurrence import load_cooccurrence
+    from tests.test_env import QUIET, make
+
+    over = [*QUIET, "perception.graph_interval=5", "env.task.max_steps=40"]
+    base = load_config(overrides=over)
+    prior = load_config(overrides=[*over, "policy.use_graph_stream=false"])
+    net = driver_network(prior, None)
+    assert net.gat is None
+    agent = PolicyAgent(prior, load_cooccurrence(), network=net, sample=False)
+    states = collect_episode(make(over), agent, prior, seed=0, k=0)
+    assert states and all(np.isfinite(s["log_w"]).any() for s in states)
+    graph = agent.perception.graph
+    np.testing.assert_array_equal(agent.room_types.probs(graph), graph.prior)
+
+    model = load_default_reasoner()
+    path = tmp_path / "gat.pt"
+    save_checkpoint(path, model)
+    custom = load_config(overrides=[*over, f"reasoning.checkpoint={path}"])
+    torch.testing.assert_close(driver_network(custom, None).gat.state_dict(),
+                               load_reasoner(str(path)).state_dict())
+    k_custom = data_key(custom, 0, None)
+    with torch.no_grad():
+        next(model.parameters()).add_(1.0)
+    save_checkpoint(path, model)
+    keys = {data_key(base, 0, None), data_key(prior, 0, None), k_custom,
+            data_key(custom, 0, None)}
+    assert len(keys) == 4

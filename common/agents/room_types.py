@@ -57,15 +57,9 @@ class GATRoomTypes:
         """The GAT of ``cfg.reasoning.checkpoint`` (default the shipped
         ``common/reasoning/data/gat_default.pt``) with λ = ``cfg.reasoning.fusion_lambda``
         (Tables 3-4 sweep it)."""
-        from common.reasoning import load_default_reasoner
-        from common.reasoning.checkpoint import load_checkpoint
+        from common.reasoning import load_reasoner
 
-        if cfg.reasoning.checkpoint:
-            model = load_checkpoint(cfg.reasoning.checkpoint).model
-        else:
-            model = load_default_reasoner()
-        model.eval()
-        return cls(model, cfg.reasoning.fusion_lambda)
+        return cls(load_reasoner(cfg.reasoning.checkpoint), cfg.reasoning.fusion_lambda)
 
     def probs(self, graph: RoomGraph) -> np.ndarray:
         import torch

@@ -1,14 +1,17 @@
 """``python -m common.policy pretrain --out DIR``: the supervised warm start of π_θ.
 
 Collects (and caches) decision states of ``policy.pretrain.episodes`` TRAIN-split episodes
-(:mod:`common.policy.pretrain_data`), trains the ``ssag-ppo`` network (graph stream + PoE) on
-them (:mod:`common.policy.pretrain`), runs ``policy.pretrain.rounds − 1`` DAgger rounds (new
-episodes driven by the policy just trained, added to the data, training continued), then trains
-the ``semexp`` network (no graph stream, no PoE, π_θ alone) on all the data. Writes under
-``--out``: ``ssag-ppo.pt`` and ``semexp.pt`` (:func:`~common.policy.ppo.save_policy`, float16
-weights), ``<name>.metrics.json`` (per-epoch loss and held-out greedy regret, the uniform-π
-baseline, data sizes, the command) and ``<name>.curve.png``. The packaged defaults in
-``common/policy/data/`` are this command's output with ``--out common/policy/data``.
+(:mod:`common.policy.pretrain_data`), trains the ``ssag-ppo`` network on them
+(:mod:`common.policy.pretrain`; as configured: graph stream + PoE by default, Table 2's
+ablations with ``--set policy.use_graph_stream=false`` (PoE on the heuristic prior, which then
+also drives the collection) or ``policy.use_poe=false``), runs ``policy.pretrain.rounds − 1``
+DAgger rounds (new episodes driven by the policy just trained, added to the data, training
+continued), then trains the ``semexp`` network (no graph stream, no PoE, π_θ alone) on all the
+data. Writes under ``--out``: ``ssag-ppo.pt`` and ``semexp.pt``
+(:func:`~common.policy.ppo.save_policy`, float16 weights), ``<name>.metrics.json`` (per-epoch
+loss and held-out greedy regret, the uniform-π baseline, data sizes, the command) and
+``<name>.curve.png``. The packaged defaults in ``common/policy/data/`` are this command's output
+with ``--out common/policy/data``.
 """
 
 from __future__ import annotations
@@ -35,22 +38,24 @@ def _pretrain_config(cfg, args):
 
 
 def _variant(cfg, name: str):
-    """The config of ``ssag-ppo`` (graph stream + PoE) or ``semexp`` (neither, π_θ alone)."""
-    full = name == "ssag-ppo"
-    pre = cfg.policy.pretrain if full else cfg.policy.pretrain.model_copy(
-        update={"objective": "policy"})
-    pol = cfg.policy.model_copy(update={"use_graph_stream": full, "use_poe": full,
+    """The config of ``ssag-ppo`` (as configured: by default graph stream + PoE; Table 2's
+    ablations switch ``policy.use_graph_stream`` / ``policy.use_poe`` off) or ``semexp``
+    (neither, π_θ alone)."""
+    if name == "ssag-ppo":
+        return cfg
+    pre = cfg.policy.pretrain.model_copy(update={"objective": "policy"})
+    pol = cfg.policy.model_copy(update={"use_graph_stream": False, "use_poe": False,
                                         "pretrain": pre})
     return cfg.model_copy(update={"policy": pol})
 
 
 def _network(cfg):
     from common.policy.network import PolicyNetwork
-    from common.reasoning import load_default_reasoner
+    from common.reasoning import load_reasoner
 
     net = PolicyNetwork(cfg.policy, cfg.reasoning, cfg.goals.goal_grid_size)
     if net.gat is not None:
-        net.gat.load_state_dict(load_default_reasoner().state_dict())
+        net.gat.load_state_dict(load_reasoner(cfg.reasoning.checkpoint).state_dict())
     return net
 
 
@@ -129,10 +134,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=None, help="policy.pretrain.rounds (DAgger)")
     p.add_argument("--epochs", type=int, default=None, help="policy.pretrain.epochs")
     p.add_argument("--workers", type=int, default=None, help="policy.pretrain.workers")
-    p.add_argument("--target", choices=("detour", "potential"), default=None)
+    p.add_argument("--target", choices=("horizon", "detour", "potential"), default=None)
     p.add_argument("--objective", choices=("behaviour", "policy"), default=None)
     p.add_argument("--variants", default="ssag-ppo,semexp", help="which networks to train "
-                   "(ssag-ppo: graph stream + PoE; semexp: neither)")
+                   "(ssag-ppo: as configured, by default graph stream + PoE; semexp: neither)")
     p.add_argument("--cache-dir", default=None, help="decision-set cache (default: world "
                    "cache)")
     p.add_argument("--threads", type=int, default=2, help="torch threads for training")

@@ -3,8 +3,9 @@
 Collection (:func:`collect_episode`): episode ``k`` resets an :class:`~common.world.sim.env.
 ObjectNavEnv` of the TRAIN split (default noise) with seed ``(seed, k)`` and plays it to the end
 with the ``ssag-ppo`` agent itself (:class:`~common.agents.policy_agent.PolicyAgent`, greedy):
-in round 0 with a UNIFORM π_θ (actor weights zero, graph stream = the packaged reasoner), which
-is the ``ssag`` agent's PoE; in DAgger round ``r > 0`` with the policy trained on the rounds
+in round 0 with a UNIFORM π_θ (actor weights zero, graph stream = the configured reasoner),
+which is the ``ssag`` agent's PoE (``ssag-prior``'s with ``policy.use_graph_stream=false``,
+Table 2's "w/o GAT"); in DAgger round ``r > 0`` with the policy trained on the rounds
 before (so the states are the ones the learner visits). Every policy decision is a state: one
 per graph rebuild (every ``graph_interval`` = 25 steps) while the goal is not on the map,
 whatever the driving agent then does, i.e. exactly the states ``ssag-ppo`` decides in, in
@@ -321,19 +322,21 @@ def collect_episode(env, agent, config: SSAGConfig, seed: int, k: int) -> list[d
 
 
 def driver_network(config: SSAGConfig, weights: str | None):
-    """The collecting agent's network: the packaged reasoner as graph stream and a uniform
+    """The collecting agent's network: the configured reasoner (``reasoning.checkpoint``,
+    default the packaged one) as graph stream, or none with ``policy.use_graph_stream=false``
+    (the PoE's room types are then the heuristic prior: Table 2's "w/o GAT"), and a uniform
     π_θ (actor zero) when ``weights`` is None, else the policy file ``weights``."""
     import torch
 
     from common.policy.network import PolicyNetwork
     from common.policy.ppo import load_policy
-    from common.reasoning import load_default_reasoner
+    from common.reasoning import load_reasoner
 
-    cfg = config.policy.model_copy(update={"use_graph_stream": True, "use_poe": True})
+    cfg = config.policy.model_copy(update={"use_poe": True})
     net = PolicyNetwork(cfg, config.reasoning, config.goals.goal_grid_size)
     if weights is None:
-        assert net.gat is not None
-        net.gat.load_state_dict(load_default_reasoner().state_dict())
+        if net.gat is not None:
+            net.gat.load_state_dict(load_reasoner(config.reasoning.checkpoint).state_dict())
         with torch.no_grad():
             net.actor.weight.zero_()
             net.actor.bias.zero_()
@@ -355,7 +358,7 @@ def _make_runner(config: SSAGConfig, weights: str | None) -> dict[str, Any]:
 
     torch.set_num_threads(1)
     cfg = config.model_copy(update={"policy": config.policy.model_copy(
-        update={"use_graph_stream": True, "use_poe": True})})
+        update={"use_poe": True})})
     env = ObjectNavEnv(cfg, split="train")
     agent = PolicyAgent(cfg, load_cooccurrence(), network=driver_network(cfg, weights),
                         sample=False)
@@ -380,7 +383,7 @@ def _file_digest(path: str | os.PathLike[str]) -> str:
 
 def data_key(config: SSAGConfig, seed: int, weights: str | None) -> str:
     """Hash of everything that shapes collected states (not how many are collected)."""
-    from common.reasoning.checkpoint import DEFAULT_CHECKPOINT
+    from common.reasoning.checkpoint import reasoner_digest
 
     h = hashlib.sha256()
     # what the policy input and decision schedule are made of (the driving network itself is
@@ -392,10 +395,12 @@ def data_key(config: SSAGConfig, seed: int, weights: str | None) -> str:
                  config.goals.model_dump_json(), config.planning.model_dump_json(),
                  config.reasoning.model_dump_json(exclude={"dataset", "training"}), pol,
                  str(config.policy.pretrain.snap), str(config.policy.pretrain.state_every),
-                 _file_digest(DEFAULT_CHECKPOINT),
+                 reasoner_digest(config.reasoning.checkpoint),
                  _file_digest(weights) if weights else "uniform"):
         h.update(part.encode())
         h.update(b"\0")
+    if not config.policy.use_graph_stream:  # PoE experts from the heuristic prior, not the GAT
+        h.update(b"prior-room-types\0")
     return h.hexdigest()[:16]
 
 

@@ -4,7 +4,8 @@ data sets of partially explored train-split scenes, training and evaluation.
 Public API: :class:`~common.reasoning.model.RoomTypeGAT` (node embeddings, room-type logits,
 pooled graph embedding: the policy's graph stream), :func:`~common.reasoning.model.fuse`,
 :func:`~common.reasoning.checkpoint.load_checkpoint` / ``save_checkpoint`` /
-``load_default_reasoner``. Commands: ``python -m common.reasoning {train,evaluate,dataset}``.
+``load_default_reasoner`` / ``load_reasoner`` (the configured one). Commands:
+``python -m common.reasoning {train,evaluate,dataset}``.
 """
 
 from __future__ import annotations
@@ -14,9 +15,10 @@ from common.reasoning.checkpoint import (
     LoadedReasoner,
     load_checkpoint,
     load_default_reasoner,
+    load_reasoner,
     save_checkpoint,
 )
 from common.reasoning.model import ReasonerOutput, RoomTypeGAT, fuse
 
 __all__ = ["CheckpointError", "LoadedReasoner", "ReasonerOutput", "RoomTypeGAT", "fuse",
-           "load_checkpoint", "load_default_reasoner", "save_checkpoint"]
+           "load_checkpoint", "load_default_reasoner", "load_reasoner", "save_checkpoint"]

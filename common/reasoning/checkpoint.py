@@ -29,7 +29,8 @@ FORMAT = "ssag.reasoning/1"
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "data" / "gat_default.pt"
 
 __all__ = ["DEFAULT_CHECKPOINT", "FORMAT", "CheckpointError", "LoadedReasoner",
-           "load_checkpoint", "load_default_reasoner", "save_checkpoint"]
+           "load_checkpoint", "load_default_reasoner", "load_reasoner", "reasoner_digest",
+           "save_checkpoint"]
 
 
 class CheckpointError(ValueError):
@@ -115,3 +116,22 @@ def load_default_reasoner() -> RoomTypeGAT:
     loaded = load_checkpoint(DEFAULT_CHECKPOINT)
     loaded.model.metrics = loaded.metrics
     return loaded.model
+
+
+def load_reasoner(checkpoint: str | os.PathLike[str] | None) -> RoomTypeGAT:
+    """The reasoner of ``ReasoningConfig.checkpoint``: the file ``checkpoint`` (its own model
+    settings) or, when it is None, the packaged one (:func:`load_default_reasoner`); in eval
+    mode."""
+    if checkpoint is None:
+        return load_default_reasoner()
+    model = load_checkpoint(checkpoint).model
+    model.eval()
+    return model
+
+
+def reasoner_digest(checkpoint: str | os.PathLike[str] | None) -> str:
+    """Content hash (16 hex) of the reasoner file :func:`load_reasoner` reads, for cache keys."""
+    import hashlib
+
+    path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
