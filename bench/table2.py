@@ -230,9 +230,11 @@ def table(out: Path, names: Sequence[str]) -> dict:
     results = {}
     for n in names:
         results[BY_NAME[n].row] = nav_results(out / n / "nav" / "nav.json")["ssag-ppo"]
-    base = nav_results(out / "baselines" / "nav" / "nav.json")
+    base_file = out / "baselines" / "nav" / "nav.json"
+    base = nav_results(base_file) if base_file.exists() else {}
     for b in BASELINES:
-        results[f"{b} (uniform π)" if b == "ssag" else b] = base[b]
+        if b in base:
+            results[f"{b} (uniform π)" if b == "ssag" else b] = base[b]
     ref = BY_NAME[names[0]].row
     summary = summarise(results)
     paired = paired_table(results, [(r, ref) for r in results if r != ref])
@@ -311,6 +313,8 @@ def run(args: argparse.Namespace) -> dict:
     if args.dry_run:
         return {"stages": [s.name for s in stages]}
     names = [n for n in args.variants if (out / n / "nav" / "nav.json").exists()]
+    if not names:
+        raise SystemExit(f"error: no variant of {args.variants} has a nav run in {out}")
     tab = table(out, names)
     command = " ".join(["python -m bench table2"] + sys.argv[2:])
     write_markdown(tab, out / "table2.md", command)
