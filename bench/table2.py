@@ -26,10 +26,12 @@ interrupted table (a stage's own caches resume inside it):
    variants the shipped ``gat_default.pt`` instead);
 2. ``<variant>/warm``: ``python -m common.policy pretrain --variants ssag-ppo`` (the supervised
    warm start, ``--pretrain-episodes`` train-split episodes);
-3. ``<variant>/policy.pt``: ``deploy/local_all.py --init-from <warm> --duration
-   --finetune-seconds`` (PPO in the Zenoh service, learner + ``--actors``, no evaluator); the
-   newest checkpoint. ``--finetune-seconds 0`` ships the warm start itself and drops
-   ``no-room-reward`` (identical to ``full`` without RL);
+3. ``<variant>/policy.pt``: ``deploy/local_all.py --init-from <warm>`` for
+   ``--finetune-updates`` PPO updates (``--max-updates``: the same budget for every variant
+   whatever else shares the cores) or ``--finetune-seconds`` (PPO in the Zenoh service,
+   learner + ``--actors``, no evaluator); the newest checkpoint. ``--finetune-seconds 0``
+   without updates ships the warm start itself and drops ``no-room-reward`` (identical to
+   ``full`` without RL);
 4. ``<variant>/nav``: ``bench nav --agents ssag-ppo`` with the variant's settings, and
    ``baselines/nav``: ``ssag`` and ``frontier`` on the default settings, all on the first
    ``--episodes`` of ``--episodes-file``.
@@ -117,8 +119,8 @@ def plan(args: argparse.Namespace) -> list[Stage]:
     """Every stage of the table, in order (module docstring)."""
     out = Path(args.out)
     common = list(args.overrides)
-    names = [n for n in args.variants if not (args.finetune_seconds == 0
-                                               and n == "no-room-reward")]
+    rl = bool(args.finetune_updates) or args.finetune_seconds > 0
+    names = [n for n in args.variants if rl or n != "no-room-reward"]
     chosen = [BY_NAME[n] for n in names]
     stages: list[Stage] = []
     needed = {v.edges for v in chosen if v.gat and not (args.packaged_reasoner and v.edges)}
@@ -140,15 +142,16 @@ def plan(args: argparse.Namespace) -> list[Stage]:
                 str(warm_dir), "--episodes", str(args.pretrain_episodes), "--no-progress",
                 *_sets(sets)), warm))
         policy = out / v.name / "policy.pt"
-        if args.finetune_seconds > 0:
+        if rl:
             run_id = f"table2-{v.name}"
             ppo = [f"ppo.lr={args.lr}", f"ppo.critic_warmup_updates={args.critic_warmup}",
                    f"services.runs_dir={out / 'runs'}"]
+            budget = (["--max-updates", str(args.finetune_updates)] if args.finetune_updates
+                      else ["--duration", str(args.finetune_seconds)])
             stages.append(Stage(f"{v.name}/finetune", _py(
                 str(LOCAL_ALL), "--no-demo", "--no-evaluator", "--init-from", str(warm),
-                "--duration", str(args.finetune_seconds), "--actors", str(args.actors),
-                "--run-id", run_id, *_sets(sets + ppo)), policy,
-                after=("newest", str(out / "runs" / run_id))))
+                *budget, "--actors", str(args.actors), "--run-id", run_id,
+                *_sets(sets + ppo)), policy, after=("newest", str(out / "runs" / run_id))))
         else:
             stages.append(Stage(f"{v.name}/finetune", (), policy, after=("copy", str(warm))))
         stages.append(Stage(f"{v.name}/nav", _py(*_nav_args(args, out / v.name / "nav"),
@@ -289,6 +292,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="train-split episodes of each warm start")
     p.add_argument("--finetune-seconds", type=float, default=1800,
                    help="PPO wall seconds per variant (0: the warm starts alone)")
+    p.add_argument("--finetune-updates", type=int, default=None,
+                   help="PPO updates per variant instead of seconds: the same budget whatever "
+                   "else shares the cores")
     p.add_argument("--actors", type=int, default=1, help="actors of each fine-tune")
     p.add_argument("--lr", type=float, default=2.5e-4,
                    help="ppo.lr of the fine-tunes (PIRLNav's 2.5e-4; the paper's 2.5e-5)")
@@ -305,6 +311,8 @@ def run(args: argparse.Namespace) -> dict:
             raise SystemExit(f"error: --{name.replace('_', '-')} must be >= 1")
     if args.finetune_seconds < 0:
         raise SystemExit("error: --finetune-seconds must be >= 0")
+    if args.finetune_updates is not None and args.finetune_updates < 1:
+        raise SystemExit("error: --finetune-updates must be >= 1")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

@@ -52,6 +52,10 @@ def test_each_variant_switches_off_its_part_and_nothing_else(tmp_path: Path) -> 
         nav = st[f"{v.name}/nav"]
         assert f"policy.checkpoint={tmp_path / v.name / 'policy.pt'}" in _sets(nav)
         assert nav.argv[nav.argv.index("--episodes") + 1] == "100"
+    assert ft[ft.index("--duration") + 1] == "60.0" and "--max-updates" not in ft
+    by_updates = _by_name(table2.plan(_args(tmp_path, "--finetune-updates", "7")))
+    ft = by_updates["no-poe/finetune"].argv
+    assert ft[ft.index("--max-updates") + 1] == "7" and "--duration" not in ft
     # the uniform-π ssag baseline reasons with the same GAT as the full agent
     assert _sets(st["baselines/nav"]) == [f"reasoning.checkpoint={edges}"]
     # stage order: reasoners before warm starts before fine-tunes before nav
@@ -78,6 +82,8 @@ def test_variants_are_checked(tmp_path: Path) -> None:
         _args(tmp_path, "--variants", "full,no-such")
     with pytest.raises(SystemExit, match="--pretrain-episodes"):
         table2.run(_args(tmp_path, "--pretrain-episodes", "0"))
+    with pytest.raises(SystemExit, match="--finetune-updates"):
+        table2.run(_args(tmp_path, "--finetune-updates", "0"))
 
 
 def _writer(path: Path, marker: Path) -> tuple[str, ...]:
