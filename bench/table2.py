@@ -92,6 +92,7 @@ class Stage:
     argv: tuple[str, ...]
     done: Path
     after: tuple[str, ...] = field(default=())  #: what to do when it succeeds (see _finish)
+    episodes: int = 0  #: a nav stage: done only when every agent in ``done`` played this many
 
 
 def _py(*args: str) -> tuple[str, ...]:
@@ -157,19 +158,31 @@ def plan(args: argparse.Namespace) -> list[Stage]:
         stages.append(Stage(f"{v.name}/nav", _py(*_nav_args(args, out / v.name / "nav"),
                                                   "--agents", "ssag-ppo",
                                                   *_sets(sets + [f"policy.checkpoint={policy}"])),
-                            out / v.name / "nav" / "nav.json"))
+                            out / v.name / "nav" / "nav.json", episodes=args.episodes))
     # the uniform-π ssag reasons with the full agent's GAT
     base = variant_sets(BY_NAME["full"], out, common, args.packaged_reasoner)
     stages.append(Stage("baselines/nav", _py(*_nav_args(args, out / "baselines" / "nav"),
                                               "--agents", ",".join(BASELINES), *_sets(base)),
-                        out / "baselines" / "nav" / "nav.json"))
+                        out / "baselines" / "nav" / "nav.json", episodes=args.episodes))
     return stages
 
 
 def _nav_args(args: argparse.Namespace, nav_out: Path) -> list[str]:
+    # --resume: a larger --episodes later plays only the episodes not yet played
     return ["-m", "bench", "nav", "--episodes-file", args.episodes_file, "--episodes",
-            str(args.episodes), "--workers", str(args.workers), "--pngs", "0", "--out",
-            str(nav_out)]
+            str(args.episodes), "--workers", str(args.workers), "--pngs", "0", "--resume",
+            "--out", str(nav_out)]
+
+
+def is_done(stage: Stage) -> bool:
+    """``stage.done`` exists (and, for a nav stage, holds ``stage.episodes`` per agent)."""
+    if not stage.done.exists():
+        return False
+    if not stage.episodes:
+        return True
+    from bench.nav_report import nav_results
+
+    return all(len(rs) >= stage.episodes for rs in nav_results(stage.done).values())
 
 
 def _finish(stage: Stage) -> None:
@@ -204,7 +217,7 @@ def _set_aside(run_dir: Path) -> None:
 
 def run_stages(stages: Sequence[Stage], dry_run: bool) -> None:
     for st in stages:
-        if st.done.exists():
+        if is_done(st):
             print(f"[table2] {st.name}: done ({st.done})", flush=True)
             continue
         if dry_run:
@@ -220,7 +233,7 @@ def run_stages(stages: Sequence[Stage], dry_run: bool) -> None:
                 raise SystemExit(f"error: stage {st.name} failed (exit {rc}); rerun the same "
                                  "command to resume")
         _finish(st)
-        if not st.done.exists():
+        if not is_done(st):
             raise SystemExit(f"error: stage {st.name} ended without writing {st.done}")
         print(f"[table2] {st.name}: {time.perf_counter() - t0:.0f} s", flush=True)
 

@@ -158,3 +158,15 @@ def test_table_pairs_every_row_with_the_full_agent(tmp_path: Path) -> None:
     row = next(line for line in text.splitlines() if line.startswith("| w/o PoE |"))
     assert "| 3 | 0.667 | 0.300 | -0.100 [" in row
     assert "0.75×" in row  # 0.3 / 0.4
+
+
+def test_a_nav_stage_is_done_only_with_all_its_episodes(tmp_path: Path) -> None:
+    nav = tmp_path / "full" / "nav" / "nav.json"
+    stage = table2.Stage("full/nav", ("true",), nav, episodes=3)
+    assert not table2.is_done(stage)
+    _nav_json(nav, {"ssag-ppo": [(0.5, 1), (0.4, 1)]})
+    assert not table2.is_done(stage)  # a larger --episodes resumes the run
+    _nav_json(nav, {"ssag-ppo": [(0.5, 1), (0.4, 1), (0.3, 1)]})
+    assert table2.is_done(stage)
+    st = _by_name(table2.plan(_args(tmp_path, "--episodes", "3")))
+    assert "--resume" in st["full/nav"].argv and st["full/nav"].episodes == 3
