@@ -15,6 +15,9 @@ variant                 Table 2 row              what it switches off (``--set``
 ``no-poe``              w/o PoE                  ``policy.use_poe=false``: π_θ's cell directly
 ``no-edge``             w/o Edge Features        ``reasoning.use_edge_features=false`` with a
                                                  reasoner trained without edges
+``semexp``              SemExp-style             both ``policy.use_graph_stream=false`` and
+                                                 ``policy.use_poe=false``: π_θ over the map
+                                                 alone (the ``semexp`` agent's recipe)
 ======================  =======================  ===============================================
 
 Stages, in order, each skipped when its output exists, so the same command resumes an
@@ -78,6 +81,8 @@ VARIANTS: tuple[Variant, ...] = (
     Variant("no-poe", "w/o PoE", ("policy.use_poe=false",)),
     Variant("no-edge", "w/o Edge Features", ("reasoning.use_edge_features=false",),
             edges=False),
+    Variant("semexp", "SemExp-style (no graph stream, no PoE)",
+            ("policy.use_graph_stream=false", "policy.use_poe=false"), gat=False),
 )
 BY_NAME = {v.name: v for v in VARIANTS}
 BASELINES = ("ssag", "frontier")

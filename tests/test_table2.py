@@ -41,6 +41,7 @@ def test_each_variant_switches_off_its_part_and_nothing_else(tmp_path: Path) -> 
     assert _sets(st["no-poe/warm"]) == ["policy.use_poe=false", f"reasoning.checkpoint={edges}"]
     assert _sets(st["no-edge/warm"]) == ["reasoning.use_edge_features=false",
                                          f"reasoning.checkpoint={no_edges}"]
+    assert _sets(st["semexp/warm"]) == ["policy.use_graph_stream=false", "policy.use_poe=false"]
     # the room reward only acts in RL: its warm start is full's, its fine-tune is its own
     assert "no-room-reward/warm" not in st
     ft = st["no-room-reward/finetune"].argv
