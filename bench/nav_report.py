@@ -29,7 +29,8 @@ def agent_table(rows: Sequence[tuple[str, dict]], key_name: str) -> list[str]:
     return lines
 
 
-def _signed(d: Mapping[str, float]) -> str:
+def signed_interval(d: Mapping[str, float]) -> str:
+    """``+0.012 [-0.018, +0.043]``: a paired difference with its 95 % interval."""
     return f"{d['diff']:+.3f} [{d['ci_low']:+.3f}, {d['ci_high']:+.3f}]"
 
 
@@ -41,8 +42,8 @@ def paired_lines(paired: Mapping[str, Mapping[str, Any]]) -> list[str]:
         s = p["spl"]
         ratio = (f"{s['ratio']:.2f}× [{s['ratio_ci_low']:.2f}, {s['ratio_ci_high']:.2f}]"
                  if math.isfinite(s["ratio"]) else "—")
-        lines.append(f"| {name} | {p['episodes']} | {_signed(p['success'])} | {_signed(s)} | "
-                     f"{_signed(p['dts'])} | {ratio} |")
+        lines.append(f"| {name} | {p['episodes']} | {signed_interval(p['success'])} | "
+                     f"{signed_interval(s)} | {signed_interval(p['dts'])} | {ratio} |")
     return lines
 
 

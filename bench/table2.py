@@ -263,7 +263,7 @@ def table(out: Path, names: Sequence[str]) -> dict:
 
 
 def write_markdown(tab: dict, path: Path, command: str) -> None:
-    from bench.nav_report import paired_lines
+    from bench.nav_report import paired_lines, signed_interval
 
     ref = tab["reference"]
     lines = [f"# Table 2 (ablations), paired against {ref}", "", f"`{command}`", "",
@@ -275,9 +275,8 @@ def write_markdown(tab: dict, path: Path, command: str) -> None:
         if p is None:
             cells = ["—", "—", "—"]
         else:
-            d, r = p["spl"], p["success"]
-            cells = [f"{d['diff']:+.3f} [{d['ci_low']:+.3f}, {d['ci_high']:+.3f}]",
-                     f"{r['diff']:+.3f} [{r['ci_low']:+.3f}, {r['ci_high']:+.3f}]",
+            d = p["spl"]
+            cells = [signed_interval(d), signed_interval(p["success"]),
                      f"{d['ratio']:.2f}× [{d['ratio_ci_low']:.2f}, {d['ratio_ci_high']:.2f}]"]
         lines.append(f"| {row} | {int(o['success']['n'])} | {o['success']['mean']:.3f} | "
                      f"{o['spl']['mean']:.3f} | " + " | ".join(cells) + " |")
@@ -287,12 +286,9 @@ def write_markdown(tab: dict, path: Path, command: str) -> None:
 
 
 def _variants(spec: str) -> list[str]:
-    names = [n.strip() for n in spec.split(",") if n.strip()]
-    unknown = sorted(set(names) - set(BY_NAME))
-    if not names or unknown:
-        raise SystemExit(f"error: --variants: unknown {unknown or 'none given'}; known: "
-                         f"{[v.name for v in VARIANTS]}")
-    return names
+    from bench.episode_args import known_names
+
+    return known_names(spec, "--variants", BY_NAME)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

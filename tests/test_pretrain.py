@@ -486,3 +486,8 @@ def test_table2_ablations_collect_with_their_own_room_types_and_reasoner(tmp_pat
     keys = {data_key(base, 0, None), data_key(prior, 0, None), k_custom,
             data_key(custom, 0, None)}
     assert len(keys) == 4
+    from common.reasoning import CheckpointError
+
+    missing = load_config(overrides=[*over, f"reasoning.checkpoint={tmp_path / 'none.pt'}"])
+    with pytest.raises(CheckpointError, match="reasoning.checkpoint .*none.pt"):
+        data_key(missing, 0, None)

@@ -134,4 +134,8 @@ def reasoner_digest(checkpoint: str | os.PathLike[str] | None) -> str:
     import hashlib
 
     path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
-    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    except OSError as e:
+        raise CheckpointError(f"reasoning.checkpoint {path}: cannot read it ({e.strerror})"
+                              ) from None
