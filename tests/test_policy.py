@@ -7,6 +7,9 @@ import math
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from torch.distributions import Categorical
 
 from common.categories import NUM_OBJECT_CLASSES, NUM_ROOM_CLASSES, goal_index, room_index
@@ -21,7 +24,7 @@ from common.config import (
     load_config,
 )
 from common.goals.poe import poe_goal
-from common.mapping.channels import EXPLORED, NUM_CHANNELS, OBSTACLE
+from common.mapping.channels import EXPLORED, NUM_CHANNELS, OBSTACLE, SEMANTIC_START
 from common.policy.actions import (
     MASKED_LOGIT,
     action_distribution,
@@ -29,7 +32,7 @@ from common.policy.actions import (
     expert_log_prior,
 )
 from common.policy.network import PolicyNetwork, count_parameters
-from common.policy.observation import build_observation, collate, max_pool_map
+from common.policy.observation import PolicyBatch, build_observation, collate, max_pool_map
 from common.policy.ppo import (
     PPOTrainer,
     explained_variance,
@@ -535,6 +538,38 @@ def test_map_encoder_pools_the_uint8_codes_to_the_same_numbers():
     x = torch.randint(0, 256, (3, 7, 48, 48), dtype=torch.uint8)
     assert torch.equal(enc(x), enc.fc(enc.trunk(x.float() / 255.0)))
     assert torch.equal(enc(x.float()), enc(x))
+
+
+@settings(max_examples=40, deadline=None)
+@given(k=st.integers(1, 6), h=st.integers(1, 23), w=st.integers(1, 23), seed=st.integers(0, 99),
+       dtype=st.sampled_from([torch.uint8, torch.float32]))
+def test_block_max_is_max_pool(k, h, w, seed, dtype):
+    """block_max (strided maxima) equals torch's max_pool2d with stride k, trailing partial
+    blocks dropped, on uint8 codes and on floats, for every block and map size."""
+    from common.policy.network import block_max
+
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randint(0, 256, (2, 3, h, w), generator=g).to(dtype)
+    if h < k or w < k:
+        assert block_max(x, k).numel() == 0
+        return
+    assert torch.equal(block_max(x, k), F.max_pool2d(x.float(), k).to(dtype))
+
+
+def test_block_head_view_pooled_as_codes_equals_adaptive_pooling_of_the_scaled_map():
+    """The block head pools the uint8 codes onto the G×G grid when G divides the map side: the
+    same view (hence logits) as adaptive max-pooling the map scaled to [0, 1]."""
+    model = net()
+    base = collate([obs(0), obs(3), obs(1)])
+    codes = torch.randint(0, 256, tuple(base.maps.shape), dtype=torch.uint8,
+                          generator=torch.Generator().manual_seed(0))
+    batch = PolicyBatch(codes, base.goal, base.pose, base.graph)
+    assert PCFG.map_input_size % G == 0
+    view = F.adaptive_max_pool2d(codes[:, :NUM_CHANNELS].float() / 255.0, G)
+    parts = [view, view[torch.arange(3), SEMANTIC_START + batch.goal].unsqueeze(1),
+             model.block_distance(batch.pose).unsqueeze(1)]
+    want = model.block_head(torch.cat(parts, dim=1)).reshape(-1, G * G)
+    assert torch.equal(model.block_logits(batch), want)
 
 
 def test_critic_warmup_moves_only_the_critic_then_the_actor_learns() -> None:

@@ -44,7 +44,7 @@ from common.mapping.channels import NUM_CHANNELS, SEMANTIC_START
 from common.policy.observation import POSE_DIM, PolicyBatch, map_channels
 from common.reasoning.model import RoomTypeGAT
 
-__all__ = ["PolicyNetwork", "PolicyOutput", "count_parameters"]
+__all__ = ["PolicyNetwork", "PolicyOutput", "block_max", "count_parameters"]
 
 
 @dataclass(frozen=True)
@@ -61,6 +61,23 @@ class PolicyOutput:
 def count_parameters(module: nn.Module) -> int:
     """Number of trainable scalars."""
     return sum(p.numel() for p in module.parameters() if p.requires_grad)
+
+
+def block_max(codes: Tensor, k: int) -> Tensor:
+    """Max over the non-overlapping ``k×k`` blocks of the last two axes (a trailing partial
+    block is dropped): exactly ``F.max_pool2d(codes, k)``, also for the uint8 map codes, for
+    which torch's CPU max-pool is not vectorised (38×120² codes of 16 observations: ≈ 66 ms
+    there, ≈ 3.6 ms as the strided maxima here). Not for tensors that need a gradient:
+    where values tie, ``torch.maximum`` splits it, ``max_pool2d`` gives it to one cell."""
+    h, w = codes.shape[-2] // k * k, codes.shape[-1] // k * k
+    x = codes[..., :h, :w]
+    rows = x[..., 0::k, :]
+    for i in range(1, k):
+        rows = torch.maximum(rows, x[..., i::k, :])
+    out = rows[..., 0::k]
+    for j in range(1, k):
+        out = torch.maximum(out, rows[..., j::k])
+    return out
 
 
 def _layer_init(layer: nn.Linear, std: float) -> nn.Linear:
@@ -96,7 +113,7 @@ class MapEncoder(nn.Module):
         if isinstance(first, nn.MaxPool2d):
             # max commutes with the increasing x / 255: pool the uint8 codes first (a quarter
             # of the values to convert; the same numbers, no gradient flows into the maps)
-            return self.fc(self.trunk[1:](first(maps).float() / 255.0))
+            return self.fc(self.trunk[1:](block_max(maps, 2).float() / 255.0))
         return self.fc(self.trunk(maps.float() / 255.0))
 
 
@@ -179,7 +196,11 @@ class PolicyNetwork(nn.Module):
         if self.block_head is None:
             return None
         g = self.goal_grid_size
-        view = F.adaptive_max_pool2d(batch.maps[:, :NUM_CHANNELS].float() / 255.0, g)
+        codes = batch.maps[:, :NUM_CHANNELS]
+        if self.map_size % g == 0:  # equal blocks: the same maxima, pooled as codes
+            view = block_max(codes, self.map_size // g).float() / 255.0
+        else:
+            view = F.adaptive_max_pool2d(codes.float() / 255.0, g)
         rows = torch.arange(view.shape[0], device=view.device)
         parts = [view, view[rows, SEMANTIC_START + batch.goal].unsqueeze(1)]
         if self.config.block_head_distance:
