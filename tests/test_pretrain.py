@@ -292,6 +292,26 @@ def test_fit_keeps_the_best_epoch_and_reports_the_uniform_baseline():
     assert hist.epochs[hist.best_epoch]["holdout_regret_m"] == best
 
 
+def test_the_same_pretrain_command_trains_the_same_weights():
+    """The warm-start network is initialised from policy.pretrain.seed, not from whatever the
+    process's global torch RNG holds (before: two runs of the same command on the same cached
+    states gave different weights), so training on the same states is bit-reproducible."""
+    from common.policy.__main__ import _network
+    from common.policy.pretrain import fit
+
+    cfg = tiny_config(holdout=0.5, epochs=1, batch_episodes=2)
+    ds = DecisionSet.concat(synthetic_rows(16, episodes=4), meta=meta())
+    runs = []
+    for k in range(2):
+        torch.rand(3 + k)  # the global RNG has moved differently in each "process"
+        net = _network(cfg)
+        fit(net, ds, cfg, progress=False)
+        runs.append(net.state_dict())
+    assert all(torch.equal(runs[0][name], runs[1][name]) for name in runs[0])
+    other = _network(tiny_config(seed=1, holdout=0.5, epochs=1, batch_episodes=2))
+    assert not torch.equal(other.actor.weight, _network(cfg).actor.weight)
+
+
 # ---- policy files -----------------------------------------------------------------------------
 
 

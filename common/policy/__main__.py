@@ -50,9 +50,14 @@ def _variant(cfg, name: str):
 
 
 def _network(cfg):
+    """The network to warm-start, initialised from ``policy.pretrain.seed`` (so that the same
+    command on the same states trains the same weights), the graph stream from the reasoner."""
+    import torch
+
     from common.policy.network import PolicyNetwork
     from common.reasoning import load_reasoner
 
+    torch.manual_seed(cfg.policy.pretrain.seed)
     net = PolicyNetwork(cfg.policy, cfg.reasoning, cfg.goals.goal_grid_size)
     if net.gat is not None:
         net.gat.load_state_dict(load_reasoner(cfg.reasoning.checkpoint).state_dict())
