@@ -113,7 +113,7 @@ class MapEncoder(nn.Module):
         if isinstance(first, nn.MaxPool2d):
             # max commutes with the increasing x / 255: pool the uint8 codes first (a quarter
             # of the values to convert; the same numbers, no gradient flows into the maps)
-            return self.fc(self.trunk[1:](block_max(maps, 2).float() / 255.0))
+            return self.fc(self.trunk[1:](block_max(maps, first.kernel_size).float() / 255.0))
         return self.fc(self.trunk(maps.float() / 255.0))
 
 
