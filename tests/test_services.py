@@ -82,7 +82,8 @@ def synthetic_chunk(config, version: int, steps: int | None = None, seq: int = 0
         values=np.zeros(t, np.float32), rewards=rng.random(t, dtype=np.float32),
         dones=np.zeros(t, bool), starts=np.zeros(t, bool),
         log_priors=np.zeros((t, g * g), np.float32), node_labels=rng.integers(-1, 7, 2 * t),
-        hidden=np.zeros(config.policy.hidden_size, np.float32), policy_incarnation=incarnation)
+        hidden=np.zeros(config.policy.hidden_size, np.float32),
+        critic_inputs=np.zeros((t, 3), np.float32), policy_incarnation=incarnation)
 
 
 def _wait(cond, timeout: float) -> bool:

@@ -78,7 +78,8 @@ def make_chunk(rng: np.random.Generator, t: int = 3, c: int = 4, hw: int = 8,
         dones=rng.random(t) < 0.3, starts=rng.random(t) < 0.3,
         log_priors=-rng.random((t, 64), dtype=np.float32),
         node_labels=rng.integers(-1, 7, size=len(nodes)),
-        hidden=rng.random(16, dtype=np.float32), next_value=0.25)
+        hidden=rng.random(16, dtype=np.float32),
+        critic_inputs=3.0 * rng.random((t, 3), dtype=np.float32), next_value=0.25)
 
 
 def chunk_equal(a: TrajectoryChunk, b: TrajectoryChunk) -> None:
@@ -264,7 +265,12 @@ def test_trajectory_chunk_round_trips_for_any_sizes(t, c, hw, seed):
 
 def test_graph_constants_match_the_stages():
     from common.categories import NUM_ROOM_CLASSES
-    from common.policy.observation import POSE_DIM
+    from common.policy.observation import (
+        CRITIC_DIM,
+        CRITIC_DISTANCE_CAP,
+        CRITIC_DISTANCE_SCALE,
+        POSE_DIM,
+    )
     from common.ssag.edge_features import EDGE_DIM
     from common.ssag.node_features import NODE_DIM
     from common.transport import EDGE_DIM as T_EDGE
@@ -273,6 +279,10 @@ def test_graph_constants_match_the_stages():
     from common.transport.messages import POSE_DIM as T_POSE
     assert (T_NODE, T_EDGE) == (NODE_DIM, EDGE_DIM) == (31, 8)
     assert (T_POSE, NUM_ROOM_LABELS) == (POSE_DIM, NUM_ROOM_CLASSES) == (4, 7)
+    from common.transport.messages import CRITIC_DIM as T_CRITIC
+    from common.transport.messages import CRITIC_MAX
+    assert T_CRITIC == CRITIC_DIM == 3
+    assert CRITIC_MAX == CRITIC_DISTANCE_CAP / CRITIC_DISTANCE_SCALE
 
 
 def test_weights_round_trip_and_hash():
@@ -467,6 +477,12 @@ def test_local_construction_checks_dtypes_and_shapes():
         TrajectoryChunk(**{**fields, "actions": np.full_like(c.actions, 64)})
     with pytest.raises(BadShape, match="T >= 1"):
         TrajectoryChunk(**{**fields, "maps": c.maps[:0]})
+    with pytest.raises(BadShape, match="critic_inputs"):
+        TrajectoryChunk(**{**fields, "critic_inputs": c.critic_inputs[:, :2].copy()})
+    with pytest.raises(BadValue, match="critic_inputs"):  # features lie in [0, 3]
+        TrajectoryChunk(**{**fields, "critic_inputs": np.full_like(c.critic_inputs, 3.5)})
+    with pytest.raises(BadValue, match="critic_inputs"):
+        TrajectoryChunk(**{**fields, "critic_inputs": np.full_like(c.critic_inputs, -0.1)})
 
 
 def test_oversized_messages_are_refused_both_ways(good_payload):

@@ -16,9 +16,10 @@ interval (when the room graph is rebuilt, every ``graph_interval`` steps, and at
 goal reached or found unreachable in between is replaced by the nearest frontier cell, which is
 not a decision.
 
-For training (``record=True``) each decision is kept as a :class:`Decision` with the state,
-action, log-probability, value, expert log-prior, GRU state before it and the episode-start
-flag; the reward of Eq. (9)–(10) accumulated until the next decision
+For training (``record=True``) each decision is kept as a :class:`Decision` with the state
+(with ``PolicyConfig.privileged_critic`` also the critic's privileged inputs, from the env's
+``info``), action, log-probability, value, expert log-prior, GRU state before it and the
+episode-start flag; the reward of Eq. (9)–(10) accumulated until the next decision
 (:class:`common.policy.reward.PerceptionReward`, fed from the env's ``info`` through
 ``act(..., info=info)`` — the actor's privileged training signal, never the agent's input) is
 attached when the interval closes, and :meth:`finish` closes the last one at the episode end.
@@ -27,7 +28,7 @@ attached when the interval closes, and :meth:`finish` closes the last one at the
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -46,7 +47,12 @@ from common.policy.actions import (
     greedy_block,
 )
 from common.policy.network import PolicyNetwork
-from common.policy.observation import PolicyObservation, collate, observation_from_perception
+from common.policy.observation import (
+    PolicyObservation,
+    collate,
+    critic_features,
+    observation_from_perception,
+)
 from common.policy.reward import PerceptionReward
 from common.ssag.cooccurrence import Cooccurrence
 from common.world.sim.actions import Action
@@ -106,6 +112,7 @@ class PolicyAgent(IntervalDecisionAgent):
 
     def reset(self, obs: Mapping[str, Any], truth: Truth | None,
               info: Mapping[str, Any] | None = None) -> None:
+        self._info = info  # before the modular reset, which may already decide
         super().reset(obs, truth)
         self.hidden = self.network.initial_hidden(1)
         self._episode_start = True
@@ -133,6 +140,16 @@ class PolicyAgent(IntervalDecisionAgent):
         self.reward.step(dict(info), success=success)
         self._close(done=True)
 
+    def _critic_features(self) -> np.ndarray:
+        """The privileged critic inputs of this decision from the env's latest ``info``
+        (training only: ``PolicyConfig.privileged_critic``)."""
+        info = self._info
+        if info is None or "distance_to_success" not in info or "steps" not in info:
+            raise ValueError("a privileged critic needs the env info (distance_to_success, "
+                             "steps) at every decision: pass info= to act()")
+        return critic_features(float(info["distance_to_success"]), int(info["steps"]),
+                               self.config.env.task.max_steps)
+
     def _close(self, done: bool) -> None:
         if self._open is not None and self.reward is not None:
             self._open.reward = float(self.reward.take().total)
@@ -154,6 +171,8 @@ class PolicyAgent(IntervalDecisionAgent):
         retired = self._retired_mask()
         sel = self._poe_selection(truth)
         pobs = observation_from_perception(per, self.goal, self.config.policy)
+        if self.record and self.config.policy.privileged_critic:
+            pobs = replace(pobs, critic=self._critic_features())
         start = self._episode_start
         self._episode_start = False
         hidden_before = self.hidden[0].numpy().copy()

@@ -104,6 +104,13 @@ class PolicyConfig(Strict):
     # a goal reached or found unreachable earlier is replaced by the nearest frontier (not a
     # policy decision). False: decide at every goal change (many more, shorter decisions).
     decide_at_interval: bool = Field(True, description="policy decisions only at the interval")
+    # Asymmetric actor-critic (ours; Pinto et al. 2018, "Asymmetric Actor Critic for Image-
+    # Based Robot Learning"): the critic, used only by the learner, also sees privileged
+    # training-time facts that the return depends on but the map does not show: the true
+    # geodesic distance to the goal and the time left (common.policy.observation.
+    # critic_features). The actor's inputs are unchanged; False = the paper's critic.
+    privileged_critic: bool = Field(False, description="add the true goal distance and the "
+                                    "time left to the critic's input (training only)")
     checkpoint: str | None = Field(None, min_length=1, description="policy checkpoint file "
                                    "(save_policy) to load; None = the packaged warm "
                                    "start for ssag-ppo / semexp, fresh weights elsewhere")

@@ -12,7 +12,12 @@
   (``Linear(4, pose_embedding) → ReLU``);
 * concatenation → ``GRUCell`` (hidden ``PolicyConfig.hidden_size`` = 256, §4.2);
 * actor head ``Linear(H, G²)``: logits of π_θ(g | s_t) over the G×G goal grid, row-major
-  (index ``i·G + j`` = block ``(i, j)``); critic head ``Linear(H, 1)``: V(s_t);
+  (index ``i·G + j`` = block ``(i, j)``); critic head ``Linear(H, 1)``: V(s_t); with
+  ``privileged_critic`` (ours, an asymmetric actor-critic) V(s_t) adds
+  ``Linear(3, 32) → ReLU → Linear(32, 1)`` of the batch's privileged critic inputs
+  (:func:`~common.policy.observation.critic_features`: true goal distance, time left; zeros
+  when the batch has none, as when acting for evaluation), its last layer zero at init, so
+  the value starts as the plain critic's and nothing of it reaches the actor;
 * with ``PolicyConfig.block_head`` (ours, after PONI's fully convolutional potentials) a
   block head adds per-block logits computed locally: the global view (19 channels) max-pooled
   onto the G×G grid plus the goal category's channel (and, with ``block_head_distance``, each
@@ -41,10 +46,13 @@ from torch import Tensor, nn
 from common.categories import NUM_GOAL_CLASSES
 from common.config import PolicyConfig, ReasoningConfig
 from common.mapping.channels import NUM_CHANNELS, SEMANTIC_START
-from common.policy.observation import POSE_DIM, PolicyBatch, map_channels
+from common.policy.observation import CRITIC_DIM, POSE_DIM, PolicyBatch, map_channels
 from common.reasoning.model import RoomTypeGAT
 
-__all__ = ["PolicyNetwork", "PolicyOutput", "block_max", "count_parameters"]
+__all__ = ["PRIVILEGED_WIDTH", "PolicyNetwork", "PolicyOutput", "block_max", "count_parameters"]
+
+#: hidden width of the privileged critic term
+PRIVILEGED_WIDTH = 32
 
 
 @dataclass(frozen=True)
@@ -158,6 +166,13 @@ class PolicyNetwork(nn.Module):
             nn.init.zeros_(self.block_head[-1].weight)  # starts at 0: π_θ near uniform
             nn.init.zeros_(self.block_head[-1].bias)
         self.critic = _layer_init(nn.Linear(config.hidden_size, 1), 1.0)
+        self.critic_privileged: nn.Sequential | None = None
+        if config.privileged_critic:
+            self.critic_privileged = nn.Sequential(
+                nn.Linear(CRITIC_DIM, PRIVILEGED_WIDTH), nn.ReLU(),
+                nn.Linear(PRIVILEGED_WIDTH, 1))
+            nn.init.zeros_(self.critic_privileged[-1].weight)  # V starts as the plain critic's
+            nn.init.zeros_(self.critic_privileged[-1].bias)
         self.input_size = width
 
     @property
@@ -248,7 +263,20 @@ class PolicyNetwork(nn.Module):
         block = self.block_logits(batch)
         if block is not None:
             logits = logits + block
-        return PolicyOutput(logits, self.critic(seq).squeeze(1), h, room_logits)
+        return PolicyOutput(logits, self.value(seq, batch), h, room_logits)
+
+    def value(self, states: Tensor, batch: PolicyBatch) -> Tensor:
+        """V(s) (B,) from the GRU states (B, H), plus the privileged term (module docstring)."""
+        v = self.critic(states).squeeze(1)
+        if self.critic_privileged is None:
+            return v
+        extra = batch.critic
+        if extra is None:
+            extra = states.new_zeros(states.shape[0], CRITIC_DIM)
+        elif tuple(extra.shape) != (states.shape[0], CRITIC_DIM):
+            raise ValueError(f"critic inputs: expected ({states.shape[0]}, {CRITIC_DIM}), got "
+                             f"{tuple(extra.shape)}")
+        return v + self.critic_privileged(extra.to(states.dtype)).squeeze(1)
 
     def goal_grid(self, logits: Tensor) -> Tensor:
         """π_θ(g | s) as (B, G, G) probabilities (the PoE's policy expert)."""

@@ -15,7 +15,9 @@ One :class:`PolicyObservation` holds:
   map-frame pose (x = column, y = row, as the map);
 * ``graph``: the SSAG as a ``torch_geometric`` ``Data`` (``RoomGraph.to_pyg()``: ``x`` (N, 31),
   ``edge_index``, ``edge_attr`` (E, 8)), with ``y`` (N,) int64 room-type labels for the auxiliary
-  loss (``-1`` = ignored; all ``-1`` when no labels are given).
+  loss (``-1`` = ignored; all ``-1`` when no labels are given);
+* ``critic`` (training only, ``PolicyConfig.privileged_critic``): float32 ``(CRITIC_DIM,)``
+  privileged facts for the critic alone (:func:`critic_features`); ``None`` when acting.
 
 :func:`collate` stacks observations into a :class:`PolicyBatch`; graphs of any size, 0 nodes
 included, become one ``torch_geometric`` ``Batch``.
@@ -40,10 +42,32 @@ from common.ssag.room_graph import RoomGraph
 if TYPE_CHECKING:
     from common.ssag.perception import SSAGPerception
 
-__all__ = ["POSE_DIM", "PolicyBatch", "PolicyObservation", "build_observation", "collate",
-           "map_channels", "max_pool_map", "observation_from_perception"]
+__all__ = ["CRITIC_DIM", "POSE_DIM", "PolicyBatch", "PolicyObservation", "build_observation",
+           "collate", "critic_features", "map_channels", "max_pool_map",
+           "observation_from_perception"]
 
 POSE_DIM = 4
+#: privileged critic inputs (:func:`critic_features`)
+CRITIC_DIM = 3
+#: metres per unit of the critic's distance feature, and where it saturates
+CRITIC_DISTANCE_SCALE = 10.0
+CRITIC_DISTANCE_CAP = 30.0
+
+
+def critic_features(distance_to_success: float, steps: int, max_steps: int) -> np.ndarray:
+    """The privileged critic inputs (``PolicyConfig.privileged_critic``), float32 (3,):
+    ``min(D, 30 m) / 10 m`` (0 when D is not finite), ``1`` if D is finite else ``0``, and the
+    share of the episode's step budget left, ``(max_steps − steps) / max_steps``, clipped to
+    [0, 1]. ``D`` is the env's true geodesic distance to the success region (the quantity
+    r_dist of Eq. 10 pays for reducing) and the step limit ends every episode, so the return
+    depends on both while the agent's map shows neither."""
+    if max_steps < 1:
+        raise ValueError(f"max_steps: must be >= 1, got {max_steps}")
+    d = float(distance_to_success)
+    finite = np.isfinite(d) and d >= 0.0
+    left = min(max((max_steps - int(steps)) / max_steps, 0.0), 1.0)
+    return np.array([min(d, CRITIC_DISTANCE_CAP) / CRITIC_DISTANCE_SCALE if finite else 0.0,
+                     1.0 if finite else 0.0, left], dtype=np.float32)
 
 
 def map_channels(config: PolicyConfig) -> int:
@@ -101,6 +125,7 @@ class PolicyObservation:
     goal: int  #: goal category 0..5
     pose: np.ndarray  #: float32 (4,) x, y normalised, sin / cos yaw
     graph: Data  #: the SSAG (x, edge_index, edge_attr, y)
+    critic: np.ndarray | None = None  #: float32 (CRITIC_DIM,) privileged, training only
 
 
 def build_observation(grid: np.ndarray, pose: tuple[float, float, float], goal: int,
@@ -151,12 +176,15 @@ def observation_from_perception(perception: SSAGPerception, goal: int, config: P
 @dataclass(frozen=True, eq=False)
 class PolicyBatch:
     """``B`` stacked observations: ``maps`` uint8 (B, C, K, K), ``goal`` (B,) long, ``pose``
-    (B, 4) float, ``graph`` a ``torch_geometric`` ``Batch`` of B graphs (``.batch`` (N,))."""
+    (B, 4) float, ``graph`` a ``torch_geometric`` ``Batch`` of B graphs (``.batch`` (N,)),
+    ``critic`` (B, CRITIC_DIM) float or None (the privileged critic inputs, when every
+    observation has them)."""
 
     maps: Tensor
     goal: Tensor
     pose: Tensor
     graph: Batch
+    critic: Tensor | None = None
 
     @property
     def size(self) -> int:
@@ -164,11 +192,13 @@ class PolicyBatch:
 
     def to(self, device: torch.device | str) -> PolicyBatch:
         return PolicyBatch(self.maps.to(device), self.goal.to(device), self.pose.to(device),
-                           self.graph.to(device))
+                           self.graph.to(device),
+                           None if self.critic is None else self.critic.to(device))
 
 
 def collate(observations: Sequence[PolicyObservation]) -> PolicyBatch:
-    """Stack observations (same map shape) into a :class:`PolicyBatch`, in order."""
+    """Stack observations (same map shape) into a :class:`PolicyBatch`, in order; ``critic``
+    only when every observation has its privileged critic inputs (else None)."""
     if len(observations) == 0:
         raise ValueError("collate: need at least one observation")
     shape = observations[0].maps.shape
@@ -179,4 +209,7 @@ def collate(observations: Sequence[PolicyObservation]) -> PolicyBatch:
     goal = torch.tensor([o.goal for o in observations], dtype=torch.long)
     pose = torch.from_numpy(np.stack([o.pose for o in observations]).astype(np.float32))
     graph = Batch.from_data_list([o.graph for o in observations])
-    return PolicyBatch(maps, goal, pose, graph)
+    critic = None
+    if all(o.critic is not None for o in observations):
+        critic = torch.from_numpy(np.stack([o.critic for o in observations]).astype(np.float32))
+    return PolicyBatch(maps, goal, pose, graph, critic)

@@ -17,8 +17,9 @@ One :meth:`PPOTrainer.update` on a finished :class:`~common.policy.rollout.Rollo
 
 Critic warm-up (``critic_warmup_updates``, PIRLNav's practice when fine-tuning a supervised
 warm start, NOTES.md): the first updates minimise the value loss alone and step only the
-critic head, so a random critic's advantages never move the warm-started actor (or the trunk
-it shares); ``warmup`` is 1 in those updates' results.
+critic head (and the privileged critic term, ``PolicyConfig.privileged_critic``), so a random
+critic's advantages never move the warm-started actor (or the trunk it shares); ``warmup`` is
+1 in those updates' results.
 
 The network runs with dropout OFF (``eval()``) while updating, as it does while acting, so
 the ratio compares one function of θ (it is exactly 1 before the first step). Returns the last
@@ -47,6 +48,8 @@ from common.policy.rollout import RolloutBuffer
 
 #: Version of the policy file layout; bump when the network or the file changes meaning.
 POLICY_FORMAT = "ssag.policy/1"
+#: parameter-name prefixes used only in training (the privileged critic term)
+TRAINING_ONLY = ("critic_privileged.",)
 
 __all__ = ["POLICY_FORMAT", "PPOTrainer", "explained_variance", "load_policy", "ppo_loss",
            "room_type_loss", "save_policy"]
@@ -126,6 +129,8 @@ class PPOTrainer:
         epochs_run = 0
         warmup = self.updates < cfg.critic_warmup_updates
         critic = {id(p) for p in model.critic.parameters()}
+        if model.critic_privileged is not None:
+            critic |= {id(p) for p in model.critic_privileged.parameters()}
         for _ in range(cfg.epochs):
             epochs_run += 1
             for mb in buffer.minibatches(cfg.num_minibatches, self.generator):
@@ -207,7 +212,12 @@ def save_policy(path: str | os.PathLike[str], model: nn.Module,
 def load_policy(path: str | os.PathLike[str], model: nn.Module,
                 optimizer: torch.optim.Optimizer | None = None) -> dict[str, int | float]:
     """Load :func:`save_policy`'s file with ``weights_only=True`` into ``model`` (and the
-    optimizer when given and stored); returns the counters. Errors name the file."""
+    optimizer when given and stored); returns the counters. Errors name the file.
+
+    The privileged critic term (``TRAINING_ONLY`` parameters, ``PolicyConfig.
+    privileged_critic``) is the one part allowed to differ: a file without it (a warm start)
+    leaves the model's own initialisation, and a file with it loads into a model without it
+    (acting never uses the critic's privileged inputs)."""
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as e:
@@ -222,8 +232,15 @@ def load_policy(path: str | os.PathLike[str], model: nn.Module,
     if grid is not None and isinstance(actor, Tensor) and actor.shape != (grid,):
         raise ValueError(f"policy checkpoint {path}: trained for {actor.shape[0]} goal blocks, "
                          f"the model has {grid} (goals.goal_grid_size² differs)")
+    state = dict(payload["model"])
+    own = model.state_dict()
+    for k in [k for k in state if k.startswith(TRAINING_ONLY) and k not in own]:
+        del state[k]  # a privileged critic's term, for a model that acts without one
+    for k in own:
+        if k.startswith(TRAINING_ONLY) and k not in state:
+            state[k] = own[k]  # a file from a plain critic: the term keeps its zero start
     try:
-        model.load_state_dict(payload["model"])
+        model.load_state_dict(state)
     except RuntimeError as e:
         raise ValueError(f"policy checkpoint {path}: weights do not fit the model ({e})") from e
     if optimizer is not None and payload.get("optimizer") is not None:

@@ -55,6 +55,10 @@ EDGE_DIM = 8
 #: room types (``common.categories.NUM_ROOM_CLASSES``), written out for the same reason (tested).
 POSE_DIM = 4
 NUM_ROOM_LABELS = 7
+#: Width and upper bound of the privileged critic inputs (``common.policy.observation.
+#: CRITIC_DIM``; each feature lies in [0, CRITIC_DISTANCE_CAP / CRITIC_DISTANCE_SCALE] = [0, 3]).
+CRITIC_DIM = 3
+CRITIC_MAX = 3.0
 JSON_ENCODING = "application/json"
 MSGPACK_ENCODING = "application/msgpack"
 #: Large enough for any message: for size accounting (:func:`bytes_per_transition`).
@@ -140,11 +144,13 @@ class TrajectoryChunk:
     log-prior ``log w`` the action was drawn with (Eq. 11; finite, masked blocks at a large
     negative value), ``node_labels (N_total,) int64`` = true room type per graph node for the
     auxiliary loss (−1 unknown; privileged, from the training actor), ``hidden (H,) float32``
-    = GRU state before the first decision."""
+    = GRU state before the first decision, ``critic_inputs (T, 3) float32`` = the privileged
+    critic inputs of each decision (``PolicyConfig.privileged_critic``; zeros without it)."""
 
     SCHEMA: ClassVar[str] = "ssag.traj"
-    #: 4: ``maps`` zlib-compressed (:func:`~common.transport.codec.encode_zlib_array`)
-    VERSION: ClassVar[int] = 4
+    #: 4: ``maps`` zlib-compressed (:func:`~common.transport.codec.encode_zlib_array`);
+    #: 5: ``critic_inputs``
+    VERSION: ClassVar[int] = 5
     #: arrays sent compressed (mostly empty map planes compress well; the rest is small)
     COMPRESSED: ClassVar[frozenset[str]] = frozenset({"maps"})
     ARRAYS: ClassVar[dict[str, str]] = {
@@ -153,6 +159,7 @@ class TrajectoryChunk:
         "goal_category": "int64", "pose": "float32", "actions": "int64", "log_probs": "float32",
         "values": "float32", "rewards": "float32", "dones": "bool", "starts": "bool",
         "log_priors": "float32", "node_labels": "int64", "hidden": "float32",
+        "critic_inputs": "float32",
     }
     FIELDS: ClassVar[frozenset[str]] = frozenset(
         {"actor_id", "policy_version", "env_steps", "seq", "next_value", "policy_incarnation",
@@ -179,6 +186,7 @@ class TrajectoryChunk:
     log_priors: np.ndarray
     node_labels: np.ndarray
     hidden: np.ndarray
+    critic_inputs: np.ndarray
     next_value: float = 0.0
     policy_incarnation: int = 0
     actor_incarnation: int = 0
@@ -209,6 +217,8 @@ class TrajectoryChunk:
         _check(self.log_priors.shape[1] >= 1, BadShape, "log_priors: at least one goal block")
         _check_array("node_labels", self.node_labels, "int64", (self.node_features.shape[0],))
         _check_array("hidden", self.hidden, "float32", (None,))
+        _check_array("critic_inputs", self.critic_inputs, "float32", (t, CRITIC_DIM))
+        _check_finite("critic_inputs", self.critic_inputs, 0.0, CRITIC_MAX)
         _check_array("node_features", self.node_features, "float32", (None, NODE_DIM))
         _check_array("edge_features", self.edge_features, "float32", (None, EDGE_DIM))
         _check_array("edge_index", self.edge_index, "int64", (2, self.edge_features.shape[0]))

@@ -37,6 +37,7 @@ from common.agents.policy_agent import Decision, PolicyAgent
 from common.config import SSAGConfig
 from common.mapping.frames import map_from_world
 from common.policy.network import PolicyNetwork
+from common.policy.observation import CRITIC_DIM
 from common.reasoning.labels import node_truth
 from common.ssag.cooccurrence import Cooccurrence, load_cooccurrence
 from common.transport.messages import TrajectoryChunk, Weights, pack_graphs, state_spec
@@ -146,6 +147,8 @@ def chunk_from_decisions(actor_id: str, seq: int, version: int, decisions: Seque
         log_priors=np.stack([d.log_prior for d in decisions]).astype(np.float32),
         node_labels=np.concatenate(labels) if labels else np.zeros(0, np.int64),
         hidden=np.asarray(decisions[0].hidden, np.float32),
+        critic_inputs=np.stack([np.zeros(CRITIC_DIM, np.float32) if d.obs.critic is None
+                                else d.obs.critic for d in decisions]).astype(np.float32),
         next_value=0.0 if decisions[-1].done else float(next_value),
         policy_incarnation=int(policy_incarnation), actor_incarnation=int(actor_incarnation))
 

@@ -107,7 +107,8 @@ def chunk_observations(chunk: TrajectoryChunk) -> list[PolicyObservation]:
                     edge_attr=torch.from_numpy(np.array(e)),
                     y=torch.from_numpy(np.array(chunk.node_labels[n0:n1])))
         out.append(PolicyObservation(np.array(chunk.maps[t]), int(chunk.goal_category[t]),
-                                     np.array(chunk.pose[t]), data))
+                                     np.array(chunk.pose[t]), data,
+                                     np.array(chunk.critic_inputs[t])))
     return out
 
 
