@@ -7,18 +7,15 @@ import statistics
 import time
 from collections.abc import Callable
 
+from common.compute_threads import limit_compute_threads
+
 
 def pin_one_core() -> int | None:
-    """Pin this process (and numba/torch/BLAS) to one core; returns the core or None."""
+    """Pin this process (and numba/torch/OpenCV/BLAS) to one core; returns the core or None."""
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS",
                 "NUMBA_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover - torch is a dependency
-        pass
+    limit_compute_threads(1)
     if hasattr(os, "sched_setaffinity"):
         cores = sorted(os.sched_getaffinity(0))
         core = cores[-1]

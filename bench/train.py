@@ -56,8 +56,7 @@ PROBE = b"bench-train probe"
 def _actor_worker(config_json: str, actor_id: str, core: int, pin: bool, endpoint: str,
                   warmup: float, duration: float, result_path: str) -> None:
     """One actor process: ActorLoop + chunk publishing; writes its counters as JSON."""
-    import torch
-
+    from common.compute_threads import limit_compute_threads
     from common.config import SSAGConfig
     from common.transport.keys import RunKeys
     from common.transport.session import open_session
@@ -66,7 +65,7 @@ def _actor_worker(config_json: str, actor_id: str, core: int, pin: bool, endpoin
 
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ[var] = "1"
-    torch.set_num_threads(1)
+    limit_compute_threads(1)
     if pin and hasattr(os, "sched_setaffinity"):
         cores = sorted(os.sched_getaffinity(0))
         os.sched_setaffinity(0, {cores[core % len(cores)]})

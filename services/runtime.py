@@ -25,7 +25,7 @@ log = logging.getLogger(__name__)
 
 __all__ = ["LEARNER_ID", "RateMeter", "add_config_args", "append_jsonl", "config_from_args",
            "free_loopback_port", "install_stop_handlers", "read_jsonl", "run_dir",
-           "run_module_main", "set_torch_threads", "write_json_atomic",
+           "run_module_main", "write_json_atomic",
            "write_text_durable", "fsync_dir"]
 
 LEARNER_ID = "main"
@@ -142,13 +142,6 @@ class RateMeter:
         dt, dn = now - self._last_t, self.total - self._last_n
         self._last_t, self._last_n = now, self.total
         return dn / dt if dt > 0 else 0.0
-
-
-def set_torch_threads(n: int) -> None:
-    """Limit torch's intra-op threads (many processes share 2 cores)."""
-    import torch
-
-    torch.set_num_threads(max(1, int(n)))
 
 
 def run_module_main(module: str, argv: list[str]) -> None:

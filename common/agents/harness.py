@@ -379,11 +379,12 @@ def _job_failed(job_json: str, e: Exception) -> RuntimeError:
 
 
 def _init_worker(threads: int) -> None:
-    """Each worker process gets its share of the cores for torch (the GAT, the policy):
-    torch's default, one thread per core in every process, oversubscribes them."""
-    import torch
+    """Each worker process gets its share of the cores for torch (the GAT, the policy) and
+    OpenCV (planner, segmentation): their defaults, one thread per core in every process,
+    oversubscribe them."""
+    from common.compute_threads import limit_compute_threads
 
-    torch.set_num_threads(threads)
+    limit_compute_threads(threads)
 
 
 def _mean(rs: Sequence[EpisodeResult], metric: str) -> float:

@@ -350,13 +350,12 @@ _WORKER: dict[str, Any] = {}
 
 
 def _make_runner(config: SSAGConfig, weights: str | None) -> dict[str, Any]:
-    import torch
-
     from common.agents.policy_agent import PolicyAgent
+    from common.compute_threads import limit_compute_threads
     from common.ssag.cooccurrence import load_cooccurrence
     from common.world.sim.env import ObjectNavEnv
 
-    torch.set_num_threads(1)
+    limit_compute_threads(1)
     cfg = config.model_copy(update={"policy": config.policy.model_copy(
         update={"use_poe": True})})
     env = ObjectNavEnv(cfg, split="train")

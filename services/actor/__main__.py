@@ -27,8 +27,8 @@ def main(argv: list[str] | None = None) -> int:
     add_config_args(parser)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s actor %(message)s")
+    from common.compute_threads import limit_compute_threads
     from common.config import ConfigError
-    from services.runtime import set_torch_threads
 
     if args.envs is not None:
         args.overrides.append(f"services.envs_per_actor={args.envs}")
@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    set_torch_threads(args.threads)
+    limit_compute_threads(args.threads)
     stop = threading.Event()
     install_stop_handlers(stop)
     if args.duration is not None:

@@ -102,12 +102,11 @@ def serve(argv: list[str]) -> int:
     run_dir = Path(args.run_dir) if args.run_dir else \
         Path(cfg.services.runs_dir) / cfg.transport.run_id
 
-    import torch
-
+    from common.compute_threads import limit_compute_threads
     from common.transport.session import TransportError, open_session
     from services.evaluator.evaluator import Evaluator
 
-    torch.set_num_threads(max(1, args.threads))
+    limit_compute_threads(args.threads)
     stop = threading.Event()
 
     def on_signal(signum: int, _frame: object) -> None:

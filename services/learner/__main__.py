@@ -32,8 +32,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.init_from:
         args.overrides.append(f"ppo.init_from={args.init_from}")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s learner %(message)s")
+    from common.compute_threads import limit_compute_threads
     from common.config import ConfigError
-    from services.runtime import set_torch_threads
 
     try:
         config = config_from_args(args)
@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    set_torch_threads(args.threads)
+    limit_compute_threads(args.threads)
     stop = threading.Event()
     install_stop_handlers(stop)
     core = service.run(stop)
