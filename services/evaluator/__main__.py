@@ -91,7 +91,8 @@ def serve(argv: list[str]) -> int:
                    help="folder of the learner's policy_vNNNNNN.pt files, read when the "
                         "learner does not serve a version over Zenoh (default: "
                         "<run-dir>/checkpoints)")
-    p.add_argument("--threads", type=int, default=1, help="torch and OpenCV threads (default 1)")
+    p.add_argument("--threads", type=int, default=1,
+                      help="torch and OpenCV threads (default 1)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     if args.split == "all":

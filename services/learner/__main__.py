@@ -24,7 +24,8 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--resume", action="store_true", help="continue the newest checkpoint")
     parser.add_argument("--max-updates", type=int, default=None, help="stop after N updates")
-    parser.add_argument("--threads", type=int, default=1, help="torch and OpenCV threads (default 1)")
+    parser.add_argument("--threads", type=int, default=1,
+                           help="torch and OpenCV threads (default 1)")
     parser.add_argument("--init-from", default=None, help="start from this policy file "
                         "(ppo.init_from), e.g. common/policy/data/ssag-ppo-warmstart.pt")
     add_config_args(parser)
