@@ -8,8 +8,9 @@ was not limited.
 
 Measured with one training actor (`ActorLoop`, 2 envs) on the 2-core machine, OpenCV at its
 default 2 threads against 1 (issue 12):
-- 11.08 ms wall / 13.76 ms CPU per env step, against 10.31 / 10.31;
-- a quarter of a core spent on thread hand-offs;
+- 13.8–14.5 ms CPU per env step against 10.3–11.3 (three interleaved pairs), at the same
+  wall time within the noise (11.1–11.4 against 10.3–11.3 ms): a quarter of a core spent on
+  thread hand-offs;
 - 3,000 steps (18 episodes) hash to the same chunks either way.
 """
 
