@@ -223,6 +223,38 @@ def test_cached_decision_set_resumes_and_regenerates_bad_chunks(tmp_path, monkey
     assert sorted(set(again.episode.tolist())) == [0, 1, 2, 3, 4]
 
 
+def test_round0_of_several_data_seeds_joins_their_own_episodes_apart(tmp_path, monkeypatch):
+    """data_seeds=[3, 5]: each seed collects its own episodes 0..n-1 (the collector is called
+    with that seed), and the joined set keeps the two seeds' episodes as separate sequences."""
+    from common.policy import pretrain_data
+    from common.policy.__main__ import _round0
+
+    calls: list[tuple[int, int]] = []
+
+    def fake_episode(env, agent, config, seed, k):
+        calls.append((seed, k))
+        rows = synthetic_rows(2, g=24, k=120, seed=100 * seed + k, episodes=1)
+        for r in rows:
+            r["scene"] = f"s{seed}-{k}"
+        return rows
+
+    monkeypatch.setattr(pretrain_data, "collect_episode", fake_episode)
+    monkeypatch.setattr(pretrain_data, "_make_runner",
+                        lambda config, weights: {"config": config, "env": None,
+                                                 "agent": type("A", (), {"seed": 0})()})
+    over = ["policy.pretrain.chunk_episodes=2", "policy.pretrain.workers=1",
+            "policy.pretrain.episodes=3"]
+    ds = _round0(load_config(overrides=over + ["policy.pretrain.data_seeds=[3,5]"]), tmp_path,
+                 False)
+    assert sorted(calls) == [(3, 0), (3, 1), (3, 2), (5, 0), (5, 1), (5, 2)]
+    assert ds.size == 12 and sorted(set(ds.episode.tolist())) == [0, 1, 2, 3, 4, 5]
+    for seq in ds.sequences():  # a sequence is one episode of one seed
+        assert len(seq) == 2 and len({str(ds.scene[i]) for i in seq}) == 1
+    alone = _round0(load_config(overrides=over + ["policy.pretrain.seed=5"]), tmp_path, False)
+    assert len(calls) == 6  # seed 5 alone is read back from the cache
+    np.testing.assert_array_equal(alone.maps, ds.maps[6:])
+
+
 # ---- training ---------------------------------------------------------------------------------
 
 

@@ -61,10 +61,21 @@ class PretrainConfig(Strict):
     lr: float = Field(1e-3, gt=0, lt=1, description="Adam learning rate (PONI: 1e-3)")
     weight_decay: float = Field(0.0, ge=0, lt=1)
     seed: int = Field(0, ge=0, description="collection and shuffling seed")
+    data_seeds: list[int] = Field(default_factory=list, max_length=9, description="collection "
+                                  "seeds of round 0's episodes, each giving its own `episodes` "
+                                  "starts ([] = [seed]); `seed` still sets the initial weights "
+                                  "and the shuffling")
     augment: bool = Field(True, description="train each batch under a random symmetry of "
                           "the square (maps, pose, priors, targets)")
     freeze_gat: bool = Field(True, description="keep the graph stream at the packaged "
                              "reasoner's weights (it also drives the PoE semantic expert)")
+
+    @model_validator(mode="after")
+    def _data_seeds(self) -> PretrainConfig:
+        if any(s < 0 for s in self.data_seeds) or len(set(self.data_seeds)) < len(
+                self.data_seeds):
+            raise ValueError(f"data_seeds must be distinct seeds >= 0, got {self.data_seeds}")
+        return self
 
 
 class PolicyConfig(Strict):

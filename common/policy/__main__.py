@@ -1,7 +1,8 @@
 """``python -m common.policy pretrain --out DIR``: the supervised warm start of π_θ.
 
 Collects (and caches) decision states of ``policy.pretrain.episodes`` TRAIN-split episodes
-(:mod:`common.policy.pretrain_data`), trains the ``ssag-ppo`` network on them
+per collection seed (``policy.pretrain.data_seeds``, default the one ``seed``;
+:mod:`common.policy.pretrain_data`), trains the ``ssag-ppo`` network on them
 (:mod:`common.policy.pretrain`; as configured: graph stream + PoE by default, Table 2's
 ablations with ``--set policy.use_graph_stream=false`` (PoE on the heuristic prior, which then
 also drives the collection) or ``policy.use_poe=false``), runs ``policy.pretrain.rounds − 1``
@@ -64,6 +65,19 @@ def _network(cfg):
     return net
 
 
+def _round0(cfg, cache_dir, progress: bool):
+    """Round 0's decision states: ``episodes`` episodes for each of ``data_seeds`` (default
+    ``[seed]``), the seed-i set's episode ids moved up by i · episodes so that none collide
+    (rounds start at multiples of 10⁶, which 9 seeds × 10⁵ episodes stay below)."""
+    from common.policy.pretrain_data import DecisionSet, cached_decision_set
+
+    pcfg = cfg.policy.pretrain
+    sets = [cached_decision_set(cfg, pcfg.episodes, s, 0, None, cache_dir,
+                                progress=progress).renumbered(i * pcfg.episodes)
+            for i, s in enumerate(pcfg.data_seeds or [pcfg.seed])]
+    return sets[0] if len(sets) == 1 else DecisionSet.join(sets, meta=sets[0].meta)
+
+
 def _train(cfg, name: str, ds, out: Path, net, extra: dict, progress: bool) -> Path:
     from common.policy.ppo import save_policy
     from common.policy.pretrain import fit, history_json, plot_history
@@ -106,8 +120,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         raise ValueError(f"--variants: expected ssag-ppo and/or semexp, got {args.variants!r}")
     t0 = time.perf_counter()
     full = _variant(cfg, "ssag-ppo")
-    sets = [cached_decision_set(full, pcfg.episodes, pcfg.seed, 0, None, args.cache_dir,
-                                progress=progress)]
+    sets = [_round0(full, args.cache_dir, progress)]
     extra["collect_seconds"] = [time.perf_counter() - t0]
     if "ssag-ppo" in variants:
         net = _network(full)

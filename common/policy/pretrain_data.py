@@ -39,7 +39,7 @@ import os
 import tempfile
 import zipfile
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -196,6 +196,11 @@ class DecisionSet:
             arrays[ptr] = np.concatenate([[0]] + [getattr(s, ptr)[1:] + o
                                                   for s, o in zip(sets, offs, strict=True)])
         return cls(**arrays, meta=meta)
+
+    def renumbered(self, offset: int) -> DecisionSet:
+        """The same states with ``offset`` added to every episode id (so that sets collected
+        with different seeds, whose ids both start at 0, stay apart when joined)."""
+        return replace(self, episode=self.episode + np.int64(offset))
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write atomically as compressed ``.npz`` (no pickled objects)."""
