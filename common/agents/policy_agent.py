@@ -94,9 +94,6 @@ class PolicyAgent(IntervalDecisionAgent):
     def __init__(self, config: SSAGConfig, cooccurrence: Cooccurrence,
                  network: PolicyNetwork | None = None, seed: int = 0, sample: bool = True,
                  record: bool = False) -> None:
-        if record and config.policy.ensemble:
-            raise ValueError("policy.ensemble is for acting only: a recording (training) agent "
-                             "acts with one network")
         g = config.goals.goal_grid_size
         self.network = network or PolicyNetwork(config.policy, config.reasoning, g)
         self.network.eval()

@@ -91,14 +91,12 @@ def _oracle_path(cfg: SSAGConfig, seed: int) -> Agent:
 def _policy_agent(semexp: bool):
     """``ssag-ppo`` (the trained PPO policy + GAT stream + PoE, greedy) or ``semexp`` (the same
     policy without the graph stream and without PoE, Table 2's SemExp-style baseline), from
-    ``policy.ensemble`` (several files acting as one, :mod:`common.policy.ensemble`) or
     ``policy.checkpoint`` (a checkpoint trained with the same switches: ``deploy/local_all.py
     --set policy.use_graph_stream=false --set policy.use_poe=false`` for semexp) or, when it
     is unset, the packaged warm start (:mod:`common.policy.defaults`)."""
 
     def factory(cfg: SSAGConfig, seed: int) -> Agent:
         from common.agents.policy_agent import PolicyAgent
-        from common.policy.ensemble import load_ensemble
         from common.policy.network import PolicyNetwork
         from common.policy.ppo import load_policy
 
@@ -108,12 +106,9 @@ def _policy_agent(semexp: bool):
         from common.policy.defaults import default_policy
 
         name = "semexp" if semexp else "ssag-ppo"
-        grid = cfg.goals.goal_grid_size
-        if cfg.policy.ensemble:
-            net = load_ensemble(cfg.policy.ensemble, cfg.policy, cfg.reasoning, grid)
-        else:
-            net = PolicyNetwork(cfg.policy, cfg.reasoning, grid)
-            load_policy(cfg.policy.checkpoint or default_policy(name), net)
+        path = cfg.policy.checkpoint or default_policy(name)
+        net = PolicyNetwork(cfg.policy, cfg.reasoning, cfg.goals.goal_grid_size)
+        load_policy(path, net)
         agent = PolicyAgent(cfg, load_cooccurrence(), network=net, seed=seed, sample=False)
         agent.name = "semexp" if semexp else "ssag-ppo"
         return agent

@@ -125,12 +125,6 @@ class PolicyConfig(Strict):
     checkpoint: str | None = Field(None, min_length=1, description="policy checkpoint file "
                                    "(save_policy) to load; None = the packaged warm "
                                    "start for ssag-ppo / semexp, fresh weights elsewhere")
-    # Ours: seeds of the same warm start differ by ~0.013 SPL (issue 8); acting with several
-    # at once (the geometric mean of their π_θ, common/policy/ensemble.py) takes that variance
-    # out of the policy. Acting only: the learner and the actors refuse it.
-    ensemble: list[str] = Field(default_factory=list, max_length=16, description="policy "
-                                "files that ssag-ppo / semexp act with as one (>= 2; instead of "
-                                "checkpoint); [] = one network")
     pretrain: PretrainConfig = PretrainConfig()
 
     @model_validator(mode="after")
@@ -138,11 +132,6 @@ class PolicyConfig(Strict):
         if self.local_crop < self.map_input_size:
             raise ValueError(f"local_crop ({self.local_crop}) must be >= map_input_size "
                              f"({self.map_input_size}): the crop is max-pooled down to it")
-        if len(self.ensemble) == 1:
-            raise ValueError(f"ensemble needs >= 2 policy files, got {self.ensemble} (one "
-                             "file is policy.checkpoint)")
-        if self.ensemble and self.checkpoint is not None:
-            raise ValueError("set policy.ensemble or policy.checkpoint, not both")
         return self
 
 

@@ -166,9 +166,6 @@ class LearnerCore:
 
     def __init__(self, config: SSAGConfig, run_dir: Path, resume: bool = False) -> None:
         check_batch_geometry(config)
-        if config.policy.ensemble:
-            raise ValueError("policy.ensemble is for acting only: the learner trains one "
-                             "network (unset it)")
         self.config = config
         self.run_dir = Path(run_dir)
         g = config.goals.goal_grid_size
