@@ -450,6 +450,34 @@ def test_ppo_update_moves_policy_toward_positive_advantage() -> None:
     assert trainer.updates == 1 and stats["epochs"] == 4
 
 
+def test_channels_last_is_only_a_layout() -> None:
+    """NHWC convolutions (the learner's CPU layout) give the plain network's outputs and,
+    after one PPO update from the same weights and minibatch order, its weights (float
+    rounding apart); the state dict keeps its names, shapes and values."""
+    plain, fast = net(), net().to_channels_last()
+    conv = fast.cnn.trunk[0 if isinstance(fast.cnn.trunk[0], torch.nn.Conv2d) else 1]
+    assert conv.weight.is_contiguous(memory_format=torch.channels_last)
+    assert not conv.weight.is_contiguous()
+    a, b = plain.state_dict(), fast.state_dict()
+    assert list(a) == list(b)
+    for k in a:
+        assert a[k].shape == b[k].shape and torch.equal(a[k], b[k]), k
+    batch = collate([obs(3), obs(0, goal=2), obs(1, pose=(1.2, 0.4, 1.0))])
+    h = plain.initial_hidden(3)
+    starts = torch.ones(3)
+    with torch.no_grad():
+        pa, fa = plain(batch, h, starts), fast(batch, h, starts)
+    torch.testing.assert_close(pa.logits, fa.logits, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(pa.value, fa.value, rtol=1e-5, atol=1e-6)
+    cfg = PPOConfig(lr=1e-3, num_minibatches=2)
+    for model in (plain, fast):
+        PPOTrainer(model, cfg, seed=0).update(synthetic_buffer(model, good=5))
+    a, b, start = plain.state_dict(), fast.state_dict(), net().state_dict()
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=1e-4, atol=1e-6)
+    assert any(not torch.equal(a[k], start[k]) for k in a)  # the update moved the weights
+
+
 def test_minibatches_keep_whole_sequences() -> None:
     model = net()
     buf = synthetic_buffer(model, 0)

@@ -174,6 +174,8 @@ class LearnerCore:
             torch.manual_seed(config.seed)
             self.model = PolicyNetwork(config.policy, config.reasoning, g)
         self.model.to(self.device)  # made on the CPU first: the same weights on every device
+        if self.device.type == "cpu":
+            self.model.to_channels_last()  # 7–9 % faster updates (its docstring)
         self.trainer = PPOTrainer(self.model, config.ppo, seed=config.seed, device=self.device)
         self.rejects = RejectCounter()
         self.filter = PolicyLagFilter(config.transport.max_policy_lag, self.rejects)
