@@ -21,6 +21,23 @@ def add_config_args(parser: argparse.ArgumentParser) -> None:
                         "env.noise.preset=off (repeatable)")
 
 
+def add_threads_arg(parser: argparse.ArgumentParser) -> None:
+    """``--threads N`` (N ≥ 1, default 1): the torch and OpenCV threads of one service process
+    (:func:`common.compute_threads.limit_compute_threads`); 0 or less is refused by name."""
+    parser.add_argument("--threads", type=_positive_int, default=1,
+                        help="torch and OpenCV threads (default 1)")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return n
+
+
 def add_scene_args(parser: argparse.ArgumentParser, default_split: str = "val") -> None:
     add_config_args(parser)
     parser.add_argument("--r2v-dir", default=None, help="folder of R2V plan .txt files")

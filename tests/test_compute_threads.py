@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import importlib
+
 import cv2
+import pytest
 import torch
 
 from common.compute_threads import limit_compute_threads
@@ -19,3 +22,23 @@ def test_both_pools_are_limited_and_at_least_one_thread_is_kept():
     finally:
         torch.set_num_threads(before[0])
         cv2.setNumThreads(before[1])
+
+
+@pytest.mark.parametrize("main", ["services.actor.__main__", "services.learner.__main__"])
+@pytest.mark.parametrize("bad", ["0", "-2", "two"])
+def test_a_service_refuses_a_thread_count_below_one_by_name(main, bad, capsys):
+    module = importlib.import_module(main)
+    with pytest.raises(SystemExit) as e:
+        module.main(["--threads", bad])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--threads" in err and repr(bad) in err
+
+
+def test_the_evaluator_refuses_a_thread_count_below_one_by_name(capsys):
+    from services.evaluator.__main__ import serve
+
+    with pytest.raises(SystemExit) as e:
+        serve(["--threads", "0"])
+    assert e.value.code == 2
+    assert "--threads" in capsys.readouterr().err

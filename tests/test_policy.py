@@ -455,7 +455,7 @@ def test_channels_last_is_only_a_layout() -> None:
     after one PPO update from the same weights and minibatch order, its weights (float
     rounding apart); the state dict keeps its names, shapes and values."""
     plain, fast = net(), net().to_channels_last()
-    conv = fast.cnn.trunk[0 if isinstance(fast.cnn.trunk[0], torch.nn.Conv2d) else 1]
+    conv = next(m for m in fast.cnn.trunk if isinstance(m, torch.nn.Conv2d))
     assert conv.weight.is_contiguous(memory_format=torch.channels_last)
     assert not conv.weight.is_contiguous()
     a, b = plain.state_dict(), fast.state_dict()

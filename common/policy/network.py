@@ -186,13 +186,13 @@ class PolicyNetwork(nn.Module):
         return self.config.hidden_size
 
     def to_channels_last(self) -> PolicyNetwork:
-        """Keep the CNN stream's weights and map views in NHWC (``channels_last``), oneDNN's
-        faster CPU layout for these convolutions: one learner update (4 epochs × 2 minibatches
-        of 16 decisions, the same 4 actor chunks, interleaved in one process) 1.29 → 1.17 s
-        and 1.56 → 1.44 s (medians of 5 and 6; −7 to −9 %), the same numbers up to float
-        rounding (weights after an update within 2e-8). Only the layout changes: the state
-        dict's names, shapes and values, the checkpoints and the published weights are as
-        before."""
+        """Keep every convolution's weights (CNN stream and block head) and the CNN stream's
+        map views in NHWC (``channels_last``), oneDNN's faster CPU layout for them: one
+        learner update (4 epochs × 2 minibatches of 16 decisions, the same 4 actor chunks,
+        interleaved in one process) 1.29 → 1.17 s and 1.56 → 1.44 s (medians of 5 and 6;
+        −7 to −9 %), the same numbers up to float rounding (weights after an update within
+        2e-8). Only the layout changes: the state dict's names, shapes and values, the
+        checkpoints and the published weights are as before."""
         self.to(memory_format=torch.channels_last)
         self.cnn.channels_last = True
         return self

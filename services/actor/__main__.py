@@ -12,7 +12,8 @@ import logging
 import sys
 import threading
 
-from services.runtime import add_config_args, config_from_args, install_stop_handlers
+from common.cli import add_config_args, add_threads_arg, config_from_args
+from services.runtime import install_stop_handlers
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -23,8 +24,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="environments in this actor (services.envs_per_actor)")
     parser.add_argument("--seed", type=int, default=None, help="env/agent seed (config seed)")
     parser.add_argument("--duration", type=float, default=None, help="stop after S seconds")
-    parser.add_argument("--threads", type=int, default=1,
-                           help="torch and OpenCV threads (default 1)")
+    add_threads_arg(parser)
     add_config_args(parser)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s actor %(message)s")

@@ -30,7 +30,13 @@ import time
 from pathlib import Path
 from typing import TextIO
 
-from common.cli import add_config_args, add_scene_args, config_from_args, sources_from_args
+from common.cli import (
+    add_config_args,
+    add_scene_args,
+    add_threads_arg,
+    config_from_args,
+    sources_from_args,
+)
 from common.config import SSAGConfig
 from common.transport.codec import MessageError
 from common.transport.keys import KeyExprError, RunKeys
@@ -91,8 +97,7 @@ def serve(argv: list[str]) -> int:
                    help="folder of the learner's policy_vNNNNNN.pt files, read when the "
                         "learner does not serve a version over Zenoh (default: "
                         "<run-dir>/checkpoints)")
-    p.add_argument("--threads", type=int, default=1,
-                      help="torch and OpenCV threads (default 1)")
+    add_threads_arg(p)
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     if args.split == "all":

@@ -16,7 +16,8 @@ import logging
 import sys
 import threading
 
-from services.runtime import add_config_args, config_from_args, install_stop_handlers
+from common.cli import add_config_args, add_threads_arg, config_from_args
+from services.runtime import install_stop_handlers
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -24,8 +25,7 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--resume", action="store_true", help="continue the newest checkpoint")
     parser.add_argument("--max-updates", type=int, default=None, help="stop after N updates")
-    parser.add_argument("--threads", type=int, default=1,
-                           help="torch and OpenCV threads (default 1)")
+    add_threads_arg(parser)
     parser.add_argument("--init-from", default=None, help="start from this policy file "
                         "(ppo.init_from), e.g. common/policy/data/ssag-ppo-warmstart.pt")
     add_config_args(parser)
