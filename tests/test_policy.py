@@ -615,3 +615,29 @@ def test_critic_warmup_moves_only_the_critic_then_the_actor_learns() -> None:
     stats = trainer.update(buf)
     assert stats["warmup"] == 0.0
     assert not torch.equal(mid["actor.weight"], model.state_dict()["actor.weight"])
+
+
+def test_learning_rate_is_constant_by_default_and_annealed_linearly_to_zero() -> None:
+    """§4.2's constant rate; with anneal_updates N, update u (0-based) steps at lr·(1 − u/N)
+    (cleanrl's anneal_lr), 0 from the N-th on, and the rate is the one Adam used."""
+    model = net()
+    buf = synthetic_buffer(model, 5)
+    constant = PPOTrainer(model, PPOConfig(lr=1e-3, num_minibatches=2), seed=0)
+    assert [constant.update(buf)["lr"] for _ in range(2)] == [1e-3, 1e-3]
+    trainer = PPOTrainer(net(), PPOConfig(lr=1e-3, num_minibatches=2, anneal_updates=4), seed=0)
+    seen = []
+    for _ in range(6):
+        seen.append(trainer.update(buf)["lr"])
+        assert trainer.optimizer.param_groups[0]["lr"] == seen[-1]
+    assert seen == pytest.approx([1e-3, 7.5e-4, 5e-4, 2.5e-4, 0.0, 0.0])
+    trainer.updates = 2  # a resumed run goes on from its counter
+    assert trainer.learning_rate() == pytest.approx(5e-4)
+    frozen = {k: v.clone() for k, v in trainer.model.state_dict().items()}
+    trainer.updates = 4
+    trainer.update(buf)  # lr 0: Adam moves nothing
+    assert all(torch.equal(frozen[k], v) for k, v in trainer.model.state_dict().items())
+
+
+def test_anneal_updates_must_not_be_negative() -> None:
+    with pytest.raises(ValueError, match="anneal_updates"):
+        PPOConfig(anneal_updates=-1)

@@ -176,6 +176,10 @@ class PPOConfig(Strict):
                                        "train only the critic head, the actor and the shared "
                                        "trunk frozen (PIRLNav's critic warm-up before "
                                        "fine-tuning a warm start; 0 = §4.2, none)")
+    anneal_updates: int = Field(0, ge=0, le=10_000_000, description="linear learning-rate "
+                                "decay to 0 over this many updates, cleanrl's anneal_lr "
+                                "(update u steps with lr·max(0, 1 − u/N)); 0 = §4.2's "
+                                "constant rate")
     target_kl: float | None = Field(None, gt=0, description="stop the epochs early above "
                                     "this approx. KL (None: never)")
     init_from: str | None = Field(None, min_length=1, description="policy file (save_policy) "

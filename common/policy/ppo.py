@@ -12,7 +12,8 @@ One :meth:`PPOTrainer.update` on a finished :class:`~common.policy.rollout.Rollo
    ``½ mean(max((V − R)², (V_old + clip(V − V_old, −ε, ε) − R)²))`` (clipped with
    ``clip_value``, else ``½ mean((V − R)²)``); entropy bonus; auxiliary
    :func:`room_type_loss`; ``loss = pg − c_ent H + c_v L_V + c_aux L_aux``;
-4. Adam step after clipping the global gradient norm to ``max_grad_norm``;
+4. Adam step after clipping the global gradient norm to ``max_grad_norm``, at
+   :meth:`PPOTrainer.learning_rate` (constant, §4.2, or linearly annealed);
 5. optional early stop of the epochs when the approximate KL exceeds ``target_kl``.
 
 Critic warm-up (``critic_warmup_updates``, PIRLNav's practice when fine-tuning a supervised
@@ -119,6 +120,15 @@ class PPOTrainer:
         self.generator = torch.Generator().manual_seed(int(seed))
         self.updates = 0
 
+    def learning_rate(self) -> float:
+        """Adam's rate for the next update: ``lr``, or with ``anneal_updates`` N > 0 (cleanrl's
+        linear annealing) ``lr · max(0, 1 − u/N)`` for the update after ``u`` done (resumed
+        runs go on from their counter; the critic warm-up's updates count too)."""
+        cfg = self.config
+        if cfg.anneal_updates == 0:
+            return cfg.lr
+        return cfg.lr * max(0.0, 1.0 - self.updates / cfg.anneal_updates)
+
     def update(self, buffer: RolloutBuffer) -> dict[str, float]:
         """One PPO update (module docstring); ``buffer.finish`` must have run."""
         cfg, model = self.config, self.model
@@ -128,6 +138,9 @@ class PPOTrainer:
         stats: dict[str, Tensor] = {}
         epochs_run = 0
         warmup = self.updates < cfg.critic_warmup_updates
+        lr = self.learning_rate()
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
         critic = {id(p) for p in model.critic.parameters()}
         if model.critic_privileged is not None:
             critic |= {id(p) for p in model.critic_privileged.parameters()}
@@ -161,7 +174,7 @@ class PPOTrainer:
         result = {k: float(v.detach()) for k, v in stats.items()}
         result.update(approx_kl_mean=sum(kls) / len(kls),
                       clipfrac_mean=sum(clipfracs) / len(clipfracs), epochs=float(epochs_run),
-                      warmup=float(warmup),
+                      warmup=float(warmup), lr=lr,
                       explained_variance=explained_variance(buffer.values.flatten(),
                                                             buffer.returns.flatten()))
         return result
