@@ -22,7 +22,10 @@ other settings) and
 PNGs of the first ``--pngs`` episodes per agent (trajectory; final map, rooms and graph).
 
 ``--compare A/nav.json B/nav.json`` plays nothing: it sets two runs side by side on their common
-episodes, paired, and writes ``compare.md`` / ``compare.json`` to ``--out``.
+episodes, paired, and writes ``compare.md`` / ``compare.json`` to ``--out``. ``--arms
+NAME=RUN/nav.json:AGENT,... NAME2=...`` plays nothing either: arms of runs (seeds of a recipe),
+each averaged per episode, the later arms paired against the first (:mod:`bench.nav_arms`),
+into ``arms.md`` / ``arms.json``.
 """
 
 from __future__ import annotations
@@ -69,6 +72,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--baseline", default=None,
                    help="comma-separated: compare every agent against each of these "
                         "(default: every pair)")
+    p.add_argument("--arms", nargs="+", metavar="NAME=NAV_JSON:AGENT,...", default=None,
+                   help="arms of runs averaged per episode, the later paired against the "
+                   "first (e.g. seeds of two recipes); plays nothing")
     p.add_argument("--compare", nargs=2, metavar=("A_NAV_JSON", "B_NAV_JSON"), default=None,
                    help="compare two runs' nav.json on their common episodes; plays nothing")
     p.add_argument("--resume", action="store_true",
@@ -205,8 +211,12 @@ def _compact(summary: dict, paired: dict) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> dict:
+    if args.compare and args.arms:
+        raise SystemExit("error: --compare and --arms: give one of them")
     if args.compare:
         return _run_compare(args)
+    if args.arms:
+        return _run_arms(args)
     from common.agents.harness import run_many
     from common.agents.registry import AGENTS
 
@@ -292,6 +302,22 @@ def _run_compare(args: argparse.Namespace) -> dict:
                                  for m in METRICS}}
                           for a, p in cmp["per_agent"].items()},
             "markdown": str(out / "compare.md")}
+
+
+def _run_arms(args: argparse.Namespace) -> dict:
+    from bench.nav_arms import compare_arms, parse_arm, write_arms_markdown
+
+    cmp = compare_arms([parse_arm(s) for s in args.arms])
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_arms_markdown(cmp, out / "arms.md")
+    (out / "arms.json").write_text(json.dumps(cmp))
+    print((out / "arms.md").read_text())
+    return {"arms": {n: {m: round(a[m], 4) for m in METRICS} for n, a in cmp["arms"].items()},
+            "episodes": cmp["episodes"],
+            "paired": {n: {f"d_{m}": [round(p[m][k], 4) for k in ("diff", "ci_low", "ci_high")]
+                           for m in METRICS} for n, p in cmp["paired"].items()},
+            "markdown": str(out / "arms.md")}
 
 
 def _write_episode_pngs(results, catalog, config, out: Path, per_agent: int) -> list[str]:

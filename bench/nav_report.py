@@ -175,7 +175,8 @@ def config_differences(a: dict, b: dict) -> list[str]:
     return sorted(k for k in set(fa) | set(fb) if fa.get(k) != fb.get(k))
 
 
-def _episode_key(r: EpisodeResult) -> tuple:
+def episode_key(r: EpisodeResult) -> tuple:
+    """What makes two runs' results one episode: id, scene, goal, start distance (4 places)."""
     return (r.episode_id, r.scene, r.goal, round(r.start_distance, 4))
 
 
@@ -191,9 +192,9 @@ def compare_runs(path_a: str | Path, path_b: str | Path) -> dict[str, Any]:
                          f"({sorted(ra)} vs {sorted(rb)})")
     per_agent = {}
     for agent in agents:
-        keys_a = {_episode_key(r): r for r in ra[agent]}
-        common_b = [r for r in rb[agent] if _episode_key(r) in keys_a]
-        common_a = [keys_a[_episode_key(r)] for r in common_b]
+        keys_a = {episode_key(r): r for r in ra[agent]}
+        common_b = [r for r in rb[agent] if episode_key(r) in keys_a]
+        common_a = [keys_a[episode_key(r)] for r in common_b]
         per_agent[agent] = paired_comparison(common_b, common_a)
     run_a, run_b = a["run"], b["run"]
     return {"a": str(path_a), "b": str(path_b),
