@@ -27,6 +27,8 @@ class MappingConfig(Strict):
     vision_range: float = Field(5.0, gt=0, description="m; SemExp's 100 cells")
     obstacle_min_height: float = Field(0.25, ge=0, description="m (SemExp: 25 cm)")
     obstacle_height_margin: float = Field(0.01, ge=0, description="m above the camera")
+    # Every pixel by measurement (README, issue 12): SemExp's 4 makes the map update 2.18 →
+    # 0.25 ms but costs SPL on val_std (ssag −0.022, ssag-ppo −0.029 [−0.058, −0.003]).
     frame_downscale: int = Field(1, ge=1, le=16, description="SemExp: 4 (640×480 → 160×120)")
     confidence_threshold: float = Field(0.9, ge=0, le=1, description="§4.1")
     semantic_min_height: float = Field(0.0, ge=0, description="m; lowest semantic point kept")
