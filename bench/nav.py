@@ -201,13 +201,17 @@ def _compact(summary: dict, paired: dict) -> dict[str, Any]:
                  "per_goal_success": {g: round(v["success"]["mean"], 3)
                                       for g, v in s["per_goal"].items()}}
               for a, s in summary.items()}
-    pairs = {name: {"episodes": p["episodes"],
-                    **{f"d_{m}": [round(p[m][k], 4) for k in ("diff", "ci_low", "ci_high")]
-                       for m in METRICS},
-                    "spl_ratio": [round(p["spl"][k], 3)
-                                  for k in ("ratio", "ratio_ci_low", "ratio_ci_high")]}
-             for name, p in paired.items()}
-    return {"agents": agents, "paired": pairs}
+    return {"agents": agents, "paired": {name: _pair_json(p) for name, p in paired.items()}}
+
+
+def _pair_json(p: dict) -> dict[str, Any]:
+    """One paired comparison for the JSON line: episodes, ``d_<metric>`` as [diff, low, high],
+    the SPL ratio as [ratio, low, high]."""
+    return {"episodes": p["episodes"],
+            **{f"d_{m}": [round(p[m][k], 4) for k in ("diff", "ci_low", "ci_high")]
+               for m in METRICS},
+            "spl_ratio": [round(p["spl"][k], 3)
+                          for k in ("ratio", "ratio_ci_low", "ratio_ci_high")]}
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -296,11 +300,7 @@ def _run_compare(args: argparse.Namespace) -> dict:
     print((out / "compare.md").read_text())
     return {"compare": args.compare, "commits": cmp["commits"],
             "config_differences": cmp["config_differences"],
-            "per_agent": {a: {"episodes": p["episodes"],
-                              **{f"d_{m}": [round(p[m][k], 4)
-                                            for k in ("diff", "ci_low", "ci_high")]
-                                 for m in METRICS}}
-                          for a, p in cmp["per_agent"].items()},
+            "per_agent": {a: _pair_json(p) for a, p in cmp["per_agent"].items()},
             "markdown": str(out / "compare.md")}
 
 
@@ -315,8 +315,7 @@ def _run_arms(args: argparse.Namespace) -> dict:
     print((out / "arms.md").read_text())
     return {"arms": {n: {m: round(a[m], 4) for m in METRICS} for n, a in cmp["arms"].items()},
             "episodes": cmp["episodes"],
-            "paired": {n: {f"d_{m}": [round(p[m][k], 4) for k in ("diff", "ci_low", "ci_high")]
-                           for m in METRICS} for n, p in cmp["paired"].items()},
+            "paired": {n: _pair_json(p) for n, p in cmp["paired"].items()},
             "markdown": str(out / "arms.md")}
 
 
