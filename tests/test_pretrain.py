@@ -310,6 +310,35 @@ def test_behaviour_loss_is_the_cross_entropy_of_the_poe_distribution():
     assert not torch.allclose(alone[0], logits[2])
 
 
+def test_cross_entropy_and_its_bounds_by_hand():
+    """Uniform π_θ without PoE: the cross-entropy is log(#selectable) per state, its lower
+    bound the target's own entropy; with a network it is the (unaugmented) training loss."""
+    from common.policy.network import PolicyNetwork
+    from common.policy.pretrain import cross_entropy, sequence_loss, targets
+
+    cfg = tiny_config()
+    ds = DecisionSet.concat(synthetic_rows(9, episodes=3), meta=meta())
+    q, valid = targets(ds, cfg.policy.pretrain)
+    seqs = ds.sequences()
+    got = cross_entropy(None, ds, seqs, q, valid, use_poe=False)
+    idx = np.flatnonzero(valid)
+    want_uniform = np.mean([math.log(ds.selectable[i].sum()) for i in idx])
+    want_entropy = np.mean([-sum(p * math.log(p) for p in q[i] if p > 0) for i in idx])
+    assert got["ce_uniform_selectable_nats"] == pytest.approx(want_uniform, rel=1e-5)
+    assert got["ce_nats"] == pytest.approx(want_uniform, rel=1e-5)
+    assert got["target_entropy_nats"] == pytest.approx(want_entropy, rel=1e-5)
+    assert got["target_entropy_nats"] <= got["ce_uniform_selectable_nats"]
+    # the PoE's log weights move the uniform π_θ's distribution away from uniform
+    poe = cross_entropy(None, ds, seqs, q, valid, use_poe=True)["ce_nats"]
+    assert poe != pytest.approx(want_uniform, rel=1e-3)
+    torch.manual_seed(1)
+    net = PolicyNetwork(cfg.policy, cfg.reasoning, 4).eval()
+    with torch.no_grad():
+        loss = float(sequence_loss(net, ds, seqs, q, valid, True, True))
+    assert cross_entropy(net, ds, seqs, q, valid, use_poe=True)["ce_nats"] == pytest.approx(
+        loss, rel=1e-5)
+
+
 def test_fit_keeps_the_best_epoch_and_reports_the_uniform_baseline():
     from common.policy.network import PolicyNetwork
     from common.policy.pretrain import fit
@@ -319,7 +348,9 @@ def test_fit_keeps_the_best_epoch_and_reports_the_uniform_baseline():
     net = PolicyNetwork(cfg.policy, cfg.reasoning, 4)
     hist = fit(net, ds, cfg, progress=False)
     assert len(hist.epochs) == 2 and hist.best_epoch in (0, 1)
-    assert {"regret_m", "hit", "off_path", "states"} <= set(hist.baseline)
+    assert {"regret_m", "hit", "off_path", "states", "ce_nats", "target_entropy_nats",
+            "ce_uniform_selectable_nats"} <= set(hist.baseline)
+    assert all(math.isfinite(r["holdout_ce_nats"]) for r in hist.epochs)
     best = min(r["holdout_regret_m"] for r in hist.epochs)
     assert hist.epochs[hist.best_epoch]["holdout_regret_m"] == best
 

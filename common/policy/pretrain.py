@@ -27,6 +27,12 @@ of the block the greedy agent would take
 (argmax of the behaviour distribution, ties to the block nearest the agent, as ``ssag-ppo``
 acts), its mean and the share within 0.5 m of an oracle's choice; the epoch with the lowest
 mean regret is kept. The uniform π_θ (the ``ssag`` agent's PoE choice) is the baseline.
+
+How much of the target is learnable shows in nats (:func:`cross_entropy`, reported per epoch
+as ``holdout_ce_nats``): the held-out cross-entropy of the objective's distribution against
+the target, between the target's own entropy (``target_entropy_nats``: a perfect prediction)
+and the uniform choice among selectable blocks (``ce_uniform_selectable_nats``), both in the
+baseline with the uniform π_θ under the objective (``ce_nats``).
 """
 
 from __future__ import annotations
@@ -54,7 +60,8 @@ from common.policy.network import PolicyNetwork
 from common.policy.observation import PolicyBatch
 from common.policy.pretrain_data import DecisionSet
 
-__all__ = ["HIT_METRES", "PretrainHistory", "dihedral", "dihedral_pose", "evaluate", "fit",
+__all__ = ["HIT_METRES", "PretrainHistory", "cross_entropy", "dihedral", "dihedral_pose",
+           "evaluate", "fit",
            "holdout_split", "log_priors",
            "sequence_logits", "sequence_loss", "state_batch", "targets"]
 
@@ -203,6 +210,12 @@ def sequence_logits(net: PolicyNetwork, ds: DecisionSet, seqs: list[np.ndarray],
     return (logits if block is None else logits + block), flat
 
 
+def _state_ce(scores: Tensor, qt: Tensor) -> Tensor:
+    """Per-state ``−Σ_b q_b log softmax(scores)_b`` (blocks without target mass ignored)."""
+    logp = torch.log_softmax(scores, dim=1)
+    return -(qt * torch.where(qt > 0, logp, torch.zeros_like(logp))).sum(dim=1)
+
+
 def sequence_loss(net: PolicyNetwork, ds: DecisionSet, seqs: list[np.ndarray], q: np.ndarray,
                   valid: np.ndarray, behaviour: bool, use_poe: bool,
                   transform: tuple[bool, bool, bool] | None = None) -> Tensor:
@@ -211,9 +224,8 @@ def sequence_loss(net: PolicyNetwork, ds: DecisionSet, seqs: list[np.ndarray], q
     logits, flat = sequence_logits(net, ds, seqs, transform)
     g = ds.grid_size
     prior = _grid_rows(log_priors(ds, flat, use_poe and behaviour), g, transform)
-    logp = torch.log_softmax(logits + prior, dim=1)
     qt = _grid_rows(torch.from_numpy(q[flat]), g, transform)
-    ce = -(qt * torch.where(qt > 0, logp, torch.zeros_like(logp))).sum(dim=1)
+    ce = _state_ce(logits + prior, qt)
     v = torch.from_numpy(valid[flat])
     return ce[v].mean() if bool(v.any()) else ce.sum() * 0.0
 
@@ -267,6 +279,37 @@ def evaluate(net: PolicyNetwork | None, ds: DecisionSet, seqs: list[np.ndarray],
     return _summary(pairs)
 
 
+@torch.no_grad()
+def cross_entropy(net: PolicyNetwork | None, ds: DecisionSet, seqs: list[np.ndarray],
+                  q: np.ndarray, valid: np.ndarray, use_poe: bool,
+                  batch: int = 16) -> dict[str, float]:
+    """Mean cross-entropy (nats) over the valid states of ``seqs`` of the distribution
+    ``softmax(logits + log w)`` (``use_poe``; else π_θ alone, masked) against the target
+    ``q`` (``ce_nats``; ``net`` None: a uniform π_θ), and its two bounds: the target's own
+    entropy (``target_entropy_nats``) and the uniform choice among selectable blocks
+    (``ce_uniform_selectable_nats``)."""
+    ce, uniform, entropy = [], [], []
+    for k in range(0, len(seqs), batch):
+        part = seqs[k:k + batch]
+        if net is None:
+            flat = np.concatenate(part)
+            logits = torch.zeros((len(flat), ds.selectable.shape[1]))
+        else:
+            logits, flat = sequence_logits(net, ds, part)
+        v = torch.from_numpy(valid[flat])
+        qt = torch.from_numpy(q[flat])
+        ce.append(_state_ce(logits + log_priors(ds, flat, use_poe), qt)[v])
+        uniform.append(_state_ce(log_priors(ds, flat, False), qt)[v])
+        entropy.append(-(qt * torch.log(torch.where(qt > 0, qt, torch.ones_like(qt))))
+                       .sum(dim=1)[v])
+    if not ce or not int(sum(len(c) for c in ce)):
+        return {"ce_nats": math.nan, "target_entropy_nats": math.nan,
+                "ce_uniform_selectable_nats": math.nan}
+    return {"ce_nats": float(torch.cat(ce).double().mean()),
+            "target_entropy_nats": float(torch.cat(entropy).double().mean()),
+            "ce_uniform_selectable_nats": float(torch.cat(uniform).double().mean())}
+
+
 @dataclass
 class PretrainHistory:
     """Per-epoch figures of :func:`fit`."""
@@ -300,6 +343,7 @@ def fit(net: PolicyNetwork, ds: DecisionSet, config: SSAGConfig, epochs: int | N
     hist = PretrainHistory()
     eval_seqs = held or train
     hist.baseline = evaluate(None, ds, eval_seqs, use_poe, map_size, pcfg.interval_distance)
+    hist.baseline.update(cross_entropy(None, ds, eval_seqs, q, valid, use_poe and behaviour))
     best = (math.inf, None)
     net.eval()  # no dropout: the function that acts
     for epoch in range(epochs or pcfg.epochs):
@@ -324,6 +368,8 @@ def fit(net: PolicyNetwork, ds: DecisionSet, config: SSAGConfig, epochs: int | N
         row.update({f"holdout_{k}": v for k, v in
                     evaluate(net, ds, eval_seqs, use_poe, map_size,
                              pcfg.interval_distance).items()})
+        row["holdout_ce_nats"] = cross_entropy(net, ds, eval_seqs, q, valid,
+                                               use_poe and behaviour)["ce_nats"]
         hist.epochs.append(row)
         tqdm.write(json.dumps(row))
         if row["holdout_regret_m"] < best[0]:
@@ -351,8 +397,14 @@ def plot_history(hist: PretrainHistory, path: str | Path, title: str) -> None:
 
     ep = [r["epoch"] for r in hist.epochs]
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    ax[0].plot(ep, [r["train_loss"] for r in hist.epochs], marker="o")
-    ax[0].set(xlabel="epoch", ylabel="cross-entropy", title="train loss")
+    ax[0].plot(ep, [r["train_loss"] for r in hist.epochs], marker="o", label="train loss")
+    ax[0].plot(ep, [r.get("holdout_ce_nats", math.nan) for r in hist.epochs], marker="o",
+               label="held-out")
+    for key, label, ls in (("ce_uniform_selectable_nats", "uniform over selectable", ":"),
+                           ("target_entropy_nats", "target entropy (perfect)", "--")):
+        ax[0].axhline(hist.baseline.get(key, math.nan), color="gray", ls=ls, label=label)
+    ax[0].set(xlabel="epoch", ylabel="nats", title="cross-entropy against the target")
+    ax[0].legend()
     ax[1].plot(ep, [r["holdout_regret_m"] for r in hist.epochs], marker="o", label="π_θ")
     ax[1].axhline(hist.baseline.get("regret_m", math.nan), color="gray", ls="--",
                   label="uniform π (ssag)")
