@@ -39,9 +39,14 @@ class PretrainConfig(Strict):
     # One decision per graph_interval (25) steps of 0.25 m, about a fifth of them turns.
     interval_distance: float = Field(5.0, ge=0, le=100, description="m, L of the 'horizon' "
                                      "target and of the regret that chooses the epoch")
-    objective: PretrainObjective = Field("behaviour", description="'behaviour': cross-entropy "
-                                         "of the distribution the agent samples (π_θ·PoE "
-                                         "experts, Eq. 11); 'policy': of π_θ alone")
+    # Measured (README, "Train π_θ alone"): the experts' log-weights (down to 2·log ε) sit
+    # inside the behaviour loss, and the network spends itself undoing them; trained alone and
+    # multiplied with the same experts when acting, π_θ learns more of the target (held-out
+    # cross-entropy) and plays better (paired SPL over seeds).
+    objective: PretrainObjective = Field("policy", description="'policy': cross-entropy of "
+                                         "π_θ alone (masked), multiplied with the PoE "
+                                         "experts when acting (Eq. 11); 'behaviour': of the "
+                                         "distribution the agent samples (π_θ·PoE experts)")
     tau: float = Field(1.0, gt=0, le=100, description="m, temperature of the horizon and "
                        "detour targets")
     potential_horizon: float = Field(10.0, gt=0, description="m, H of PONI's object "

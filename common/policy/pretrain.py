@@ -61,9 +61,8 @@ from common.policy.observation import PolicyBatch
 from common.policy.pretrain_data import DecisionSet
 
 __all__ = ["HIT_METRES", "PretrainHistory", "cross_entropy", "dihedral", "dihedral_pose",
-           "evaluate", "fit",
-           "holdout_split", "log_priors",
-           "sequence_logits", "sequence_loss", "state_batch", "targets"]
+           "evaluate", "fit", "holdout_split", "log_priors", "sequence_logits", "sequence_loss",
+           "state_batch", "targets"]
 
 #: A greedy pick within this many metres of an oracle's counts as a hit.
 HIT_METRES = 0.5
