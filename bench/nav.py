@@ -66,6 +66,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="a standard episode set (bench/episodes/val_std.json, val_long.json)")
     p.add_argument("--episodes", type=int, default=None,
                    help="episodes to play (default: all of --episodes-file, else 30)")
+    p.add_argument("--skip", type=int, default=0,
+                   help="start after the first K episodes (a held-out slice of the same set)")
     p.add_argument("--seed", type=int, default=0, help="generated episodes only")
     p.add_argument("--min-start-distance", type=float, default=0.0,
                    help="m; generated episodes only: starts at least this far from the goal")
@@ -100,6 +102,9 @@ def _episodes(args: argparse.Namespace, cfg, cat) -> tuple[list, dict[str, Any],
 
     if args.episodes is not None and args.episodes < 1:
         raise SystemExit(f"error: --episodes must be >= 1, got {args.episodes}")
+    if args.skip < 0:
+        raise SystemExit(f"error: --skip must be >= 0, got {args.skip}")
+    end = None if args.episodes is None else args.skip + args.episodes
     if args.episodes_file:
         from common.world.task.episode_sets import check_episode_set
         from common.world.task.episodes import EpisodeFileError, load_episode_file
@@ -112,11 +117,11 @@ def _episodes(args: argparse.Namespace, cfg, cat) -> tuple[list, dict[str, Any],
             raise SystemExit(f"error: {e}") from None
         source = {"file": str(args.episodes_file), "protocol": meta["protocol"],
                   "split": meta.get("split"), "file_sha256": _digest(episodes)}
-        if args.episodes is not None:
-            episodes = episodes[: args.episodes]
+        episodes = episodes[args.skip:end]
     else:
-        episodes = benchmark_episodes(cat, cfg, args.split, args.episodes or 30, seed=args.seed,
-                                      min_start_distance=args.min_start_distance)
+        episodes = benchmark_episodes(cat, cfg, args.split, args.skip + (args.episodes or 30),
+                                      seed=args.seed,
+                                      min_start_distance=args.min_start_distance)[args.skip:]
         source = {"generated": True, "split": args.split, "seed": args.seed,
                   "min_start_distance": args.min_start_distance}
     if not episodes:

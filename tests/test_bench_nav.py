@@ -91,3 +91,18 @@ def test_a_new_run_moves_the_old_results_aside(tmp_path: Path, capsys) -> None:
     kept = list(tmp_path.glob("progress.*.jsonl"))
     assert len(kept) == 1 and kept[0].read_text() == first
     assert (tmp_path / "progress.jsonl").exists()
+
+
+@needs_data
+def test_skip_plays_the_slice_after_the_first_k(tmp_path: Path, capsys) -> None:
+    from common.world.task.episodes import load_episode_file
+
+    third = load_episode_file(VAL_STD)[0][2]
+    out = tmp_path / "skip"
+    res = _nav(capsys, "--agents", "oracle-path", "--episodes-file", str(VAL_STD), "--skip", "2",
+               "--episodes", "1", "--out", str(out))
+    assert res["episodes"] == 1
+    played = json.loads((out / "nav.json").read_text())["episodes"]["oracle-path"]
+    assert [r["scene"] for r in played] == [third.scene]  # the first three are other scenes
+    with pytest.raises(SystemExit, match="--skip must be >= 0"):
+        _nav(capsys, "--agents", "oracle-path", "--episodes-file", str(VAL_STD), "--skip", "-1")
