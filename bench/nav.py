@@ -117,6 +117,9 @@ def _episodes(args: argparse.Namespace, cfg, cat) -> tuple[list, dict[str, Any],
             raise SystemExit(f"error: {e}") from None
         source = {"file": str(args.episodes_file), "protocol": meta["protocol"],
                   "split": meta.get("split"), "file_sha256": _digest(episodes)}
+        if args.skip >= len(episodes):
+            raise SystemExit(f"error: --skip {args.skip} leaves no episodes of "
+                             f"{args.episodes_file} ({len(episodes)} in all)")
         episodes = episodes[args.skip:end]
     else:
         episodes = benchmark_episodes(cat, cfg, args.split, args.skip + (args.episodes or 30),

@@ -106,3 +106,5 @@ def test_skip_plays_the_slice_after_the_first_k(tmp_path: Path, capsys) -> None:
     assert [r["scene"] for r in played] == [third.scene]  # the first three are other scenes
     with pytest.raises(SystemExit, match="--skip must be >= 0"):
         _nav(capsys, "--agents", "oracle-path", "--episodes-file", str(VAL_STD), "--skip", "-1")
+    with pytest.raises(SystemExit, match=r"--skip 300 leaves no episodes of .*val_std.json"):
+        _nav(capsys, "--agents", "oracle-path", "--episodes-file", str(VAL_STD), "--skip", "300")

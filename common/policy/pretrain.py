@@ -61,8 +61,8 @@ from common.policy.observation import PolicyBatch
 from common.policy.pretrain_data import DecisionSet
 
 __all__ = ["HIT_METRES", "PretrainHistory", "cross_entropy", "dihedral", "dihedral_pose",
-           "evaluate", "fit", "holdout_split", "log_priors", "sequence_logits", "sequence_loss",
-           "state_batch", "targets"]
+           "evaluate", "fit", "holdout_split", "log_priors", "logit_chunks", "sequence_logits",
+           "sequence_loss", "state_batch", "targets"]
 
 #: A greedy pick within this many metres of an oracle's counts as a hit.
 HIT_METRES = 0.5
@@ -258,43 +258,50 @@ def _summary(pairs: list[tuple[float, float]]) -> dict[str, float]:
             "states": int(len(r))}
 
 
-@torch.no_grad()
-def evaluate(net: PolicyNetwork | None, ds: DecisionSet, seqs: list[np.ndarray],
-             use_poe: bool, map_size: int, interval: float,
-             batch: int = 16) -> dict[str, float]:
-    """Greedy regret of ``net`` (None: a uniform π_θ) on ``seqs`` (module docstring):
-    ``regret_m`` with the horizon ``interval`` (the one that chooses the epoch),
-    ``detour_regret_m`` without; an infinite regret (a block off every true path, share
-    ``off_path``) counts as :data:`UNREACHABLE_REGRET` in the means."""
-    pairs: list[tuple[float, float]] = []
-    for k in range(0, len(seqs), batch):
-        part = seqs[k:k + batch]
-        if net is None:
-            pairs += _greedy_regrets(ds, np.concatenate(part), None, use_poe, map_size,
-                                     interval)
-        else:
-            logits, flat = sequence_logits(net, ds, part)
-            pairs += _greedy_regrets(ds, flat, logits, use_poe, map_size, interval)
-    return _summary(pairs)
+Chunks = list[tuple[Tensor, np.ndarray]]
 
 
 @torch.no_grad()
-def cross_entropy(net: PolicyNetwork | None, ds: DecisionSet, seqs: list[np.ndarray],
-                  q: np.ndarray, valid: np.ndarray, use_poe: bool,
-                  batch: int = 16) -> dict[str, float]:
-    """Mean cross-entropy (nats) over the valid states of ``seqs`` of the distribution
-    ``softmax(logits + log w)`` (``use_poe``; else π_θ alone, masked) against the target
-    ``q`` (``ce_nats``; ``net`` None: a uniform π_θ), and its two bounds: the target's own
-    entropy (``target_entropy_nats``) and the uniform choice among selectable blocks
-    (``ce_uniform_selectable_nats``)."""
-    ce, uniform, entropy = [], [], []
+def logit_chunks(net: PolicyNetwork | None, ds: DecisionSet, seqs: list[np.ndarray],
+                 batch: int = 16) -> Chunks:
+    """``(logits, flat state indices)`` of ``net`` over ``seqs``, ``batch`` sequences at a time
+    (``net`` None: zero logits, a uniform π_θ): one forward pass that :func:`evaluate` and
+    :func:`cross_entropy` can share."""
+    out = []
     for k in range(0, len(seqs), batch):
         part = seqs[k:k + batch]
         if net is None:
             flat = np.concatenate(part)
-            logits = torch.zeros((len(flat), ds.selectable.shape[1]))
+            out.append((torch.zeros((len(flat), ds.selectable.shape[1])), flat))
         else:
-            logits, flat = sequence_logits(net, ds, part)
+            out.append(sequence_logits(net, ds, part))
+    return out
+
+
+def evaluate(net: PolicyNetwork | None, ds: DecisionSet, seqs: list[np.ndarray],
+             use_poe: bool, map_size: int, interval: float,
+             batch: int = 16, chunks: Chunks | None = None) -> dict[str, float]:
+    """Greedy regret of ``net`` (None: a uniform π_θ) on ``seqs`` (module docstring):
+    ``regret_m`` with the horizon ``interval`` (the one that chooses the epoch),
+    ``detour_regret_m`` without; an infinite regret (a block off every true path, share
+    ``off_path``) counts as :data:`UNREACHABLE_REGRET` in the means. ``chunks``: the
+    :func:`logit_chunks` of the same ``net`` and ``seqs``, when already computed."""
+    pairs: list[tuple[float, float]] = []
+    for logits, flat in chunks if chunks is not None else logit_chunks(net, ds, seqs, batch):
+        pairs += _greedy_regrets(ds, flat, logits, use_poe, map_size, interval)
+    return _summary(pairs)
+
+
+def cross_entropy(net: PolicyNetwork | None, ds: DecisionSet, seqs: list[np.ndarray],
+                  q: np.ndarray, valid: np.ndarray, use_poe: bool,
+                  batch: int = 16, chunks: Chunks | None = None) -> dict[str, float]:
+    """Mean cross-entropy (nats) over the valid states of ``seqs`` of the distribution
+    ``softmax(logits + log w)`` (``use_poe``; else π_θ alone, masked) against the target
+    ``q`` (``ce_nats``; ``net`` None: a uniform π_θ), and its two bounds: the target's own
+    entropy (``target_entropy_nats``) and the uniform choice among selectable blocks
+    (``ce_uniform_selectable_nats``). ``chunks`` as :func:`evaluate`."""
+    ce, uniform, entropy = [], [], []
+    for logits, flat in chunks if chunks is not None else logit_chunks(net, ds, seqs, batch):
         v = torch.from_numpy(valid[flat])
         qt = torch.from_numpy(q[flat])
         ce.append(_state_ce(logits + log_priors(ds, flat, use_poe), qt)[v])
@@ -341,8 +348,11 @@ def fit(net: PolicyNetwork, ds: DecisionSet, config: SSAGConfig, epochs: int | N
     torch.manual_seed(pcfg.seed)
     hist = PretrainHistory()
     eval_seqs = held or train
-    hist.baseline = evaluate(None, ds, eval_seqs, use_poe, map_size, pcfg.interval_distance)
-    hist.baseline.update(cross_entropy(None, ds, eval_seqs, q, valid, use_poe and behaviour))
+    chunks = logit_chunks(None, ds, eval_seqs)
+    hist.baseline = evaluate(None, ds, eval_seqs, use_poe, map_size, pcfg.interval_distance,
+                             chunks=chunks)
+    hist.baseline.update(cross_entropy(None, ds, eval_seqs, q, valid, use_poe and behaviour,
+                                       chunks=chunks))
     best = (math.inf, None)
     net.eval()  # no dropout: the function that acts
     for epoch in range(epochs or pcfg.epochs):
@@ -364,11 +374,12 @@ def fit(net: PolicyNetwork, ds: DecisionSet, config: SSAGConfig, epochs: int | N
             bar.set_postfix_str(f"loss {np.mean(losses):.3f}")
         row = {"epoch": epoch, "train_loss": float(np.mean(losses)),
                "seconds": time.perf_counter() - t0}
+        chunks = logit_chunks(net, ds, eval_seqs)
         row.update({f"holdout_{k}": v for k, v in
-                    evaluate(net, ds, eval_seqs, use_poe, map_size,
-                             pcfg.interval_distance).items()})
+                    evaluate(net, ds, eval_seqs, use_poe, map_size, pcfg.interval_distance,
+                             chunks=chunks).items()})
         row["holdout_ce_nats"] = cross_entropy(net, ds, eval_seqs, q, valid,
-                                               use_poe and behaviour)["ce_nats"]
+                                               use_poe and behaviour, chunks=chunks)["ce_nats"]
         hist.epochs.append(row)
         tqdm.write(json.dumps(row))
         if row["holdout_regret_m"] < best[0]:
