@@ -9,7 +9,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.ssag.shape_features import GEO_NAMES, measure_shape, shape_features
+from common.ssag.shape_features import (
+    GEO_NAMES,
+    measure_shape,
+    min_area_rect_sides,
+    shape_features,
+)
 
 RES = 0.05
 SQRT2 = math.sqrt(2.0)
@@ -150,3 +155,21 @@ def test_invariant_under_translation_and_grid_symmetries(m: np.ndarray, dy: int,
     moved[dy:dy + m.shape[0], dx:dx + m.shape[1]] = m
     for other in (moved, m.T, m[::-1], m[:, ::-1], np.rot90(m)):
         np.testing.assert_allclose(shape_features(other, RES), f, atol=1e-5)
+
+
+def test_tied_minimum_rectangles_take_the_squarest() -> None:
+    # The hull of these two blocks has two minimum-area rectangles, 4 × 6 and
+    # 3.33 × 7.21 (both 24 cells²), met in a different order by the transposed mask.
+    m_ = np.zeros((4, 11), dtype=bool)
+    m_[0, 5:8] = True
+    m_[2:4, 8:11] = True
+    for other in (m_, m_.T, np.rot90(m_)):
+        m = measure_shape(other)
+        assert (m.rect_minor, m.rect_major) == pytest.approx((4.0, 6.0), abs=1e-9)
+
+
+def test_min_area_rect_of_a_rotated_rectangle() -> None:
+    # a 2 × 5 rectangle turned by 30°: the calipers find its own sides
+    c, s = math.cos(math.pi / 6), math.sin(math.pi / 6)
+    box = np.array([[0, 0], [5, 0], [5, 2], [0, 2]], dtype=float) @ np.array([[c, s], [-s, c]])
+    assert min_area_rect_sides(box) == pytest.approx((2.0, 5.0))

@@ -15,7 +15,7 @@ Edge ``e = (s, t)`` (``edge_index[:, e]``, PyG's source → target) describes th
 the map frame: x = column, y = row, cell centres at +½; normalised values clipped to [0, 1]
 except the azimuth):
 
-0. door width: the longer side of the minimum-area rectangle (``cv2.minAreaRect``) of the
+0. door width: the longer side of the minimum-area rectangle (``min_area_rect_sides``) of the
    cells of ``A`` taken as unit squares, × res, / ``door_width_norm``. Exact for a straight
    axis-aligned passage ``w ≥ 2r`` cells wide (``A`` is ``w × 2r``); narrower ones read
    ``2r`` cells. Several openings between the same two rooms read as one spanning them all.
@@ -44,6 +44,7 @@ import numpy as np
 from numba import njit
 
 from common.config import GraphConfig
+from common.ssag.shape_features import min_area_rect_sides
 
 EDGE_FEATURE_NAMES: tuple[str, ...] = (
     "door_width", "door_to_source", "door_to_target", "centroid_distance", "azimuth",
@@ -187,8 +188,7 @@ def door_width_cells(rows: np.ndarray, cols: np.ndarray) -> float:
     pts = np.stack([cols, rows], axis=1).astype(np.float32).reshape(-1, 1, 2)
     hull = cv2.convexHull(pts).reshape(-1, 1, 2)
     corners = (hull + _CORNERS[None, :, :]).reshape(-1, 2)
-    (_, _), (w, h), _ = cv2.minAreaRect(corners)
-    return float(max(w, h))
+    return min_area_rect_sides(cv2.convexHull(corners).reshape(-1, 2))[1]
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,13 @@ outline's cells, as unit squares; ``a ≤ b`` the sides of the minimum-area rect
                come out ``2 − √2 ≈ 0.586`` cells short per reflex corner (an L-shape: 1 corner).
                Slanted walls are measured by the chain code (≈ +6 % on a digital disk) instead of
                the staircase of cell edges (up to +41 %).
-``aspect``     ``a / b`` of ``cv2.minAreaRect`` of ``H`` (1 for a square, 0.1 for a 1 × 10 m
-               corridor); a×b cells give exactly ``min(a,b)/max(a,b)``.
+``aspect``     ``a / b`` of the minimum-area rectangle of ``H`` (1 for a square, 0.1 for a
+               1 × 10 m corridor); a×b cells give exactly ``min(a,b)/max(a,b)``. The
+               rectangle is found by rotating calipers (one side on a hull edge, Freeman &
+               Shapira 1975); where several rectangles tie on area (e.g. 4 × 6 and
+               3.33 × 7.21 around one hull), the squarest is taken, so that the aspect does not
+               depend on the map's orientation (``cv2.minAreaRect`` returns whichever it meets
+               first).
 ``convexity``  solidity ``A / area(H)`` (Russ, *The Image Processing Handbook*, "solidity"):
                1 for convex outlines; ``H`` covers every cell, so ≤ 1.
 ``compactness`` isoperimetric quotient ``min(1, 4πA / P²)`` (Polsby–Popper): 1 for a disk,
@@ -101,9 +106,32 @@ def measure_u8(mask: np.ndarray) -> ShapeMeasures:
     hull = cv2.convexHull(corners)
     hull_area = float(cv2.contourArea(hull))
     hull_perimeter = float(cv2.arcLength(hull, True))
-    (_, _), (w, h), _ = cv2.minAreaRect(hull)
-    return ShapeMeasures(area, perimeter, hull_area, hull_perimeter, float(min(w, h)),
-                         float(max(w, h)))
+    minor, major = min_area_rect_sides(hull.reshape(-1, 2))
+    return ShapeMeasures(area, perimeter, hull_area, hull_perimeter, minor, major)
+
+
+def min_area_rect_sides(hull: np.ndarray) -> tuple[float, float]:
+    """(shorter, longer) side of the minimum-area enclosing rectangle of a convex polygon
+    (n, 2), by rotating calipers: the optimum has a side on one of the polygon's edges
+    (Freeman & Shapira 1975). Ties on area (relative 1e-9) go to the squarest rectangle."""
+    p = np.asarray(hull, dtype=np.float64).reshape(-1, 2)
+    if len(p) < 3:
+        ext = p.max(axis=0) - p.min(axis=0) if len(p) else np.zeros(2)
+        return float(ext.min()), float(ext.max())
+    edge = np.roll(p, -1, axis=0) - p
+    length = np.hypot(edge[:, 0], edge[:, 1])
+    keep = length > 0
+    u = edge[keep] / length[keep, None]  # (e, 2) unit edge directions
+    along = p @ u.T  # (n, e) projections on each edge ...
+    across = p @ np.stack([-u[:, 1], u[:, 0]], axis=1).T  # ... and on its normal
+    w = along.max(axis=0) - along.min(axis=0)
+    h = across.max(axis=0) - across.min(axis=0)
+    area = w * h
+    tied = area <= area.min() * (1 + 1e-9) + 1e-12
+    minor, major = np.minimum(w, h), np.maximum(w, h)
+    aspect = np.where(major > 0, minor / np.where(major > 0, major, 1.0), 1.0)
+    k = np.flatnonzero(tied)[np.argmax(aspect[tied])]
+    return float(minor[k]), float(major[k])
 
 
 def measure_shape(mask: np.ndarray) -> ShapeMeasures:
