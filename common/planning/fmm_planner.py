@@ -11,8 +11,9 @@ Method (FMM)" (§3.4) and says nothing more; this follows SemExp's planner (NOTE
   by a margin, each side at most ``max_cells``. Along an axis where that box is too long, the
   window keeps the agent ``margin`` cells from its near edge and extends towards the goal.
 * **Distance field** (:func:`distance_field`): geodesic distance from the goal cells through the
-  traversable cells, by :func:`common.world.task.geodesic.geodesic_distance` (scikit-fmm, second
-  order, half-cell corrected: metres between cell centres, ``inf`` where unreachable).
+  traversable cells, by :func:`common.world.task.geodesic.geodesic_distance` (scikit-fmm's
+  second-order march, ported to numba; half-cell corrected: metres between cell centres,
+  ``inf`` where unreachable).
 * **Path** (:func:`descend`): steepest descent of that field over the 8 neighbours, never onto
   an unreachable cell and never cutting a corner (a diagonal step needs both orthogonal
   neighbours reachable), so the path stays on traversable cells.

@@ -2,7 +2,8 @@
 ObjectNav episode: the success region and the distance to it.
 
 Distances (:func:`geodesic_distance`)
-    The eikonal equation ``|∇d| = 1`` is solved by ``skfmm.distance`` (second order) on the
+    The eikonal equation ``|∇d| = 1`` is solved by scikit-fmm's second-order march (our numba
+    port, :mod:`common.world.task.fast_marching`, identical to ``skfmm.distance``) on the
     traversable cells, so distances follow straight lines in open space instead of the 4- or
     8-neighbour staircases of a graph search. Non-traversable cells are masked: the front never
     enters them, and it moves between 4-neighbours only, so two obstacles touching at a corner
@@ -71,11 +72,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import skfmm
 
 from common.categories import GOAL_CLASSES, check_goal_index
 from common.config import AgentConfig, TaskConfig
 from common.world.scene import Scene, object_footprint
+from common.world.task.fast_marching import march_from_sources
 
 log = logging.getLogger(__name__)
 
@@ -124,13 +125,12 @@ def geodesic_distance(traversable: np.ndarray, sources: np.ndarray, res: float,
     domain = trav | src
     if not _has_front(src, domain & ~src):
         return out  # no traversable non-source cell touches a source: nothing to march
-    phi = np.ma.MaskedArray(np.where(src, -1.0, 1.0), mask=~domain)
-    if max_distance is None:
-        d = skfmm.distance(phi, dx=1.0, order=2)  # in cells
-    else:  # skfmm's narrow band is in cells of the raw (uncorrected) distance; 0 means "none"
-        d = skfmm.distance(phi, dx=1.0, order=2, narrow=max(max_distance / res - 0.5, 1.0))
-    reached = domain & ~src & ~np.ma.getmaskarray(d)
-    out[reached] = ((np.ma.getdata(d)[reached] + 0.5) * res).astype(np.float32)
+    # scikit-fmm's march, bit for bit, outside the sources (common/world/task/fast_marching.py);
+    # the narrow band is in cells of the raw (uncorrected) distance, 0 means "none"
+    narrow = 0.0 if max_distance is None else max(max_distance / res - 0.5, 1.0)
+    d = march_from_sources(domain, src, narrow)  # in cells, inf where not reached
+    reached = np.isfinite(d)
+    out[reached] = ((d[reached] + 0.5) * res).astype(np.float32)
     if max_distance is not None:
         out[out > max_distance] = np.inf
     return out
