@@ -7,8 +7,9 @@ same frozen initialisation (the zero level half-way between a source and its nei
 same second-order upwind update with its first-order fallbacks, the same heap keys, the same
 batches of equal keys frozen together, the same narrow-band stop, and the same floating-point
 operations in the same order. It is for the planner, which marches a fresh field almost every
-step: scikit-fmm also marches the inside of the sources, allocates per call and spends about
-300–500 ns per cell; this kernel spends a fraction of that.
+step: scikit-fmm also marches the inside of the sources, allocates per call and checks bounds
+at every neighbour; this kernel skips the inside, pads the grid with two masked cells instead of
+bounds checks and reuses its scratch, and is about 1.7× faster (480² open grid: 44 vs 77 ms).
 
 Why only the outside is enough: a non-source cell that touches a source is frozen at the start
 (it borders the zero level), so every cell the march updates has only non-source 4-neighbours,
