@@ -80,3 +80,17 @@ def test_empty_and_mismatched_inputs() -> None:
     assert march_from_sources(np.zeros((0, 3), bool), np.zeros((0, 3), bool)).shape == (0, 3)
     with pytest.raises(ValueError, match="one 2-D shape"):
         march_from_sources(np.ones((3, 3), bool), np.ones((3, 4), bool))
+
+
+def test_a_grid_beyond_the_kept_scratch_is_marched_alike(monkeypatch: pytest.MonkeyPatch) -> None:
+    import common.world.task.fast_marching as fm
+
+    rng = np.random.default_rng(3)
+    domain = rng.random((30, 40)) > 0.2
+    sources = np.zeros_like(domain)
+    sources[10:12, 5:9] = True
+    domain |= sources
+    kept = march_from_sources(domain, sources)
+    monkeypatch.setattr(fm, "KEEP_CELLS", 100)  # below this grid's (30+4)·(40+4) cells
+    np.testing.assert_array_equal(march_from_sources(domain, sources), kept)
+    np.testing.assert_array_equal(kept, skfmm_outside(domain, sources, 0.0))

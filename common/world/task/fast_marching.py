@@ -245,22 +245,33 @@ def _march(domain, sources, narrow, out, flag, src, border, dist, keys, addrs, p
             out[r, c] = dist[i] if flag[i] == FROZEN and not src[i] else np.inf
 
 
+#: padded cells up to which a thread keeps its scratch between calls (≈ 35 bytes per cell:
+#: ≈ 21 MB); a larger grid (a whole big scene's goal field, computed once and cached) gets
+#: arrays of its own that are freed after the call
+KEEP_CELLS = 600_000
+
+
+def _arrays(n: int) -> tuple[np.ndarray, ...]:
+    return (np.empty(n, np.int8), np.empty(n, np.bool_), np.empty(n, np.bool_),
+            np.empty(n, np.float64), np.empty(n, np.float64),
+            np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64))
+
+
 class _Scratch(threading.local):
     """Per-thread work arrays of the march, grown on demand and reused: a fresh set per call
-    (≈ 35 bytes per cell, 8 MB for a 480² window) costs page faults and evicts the caller's
-    data from the caches, more than the march saves."""
+    (8 MB for the planner's 480² window) costs page faults and evicts the caller's data from
+    the caches, more than the march saves."""
 
     def __init__(self) -> None:
         self.size = 0
         self.arrays: tuple[np.ndarray, ...] = ()
 
     def take(self, total: int) -> tuple[np.ndarray, ...]:
+        if total > KEEP_CELLS:
+            return _arrays(total)
         if total > self.size:
-            n = max(total, 2 * self.size)
-            self.arrays = (np.empty(n, np.int8), np.empty(n, np.bool_), np.empty(n, np.bool_),
-                           np.empty(n, np.float64), np.empty(n, np.float64),
-                           np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64))
-            self.size = n
+            self.size = min(max(total, 2 * self.size), KEEP_CELLS)
+            self.arrays = _arrays(self.size)
         return self.arrays
 
 
