@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.world.task.fast_marching import march_from_sources
+from common.world.task.geodesic import _has_front
 
 
 def skfmm_outside(domain: np.ndarray, sources: np.ndarray, narrow: float) -> np.ndarray:
@@ -34,17 +35,11 @@ def grids(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, float]:
     return domain, sources, narrow
 
 
-def has_front(domain: np.ndarray, sources: np.ndarray) -> bool:
-    free = domain & ~sources
-    return bool((sources[1:] & free[:-1]).any() or (sources[:-1] & free[1:]).any()
-                or (sources[:, 1:] & free[:, :-1]).any() or (sources[:, :-1] & free[:, 1:]).any())
-
-
 @settings(max_examples=150, deadline=None)
 @given(grids())
 def test_bit_identical_to_scikit_fmm(g: tuple[np.ndarray, np.ndarray, float]) -> None:
     domain, sources, narrow = g
-    if not has_front(domain, sources):  # scikit-fmm refuses a field with no zero level
+    if not _has_front(sources, domain & ~sources):  # skfmm refuses a field with no zero level
         return
     np.testing.assert_array_equal(march_from_sources(domain, sources, narrow),
                                   skfmm_outside(domain, sources, narrow))
