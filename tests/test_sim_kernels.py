@@ -224,14 +224,12 @@ def projection_frames(draw):
     return depth, labels, conf, pose, draw(st.sampled_from([1, 2, 3]))
 
 
-@settings(max_examples=80, deadline=None)
-@given(projection_frames(), st.booleans())
-def test_projection_equals_the_reference_kernel(frame, fill) -> None:
+def _assert_projection_equals_reference(depth, labels, conf, pose, step, fill) -> None:
     from common.config import MappingConfig, SensorConfig
     from common.mapping import projection as pj
     from tests.reference_projection_kernel import project_frame_reference
 
-    depth, labels, conf, (x, y, yaw), step = frame
+    x, y, yaw = pose
     sensor = SensorConfig(width=64, height=48)
     table = pj.pixel_table(sensor, step)
     # the reference is the kernel of before explored_high_points: SemExp's explored rule
@@ -241,6 +239,9 @@ def test_projection_equals_the_reference_kernel(frame, fill) -> None:
         grid = np.zeros((19, 200, 200), np.float32)
         grid[1, 90:110, 90:110] = 1.0  # some cells explored already
         k = pj.ProjectionScratch.for_table(table)
+        if kernel is project_frame_reference:  # its own scratch: int64 cells, uint8 codes
+            k = pj.ProjectionScratch(k.dirs, k.cells.astype(np.int64),
+                                     k.codes.astype(np.uint8), k.counts)
         st_ = np.zeros(pj.N_STATS, np.int64)
         for dyaw in (0.0, 0.3):  # two frames into one grid
             kernel(depth, labels, conf, table.rows, table.yc, table.col0, step, table.xc,
@@ -250,3 +251,20 @@ def test_projection_equals_the_reference_kernel(frame, fill) -> None:
         stats.append(st_)
     np.testing.assert_array_equal(grids[0], grids[1])
     np.testing.assert_array_equal(stats[0], stats[1])
+
+
+@settings(max_examples=80, deadline=None)
+@given(projection_frames(), st.booleans())
+def test_projection_equals_the_reference_kernel(frame, fill) -> None:
+    depth, labels, conf, pose, step = frame
+    _assert_projection_equals_reference(depth, labels, conf, pose, step, fill)
+
+
+@settings(max_examples=20, deadline=None)
+@given(projection_frames(), st.sampled_from([-3.0, 13.0, -6.0e7, 6.0e7, 2.0e8]),
+       st.booleans())
+def test_projection_from_outside_the_grid_equals_the_reference_kernel(frame, x, fill) -> None:
+    """Cameras beside the 10 m grid (their points reach into it) and far away, beyond the
+    kernel's int32 cell clamp (2^30 cells = 53,687 km at 5 cm): the same grid and counts."""
+    depth, labels, conf, (_, y, yaw), step = frame
+    _assert_projection_equals_reference(depth, labels, conf, (x, y, yaw), step, fill)

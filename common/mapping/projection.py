@@ -209,6 +209,8 @@ def _mark_segment(grid: np.ndarray, ch: int, r0: int, c0: int, r1: int, c1: int)
 
 
 K_INSIDE, K_OBSTACLE, K_FLOOR, K_EXPLORED = 1, 2, 4, 8  # bits of a pixel's code (codes[0])
+#: |cell| bound of the int32 cells of pass 1 (see :func:`_classify_row`)
+CELL_CLAMP = float(2**30)
 
 
 @dataclass(frozen=True)
@@ -216,16 +218,16 @@ class ProjectionScratch:
     """Per-column buffers :func:`project_frame` reuses every frame (no allocation per frame)."""
 
     dirs: np.ndarray  # float64 (2, n_cols): cells per metre of depth along x, y
-    cells: np.ndarray  # int64 (5, n_cols): this row's r, c; previous floor point's r, c;
+    cells: np.ndarray  # int32 (5, n_cols): this row's r, c; previous floor point's r, c;
     #                    this row's flat cell index r·S + c
-    codes: np.ndarray  # uint8 (2, n_cols): this row's K_* code; previous row was floor
+    codes: np.ndarray  # int32 (2, n_cols): this row's K_* code; previous row was floor
     counts: np.ndarray  # int64 (7,): pass-1 counts of the frame (see _classify_row)
 
     @classmethod
     def for_table(cls, table: PixelTable) -> ProjectionScratch:
         n = len(table.cols)
-        return cls(np.zeros((2, n)), np.zeros((5, n), dtype=np.int64),
-                   np.zeros((2, n), dtype=np.uint8), np.zeros(7, dtype=np.int64))
+        return cls(np.zeros((2, n)), np.zeros((5, n), dtype=np.int32),
+                   np.zeros((2, n), dtype=np.int32), np.zeros(7, dtype=np.int64))
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -252,20 +254,26 @@ def _classify_row(drow: np.ndarray, ycv: float, dirs: np.ndarray, cells: np.ndar
         in_band = fin & (d > min_d) & (d < max_d)
         valid = in_band & (d <= vrange)
         dd = d if valid else 0.0
-        fc = math.floor(pxc + dd * dirs[0, j])
-        fr = math.floor(pyc + dd * dirs[1, j])
+        # np.floor stays a float (math.floor returns an int: a scalar conversion per lane)
+        fc = np.floor(pxc + dd * dirs[0, j])
+        fr = np.floor(pyc + dd * dirs[1, j])
         inside = valid & (fc >= 0.0) & (fc < fc_max) & (fr >= 0.0) & (fr < fr_max)
         z = cam_h + ycv * dd
         obstacle = inside & (z >= obs_lo) & (z <= obs_hi)
         floor = valid & (z < obs_lo)
         explored = inside & (z <= exp_hi)
-        ir = np.int64(fr)
-        ic = np.int64(fc)
+        # int32 cells: AVX2 converts double lanes to int32, not to int64 (that would be one
+        # scalar conversion per lane). The clamp moves only cells over 2^30 away; the gap
+        # filling joins two floor points of one column, both within vision range of the
+        # camera, so a clamped segment lies as far outside the grid as the true one and
+        # draws nothing either
+        ir = np.int32(min(max(fr, -CELL_CLAMP), CELL_CLAMP))
+        ic = np.int32(min(max(fc, -CELL_CLAMP), CELL_CLAMP))
         cells[0, j] = ir
         cells[1, j] = ic
-        cells[4, j] = ir * size + ic
-        codes[0, j] = (np.uint8(inside) * K_INSIDE) | (np.uint8(obstacle) * K_OBSTACLE) \
-            | (np.uint8(floor) * K_FLOOR) | (np.uint8(explored) * K_EXPLORED)
+        cells[4, j] = ir * np.int32(size) + ic if inside else np.int32(0)  # flat, inside only
+        codes[0, j] = (np.int32(inside) * K_INSIDE) | (np.int32(obstacle) * K_OBSTACLE) \
+            | (np.int32(floor) * K_FLOOR) | (np.int32(explored) * K_EXPLORED)
         n_nonfinite += np.int64(not fin)
         n_no_return += np.int64(fin & (d >= max_d))
         n_near += np.int64(fin & (d <= min_d))
