@@ -21,6 +21,11 @@
 * ``boundaries[source]``: the geometric ceiling, the share of the boundary length between true
   rooms of the sampled scenes that is wall, door (opening <= 1.2 m) or open
   (:mod:`bench.room_boundaries`).
+* ``merges[source][mode]``: of the pairs of true rooms joined by a door opening / an open
+  line, how many the mode merges (one segment holds most of both), and how many of the merged
+  ones involve a room no wider than a doorway (``merged_narrow``: closets, toilet rooms,
+  corridors; :func:`bench.room_boundaries.pair_merges`); ``rooms`` / ``narrow_rooms``: the true
+  rooms and how many of them are that narrow.
 * ``ipa[plain|furniture][mode]``: the maps of ``--ipa-dir`` (``NAME.png`` and
   ``NAME_furnitures.png`` against ``NAME_gt_segmentation.png``), per map and their mean.
 
@@ -47,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.room_boundaries import boundary_lengths, boundary_shares
+from bench.room_boundaries import boundary_lengths, boundary_shares, merge_shares, pair_merges
 from bench.room_panels import write_panel
 from bench.rooms_online import add_online_arguments, run_online
 from bench.timing import median_of_runs, pin_one_core, summary_ms, time_calls
@@ -203,17 +208,20 @@ def _score_one(free: np.ndarray, gt: np.ndarray, res: float, cfg: SegmentationCo
 
 def _score_scenes(cat, args: argparse.Namespace, modes: tuple[str, ...],
                   configs: dict[str, SegmentationConfig], height: float
-                  ) -> tuple[dict[str, dict], dict[str, dict], dict[str, tuple]]:
+                  ) -> tuple[dict[str, dict], dict[str, dict], dict[str, dict], dict[str, tuple]]:
     """(a) World scenes by source: mean scores per mode, rejections, room boundary shares,
-    and each source's first scored scene ``(scene, free, gt, labels per mode)``."""
+    merged room pairs per mode, and each source's first scored scene ``(scene, free, gt,
+    labels per mode)``."""
     scene_scores: dict[str, dict] = {}
     boundaries: dict[str, dict] = {}
+    merges: dict[str, dict] = {}
     first_scene: dict[str, tuple] = {}
     for src in cat.sources:
         refs = _sample([r for r in cat.refs(args.split) if r.source == src],
                        args.scenes_per_source)
         scenes, rejected = cat.load_many(refs, workers=1, progress=False)
         per_mode: dict[str, list] = {m: [] for m in modes}
+        merged: dict[str, list] = {m: [] for m in modes}
         bounds = []
         for scene in scenes:
             bounds.append(boundary_lengths(scene.room_map, scene.walls, scene.resolution))
@@ -224,12 +232,14 @@ def _score_scenes(cat, args: argparse.Namespace, modes: tuple[str, ...],
             for m in modes:
                 s, labs[m] = _score_one(free, gt, scene.resolution, configs[m])
                 per_mode[m].append(s)
+                merged[m].append(pair_merges(scene.room_map, free, labs[m], scene.resolution))
             if src not in first_scene:
                 first_scene[src] = (scene, free, gt, labs)
         scene_scores[src] = {m: _mean_scores(v) for m, v in per_mode.items()}
         scene_scores[src]["rejected"] = len(rejected)
         boundaries[src] = boundary_shares(bounds)
-    return scene_scores, boundaries, first_scene
+        merges[src] = {m: merge_shares(v) for m, v in merged.items()}
+    return scene_scores, boundaries, merges, first_scene
 
 
 def _score_ipa(ipa_dir: Path, names: list[str], modes: tuple[str, ...],
@@ -332,7 +342,7 @@ def run(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     core = pin_one_core()
 
-    scene_scores, boundaries, first_scene = _score_scenes(cat, args, modes, configs, height)
+    scene_scores, boundaries, merges, first_scene = _score_scenes(cat, args, modes, configs, height)
     names = list_ipa_maps(ipa_dir)
     ipa, ipa_maps = _score_ipa(ipa_dir, names, modes, configs, out, not args.no_png)
     if not args.no_png:
@@ -360,6 +370,7 @@ def run(args: argparse.Namespace) -> dict:
     result["split"] = args.split
     result["scenes"] = scene_scores
     result["boundaries"] = boundaries
+    result["merges"] = merges
     result["ipa_dir"] = str(ipa_dir)
     result["ipa"] = ipa
     if not args.no_png:

@@ -20,6 +20,10 @@ each mode: a paired comparison; the driving mode's result is the agent's own) an
   nodes whose argmax is right for the prior p^h (Eq. 6), the GAT alone (λ = 1) and the fusion
   of Eq. 8 (λ = ``reasoning.fusion_lambda``); ``nodes`` = labelled nodes.
 
+* ``merges``: of the pairs of explored true rooms joined by an explored opening, how many the
+  mode merges, by door / open, and how many merged ones involve a room no wider than a doorway
+  (:func:`bench.room_boundaries.pair_merges`; a room's width is that of the whole true room).
+
 ``identity``: how stable the agent's own persistent room ids are under each true room across
 its graph updates (:class:`IdentityStability`).
 
@@ -71,7 +75,7 @@ class _Scorer:
         # acc[step][mode][source] -> lists / counters
         self.acc: dict = defaultdict(lambda: defaultdict(lambda: defaultdict(
             lambda: {"p": [], "r": [], "segments": 0, "rooms": 0, "nodes": 0,
-                     "prior": 0, "gat": 0, "fusion": 0})))
+                     "prior": 0, "gat": 0, "fusion": 0, "merges": []})))
 
     def truth(self, grid: np.ndarray, scene, frame) -> np.ndarray:
         """The true room labels on the cells the segmentation sees (module docstring)."""
@@ -86,6 +90,7 @@ class _Scorer:
               png: str | None = None) -> None:
         import torch
 
+        from bench.room_boundaries import pair_merges
         from common.reasoning.labels import node_truth, true_room_labels
         from common.ssag.room_graph import build_room_graph
         from common.ssag.room_space import room_footprints, segmentation_free_space
@@ -99,6 +104,7 @@ class _Scorer:
         if not len(gt.room_ids):
             return
         panels = [("true rooms (explored)", gt.labels)]
+        whole = true_room_labels(scene, frame, np.ones_like(free)).labels - 1  # -1: no room
         for m in self.modes:
             seg = self.seg[m]
             f = (segmentation_free_space(grid, res, pc.pocket_max_area, True)
@@ -113,6 +119,7 @@ class _Scorer:
             a["r"].append(s.recall)
             a["segments"] += s.n_segments
             a["rooms"] += s.n_gt_rooms
+            a["merges"].append(pair_merges(whole, free, np.where(free, rooms, 0), res))
             foot = room_footprints(rooms, grid, res, pc.footprint_reach)
             graph = build_room_graph(grid, foot, self.cooc, pc.graph, res)
             if not graph.num_nodes:
@@ -136,7 +143,7 @@ class _Scorer:
             out[step] = {}
             for m, by_src in by_mode.items():
                 total = {"p": [], "r": [], "segments": 0, "rooms": 0, "nodes": 0, "prior": 0,
-                         "gat": 0, "fusion": 0}
+                         "gat": 0, "fusion": 0, "merges": []}
                 rows = {}
                 for src, a in sorted(by_src.items()):
                     rows[src] = _row(a)
@@ -148,6 +155,8 @@ class _Scorer:
 
 
 def _row(a: dict) -> dict:
+    from bench.room_boundaries import merge_shares
+
     n = a["nodes"]
     return {
         "precision": round(float(np.mean(a["p"])), 4) if a["p"] else None,
@@ -159,6 +168,7 @@ def _row(a: dict) -> dict:
         "type_accuracy": {k: (round(a[k] / n, 4) if n else None)
                           for k in ("prior", "gat", "fusion")},
         "nodes": n,
+        "merges": merge_shares(a["merges"]) if a["merges"] else None,
     }
 
 

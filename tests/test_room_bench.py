@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.room_boundaries import boundary_lengths, boundary_shares
+from bench.room_boundaries import boundary_lengths, boundary_shares, merge_shares, pair_merges
 from common.categories import room_index
 from common.config import load_config
 from common.mapping.channels import EXPLORED, NUM_CHANNELS, OBSTACLE
@@ -67,6 +67,10 @@ def test_online_scorer_on_a_perfect_map_matches_hand_computed_scores():
     assert p["recall"] == pytest.approx(1.0, abs=0.01)
     assert out["adaptive"]["all"]["maps"] == 1 and a["nodes"] == 2
     assert set(a["type_accuracy"]) == {"prior", "gat", "fusion"}
+    # the one door pair: adaptive keeps it apart, paper merges it; neither room is narrow
+    assert a["merges"]["door"]["pairs"] == 1 and a["merges"]["door"]["merged"] == 0
+    assert p["merges"]["door"]["merged"] == 1 and p["merges"]["door"]["merged_narrow"] == 0
+    assert p["merges"]["rooms"] == 2 and p["merges"]["open"]["pairs"] == 0
 
 
 def test_boundary_lengths_of_a_door_and_of_an_open_plan():
@@ -83,6 +87,41 @@ def test_boundary_lengths_of_a_door_and_of_an_open_plan():
     assert shares["door_share"] == pytest.approx(1.0 / (b["wall"] + 1 + o["wall"] + 4), abs=1e-4)
     one_room = np.where(scene.room_map == 1, 0, scene.room_map)
     assert boundary_lengths(one_room, scene.walls, RES)["wall"] == 0.0
+
+
+def test_pair_merges_by_opening_and_by_narrow_room():
+    scene = two_room_house()  # living | 0.15 m wall with a 1 m door | bedroom 3.85 m wide
+    free, rooms = ~scene.walls, scene.room_map
+    apart = pair_merges(rooms, free, rooms.astype(np.int32) + 1, RES)
+    assert apart["door"] == {"pairs": 1, "merged": 0, "merged_narrow": 0}
+    assert apart["open"]["pairs"] == 0
+    one = pair_merges(rooms, free, free.astype(np.int32), RES)
+    assert one["door"] == {"pairs": 1, "merged": 1, "merged_narrow": 0}  # neither is narrow
+    walls = scene.walls.copy()
+    walls[10:90, 110:113] = False  # no wall: an open plan, a 4 m opening
+    open_plan = pair_merges(rooms, ~walls, (~walls).astype(np.int32), RES)
+    assert open_plan["open"] == {"pairs": 1, "merged": 1, "merged_narrow": 0}
+    assert open_plan["door"]["pairs"] == 0
+    # a 0.85 m closet (columns 113..129) behind the 1 m door, then a wall with a 0.8 m door
+    walls = scene.walls.copy()
+    walls[10:90, 130:133] = True
+    walls[40:56, 130:133] = False
+    closet = rooms.copy()
+    closet[10:90, 113:130] = 2
+    closet[10:90, 130:133] = -1
+    free = ~walls
+    merged = np.where(closet == 2, 1, closet + 1).astype(np.int32) * free  # closet -> living
+    m = pair_merges(closet, free, merged, RES)
+    assert m["door"] == {"pairs": 2, "merged": 1, "merged_narrow": 1}
+    assert (m["rooms"], m["narrow_rooms"], apart["narrow_rooms"]) == (3, 1, 0)
+    assert pair_merges(closet, free, merged, RES, narrow_max=0.8)["door"]["merged_narrow"] == 0
+    shares = merge_shares([apart, m])
+    assert shares["door"]["merged_share"] == pytest.approx(1 / 3, abs=1e-4)
+    assert shares["door"]["narrow_share_of_merged"] == 1.0
+    assert shares["open"]["merged_share"] is None
+    assert (shares["rooms"], shares["narrow_rooms"]) == (5, 1)
+    with pytest.raises(ValueError, match="one 2-D shape"):
+        pair_merges(closet, free[:, :10], merged, RES)
 
 
 def test_mode_variants_parse_and_bad_ones_exit_naming_the_field():
