@@ -26,6 +26,7 @@ Reward: the privileged part of Eq. (10), see :class:`common.config.EnvRewardConf
 from __future__ import annotations
 
 import collections
+import logging
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -49,9 +50,12 @@ from common.world.sim.noise import (
     relative_motion,
 )
 from common.world.sim.render import Frame, Renderer
-from common.world.task.episodes import Episode, generate_episodes, scene_goals
+from common.world.task.episodes import Episode, NoMobileStart, generate_episodes, scene_goals
 from common.world.task.geodesic import GoalField, goal_field
 from common.world.task.metrics import MetricSet
+from common.world.task.motion import segment_navigable
+
+log = logging.getLogger(__name__)
 
 
 class ObjectNavEnv(gym.Env):
@@ -167,10 +171,15 @@ class ObjectNavEnv(gym.Env):
                                 self._cache_dir())
             if goals:
                 # one episode per valid goal (round-robin), then a uniform pick among them
-                eps = generate_episodes(
-                    scene, self.split, len(goals), int(rng.integers(2**31)),
-                    self.env_config.agent, self.env_config.task, self._cache_dir(),
-                )
+                try:
+                    eps = generate_episodes(
+                        scene, self.split, len(goals), int(rng.integers(2**31)),
+                        self.env_config.agent, self.env_config.task, self._cache_dir(),
+                    )
+                except NoMobileStart as e:
+                    log.warning("skipping scene %s: %s", name, e)
+                    self._bad_scenes.add(name)
+                    continue
                 return eps[int(rng.integers(len(eps)))]
             self._bad_scenes.add(name)
         raise RuntimeError(f"no scene of split {self.split!r} yields a valid episode")
@@ -260,19 +269,11 @@ class ObjectNavEnv(gym.Env):
     # ---- internals ------------------------------------------------------------------------
 
     def _path_free(self, a: Pose, b: Pose) -> bool:
-        """True if every point of the straight path a→b (sampled every ≤ res/2) is navigable."""
+        """True if every point of the straight path a→b (sampled every ≤ res/2) is navigable
+        (:func:`~common.world.task.motion.segment_navigable`)."""
         assert self.scene is not None
-        nav = self._navigable[self.scene.name]
-        res = self.scene.resolution
-        n = max(1, int(math.ceil(math.hypot(b.x - a.x, b.y - a.y) / (res / 2.0))))
-        h, w = nav.shape
-        for k in range(1, n + 1):
-            t = k / n
-            x, y = a.x + t * (b.x - a.x), a.y + t * (b.y - a.y)
-            r, c = int(math.floor(y / res)), int(math.floor(x / res))
-            if not (0 <= r < h and 0 <= c < w) or not nav[r, c]:
-                return False
-        return True
+        return segment_navigable(self._navigable[self.scene.name], self.scene.resolution,
+                                 a.x, a.y, b.x, b.y)
 
     def _observe(self, odometry: np.ndarray) -> dict[str, Any]:
         assert self.scene is not None and self.pose is not None and self.episode is not None

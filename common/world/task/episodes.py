@@ -13,8 +13,9 @@ Generation (:func:`generate_episodes`), §4.1 "the agent is randomly placed in a
   index order, so counts differ by at most one);
 * its start is the *centre* of a cell drawn uniformly from the navigable cells whose
   ``distance_to_success`` lies in that range (centres, not jittered points, so the stored
-  ``start_distance`` is exactly the field's value at the start), and its yaw is uniform in
-  ``[-π, π)``;
+  ``start_distance`` is exactly the field's value at the start) and from which a FORWARD is
+  free for some heading (:func:`~common.world.task.motion.can_move`; an immobile draw is
+  drawn again, :func:`draw_start`), and its yaw is uniform in ``[-π, π)``;
 * episode ``k`` draws from its own ``numpy`` Generator seeded by ``(seed, crc32(scene name,
   split), k)``: the same arguments give the same episodes, and the first ``n`` episodes do not
   depend on ``count``. Its ``seed`` field (for the environment's noise) comes from the same
@@ -37,7 +38,7 @@ import math
 import os
 import tempfile
 import zlib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -54,6 +55,7 @@ from common.categories import (
 from common.config import AgentConfig, TaskConfig
 from common.world.scene import Scene
 from common.world.task.geodesic import goal_field
+from common.world.task.motion import can_move
 
 EPISODE_SCHEMA = "ssag.episodes/2"
 
@@ -106,6 +108,32 @@ def _start_cells(dist: np.ndarray, navigable: np.ndarray, task: TaskConfig) -> n
     return np.flatnonzero(navigable & (dist >= lo) & (dist <= hi))
 
 
+#: Uniform draws of a start cell before the candidates are searched in a random order.
+MAX_START_DRAWS = 64
+
+
+class NoMobileStart(ValueError):
+    """No start cell of a (scene, goal) lets the agent move (:func:`draw_start`)."""
+
+
+def draw_start(rng: np.random.Generator, cells: np.ndarray, mobile: Callable[[int], bool],
+               what: str) -> int:
+    """A start cell (flat index) drawn uniformly from ``cells`` among those where ``mobile``
+    holds: up to :data:`MAX_START_DRAWS` uniform draws, then the candidates in a random
+    permutation. A first draw that is mobile consumes one integer of ``rng``, so episodes whose
+    start was mobile are the ones generated before mobility was checked. Raises
+    :class:`NoMobileStart` naming ``what`` when no candidate is mobile."""
+    for _ in range(MAX_START_DRAWS):
+        flat = int(cells[rng.integers(cells.size)])
+        if mobile(flat):
+            return flat
+    for flat in cells[rng.permutation(cells.size)]:
+        if mobile(int(flat)):
+            return int(flat)
+    raise NoMobileStart(f"{what}: none of the {cells.size} start cells in range lets the agent "
+                     "move (common.world.task.motion.can_move)")
+
+
 def scene_goals(
     scene: Scene, agent: AgentConfig, task: TaskConfig, cache_dir: Path | None = None
 ) -> list[int]:
@@ -150,7 +178,13 @@ def generate_episodes(
     for k in range(count):
         g = goals[k % len(goals)]
         rng = np.random.default_rng([seed, key, k])
-        flat = int(cells[g][rng.integers(cells[g].size)])
+        nav = fields[g].navigable
+
+        def mobile(flat: int, nav: np.ndarray = nav) -> bool:
+            x, y = scene.cell_center(*divmod(flat, width))
+            return can_move(nav, scene.resolution, x, y, agent.forward_step)
+
+        flat = draw_start(rng, cells[g], mobile, f"{scene.name}/{GOAL_CLASSES[g]}")
         row, col = divmod(flat, width)
         x, y = scene.cell_center(row, col)
         yaw = float(rng.uniform(-math.pi, math.pi))
