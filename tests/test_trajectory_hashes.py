@@ -6,7 +6,9 @@ behaviour: record the new hash only when that change is meant (and say so in the
 
 The truthful explored rule (``perception.mapping.explored_high_points=False``) changed the
 defaults' trajectories on purpose; with SemExp's rule the agents still play the hashes recorded
-before it (:data:`RECORDED_SEMEXP_EXPLORED`)."""
+before it (:data:`RECORDED_SEMEXP_EXPLORED`). So did planning to the STOP region
+(``goals.approach_stop_region``); with it off they play the hashes recorded before it
+(:data:`RECORDED_GOAL_CELLS`)."""
 
 from __future__ import annotations
 
@@ -23,10 +25,19 @@ from tests.scenes import needs_data
 #: indices in val_std.json
 EPISODES = (3, 10)
 #: sha256[:16] of [[actions, trajectory (mm), metrics (6 decimals), collisions, stopped], ...]
+#: with the defaults, the planner heading for the STOP region once the goal is on the map
+#: (``goals.approach_stop_region``, recorded when it became the default).
 RECORDED = {
+    "frontier": "3278ebae22c7df9c",
+    "ssag-prior": "0cca1e0d7e527bdf",
+    "ssag": "0cca1e0d7e527bdf",  # the GAT changes no choice on these two: the prior's path
+}
+#: Heading for the goal cells themselves (``goals.approach_stop_region=false``): the hashes
+#: recorded before that field, unchanged by it.
+RECORDED_GOAL_CELLS = {
     "frontier": "b99101be75322ac2",  # its choices happen not to change on these two
     "ssag-prior": "79940fae01350108",
-    "ssag": "79940fae01350108",  # the GAT changes no choice on these two: the prior's path
+    "ssag": "79940fae01350108",
 }
 #: The same with ``perception.mapping.explored_high_points=True`` (recorded before that field).
 RECORDED_SEMEXP_EXPLORED = {
@@ -54,7 +65,9 @@ def played(name: str, episodes, scenes, cfg) -> str:
 @needs_data
 @pytest.mark.parametrize("overrides,recorded", [
     ((), RECORDED),
-    (("perception.mapping.explored_high_points=true",), RECORDED_SEMEXP_EXPLORED)])
+    (("goals.approach_stop_region=false",), RECORDED_GOAL_CELLS),
+    (("goals.approach_stop_region=false", "perception.mapping.explored_high_points=true"),
+     RECORDED_SEMEXP_EXPLORED)])
 def test_agents_play_the_recorded_trajectories(overrides, recorded):
     from common.world.catalog import SceneCatalog
     from common.world.task.episodes import load_episodes

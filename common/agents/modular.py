@@ -40,7 +40,7 @@ from common.agents.agent import Truth
 from common.agents.room_types import RoomTypes
 from common.categories import NUM_ROOM_CLASSES
 from common.config import SSAGConfig
-from common.goals.detection import detect_goal, should_stop
+from common.goals.detection import detect_goal, should_stop, stop_region
 from common.goals.frontier import frontier_mask
 from common.goals.heatmap import object_given_room
 from common.goals.poe import GoalSelection, poe_goal
@@ -225,6 +225,10 @@ class ModularAgent:
                 found = bool(goal_mask.any())
         if found:
             target = goal_mask
+            if self.config.goals.approach_stop_region:
+                reach = (self.config.env.task.success_distance - self.config.goals.stop_margin
+                         - self.res)
+                target = stop_region(goal_mask, self.res, max(reach, 0.0))
         else:
             if self._needs_new_goal(rebuilt, pose):
                 t1 = time.perf_counter()

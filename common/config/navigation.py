@@ -74,6 +74,14 @@ class GoalConfig(Strict):
     # STOP when the Euclidean distance from the estimated position to the nearest goal-blob
     # cell centre <= success_distance (§4.1: 1 m) - stop_margin (pose drift, geodesic >= line).
     stop_margin: float = Field(0.25, ge=0, lt=1.0, description="m below the success distance")
+    # The planner's target once a goal is on the map (ours): False = the goal cells (SemExp);
+    # True = every cell within the stop distance of them, less one cell for the pose's offset
+    # from its cell centre (common.goals.detection.stop_region), so a goal seen on or behind
+    # furniture is approached from the near side instead of around the furniture. Measured,
+    # all of val_std paired against False: SPL ssag +0.027 [+0.010, +0.047], ssag-ppo +0.027
+    # [+0.012, +0.042], frontier +0.023 [+0.008, +0.040] (README, "The STOP region").
+    approach_stop_region: bool = Field(True, description="plan to the STOP region, not the "
+                                       "goal cells")
     # Look before STOP (ours; common/agents/modular.py): once within the stop distance, face
     # the goal and STOP only if the current frame shows the goal class on at least
     # verify_min_pixels pixels (640×480; a chair 0.75 m away covers ~20,000) in

@@ -119,3 +119,31 @@ def should_stop(agent: PositionLike, goal_mask: np.ndarray, resolution: float,
         raise ValueError(f"stop_margin: must be in [0, success_distance={success_distance}) m, "
                          f"got {stop_margin}")
     return distance_to_mask(agent, goal_mask, resolution) <= success_distance - stop_margin
+
+
+def stop_region(goal_mask: np.ndarray, resolution: float, radius: float) -> np.ndarray:
+    """Cells whose centre lies within ``radius`` m (Euclidean, centre to centre) of a goal
+    cell's centre, the goal cells included: where :func:`should_stop` holds for
+    ``radius = success_distance − stop_margin``. As the planner's target
+    (``GoalConfig.approach_stop_region``) it lets the agent approach a goal seen on or behind
+    furniture (a TV on a cabinet, a plant behind a table) from the side it stands on, where
+    the goal cells themselves are reachable only around the furniture (ours)."""
+    res = check_resolution(resolution)
+    if not (math.isfinite(radius) and radius >= 0):
+        raise ValueError(f"radius: must be a finite distance >= 0 m, got {radius}")
+    if not isinstance(goal_mask, np.ndarray) or goal_mask.ndim != 2:
+        raise ValueError(f"goal_mask: expected a 2-D boolean array, got "
+                         f"{getattr(goal_mask, 'shape', type(goal_mask).__name__)}")
+    mask = check_mask(goal_mask, goal_mask.shape, "goal_mask")
+    out = np.zeros(mask.shape, dtype=bool)
+    rr, cc = np.nonzero(mask)
+    if rr.size == 0:
+        return out
+    k = int(math.floor(radius / res)) + 1
+    h, w = mask.shape
+    r0, r1 = max(int(rr.min()) - k, 0), min(int(rr.max()) + k + 1, h)
+    c0, c1 = max(int(cc.min()) - k, 0), min(int(cc.max()) + k + 1, w)
+    free = (~mask[r0:r1, c0:c1]).astype(np.uint8)
+    dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    out[r0:r1, c0:c1] = dist * res <= radius + 1e-6
+    return out
