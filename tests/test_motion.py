@@ -63,7 +63,8 @@ def test_every_move_inside_an_open_grid_is_free(r, c, heading, step):
     x1, y1 = x + step * math.cos(heading), y + step * math.sin(heading)
     assert segment_navigable(nav, RES, x, y, x1, y1)  # 6 cells = 0.3 m from every edge
     blocked = nav.copy()
-    blocked[int(math.floor(y1 / RES)), int(math.floor(x1 / RES))] = False  # the end's cell
+    xe, ye = x + 1.0 * (x1 - x), y + 1.0 * (y1 - y)  # the last sample, as segment_navigable
+    blocked[int(math.floor(ye / RES)), int(math.floor(xe / RES))] = False
     assert not segment_navigable(blocked, RES, x, y, x1, y1)
 
 

@@ -40,7 +40,9 @@ def test_matches_brute_force_centre_distances(cells, radius):
         mask[r, c] = True
     rr, cc = np.mgrid[0:30, 0:30]
     d = np.min([np.hypot(rr - r, cc - c) for r, c in cells], axis=0) * RES
-    np.testing.assert_array_equal(stop_region(mask, RES, radius), d <= radius + 1e-6)
+    clear = np.abs(d - radius) > 1e-5  # cv2 computes in float32: compare away from the edge
+    got = stop_region(mask, RES, radius)
+    np.testing.assert_array_equal(got[clear], (d <= radius)[clear])
 
 
 @settings(max_examples=60, deadline=None)
