@@ -541,3 +541,21 @@ def test_step_timing_entry_point_reports_plan_ms():
     out = planner_step_timing(map_size=96, goal_distance=2.0, n_steps=12)
     assert set(out) >= {"plan_ms", "plan_p10_ms", "plan_p90_ms", "steps"}
     assert 0 < out["plan_p10_ms"] <= out["plan_ms"] <= out["plan_p90_ms"] and out["steps"] == 12
+
+
+def test_narrow_fallback_passes_a_gap_that_the_map_drew_too_narrow():
+    """A 0.5 m gap (passable for the 0.36 m agent) that the map draws 0.3 m wide: closed under
+    the 0.18 m dilation, open under the 0.1 m ``narrow_fallback_radius`` (6 − 2·2 cells)."""
+    walls = box(100, 100)
+    walls[48:52, :] = True
+    walls[48:52, 45:55] = False  # the real gap: 10 cells
+    goal = goal_at(walls.shape, 2.5, 4.0)
+    results = {}
+    for radius in (0.0, 0.1):
+        sim = Sim(walls, (2.5, 1.0, math.pi / 2), known=True)
+        sim.obstacle[48:52, 45:47] = sim.obstacle[48:52, 53:55] = True  # drawn 6 cells wide
+        cfg = CFG.model_copy(update={"narrow_fallback_radius": radius})
+        ok, _, _, steps = drive(sim, goal, (2.5, 4.0), LocalPlanner(cfg, AGENT, RES), 120)
+        results[radius] = (ok, steps[0].reachable)
+    assert results[0.0] == (False, False)  # the nearest reachable cell, then stuck recoveries
+    assert results[0.1] == (True, True)

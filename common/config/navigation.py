@@ -143,6 +143,13 @@ class PlanningConfig(Strict):
                                           description="m; obstacle dilation (§3.4, SemExp)")
     unexplored_traversable: bool = Field(True, description="plan through unexplored cells "
                                          "(optimistic, SemExp practice; §3.4)")
+    # Ours: when the goal is unreachable with the full dilation (the agent walled in by its
+    # own map in a gap between furniture and a wall), plan once more with this smaller
+    # dilation before falling back to the nearest reachable cell. 0 = off (default by
+    # measurement: 0.1 m, paired over val_std + val_long, 400 episodes: ssag SPL +0.008
+    # [-0.002, +0.018], SR +0.023 [-0.003, +0.048]; frontier SPL +0.005 [-0.006, +0.017]).
+    narrow_fallback_radius: float = Field(0.0, ge=0, le=1.0, description="m; dilation of the "
+                                          "replan when the goal is unreachable (0 = off)")
     # Window: bounding box of agent and goal plus this margin, at most window_max_size per side
     # (SemExp's local map: 240 cells = 12 m at 5 cm); a goal beyond it is clamped toward the agent.
     window_margin: float = Field(2.0, ge=0.25, le=20.0, description="m around agent+goal (§3.4)")

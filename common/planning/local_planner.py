@@ -93,6 +93,8 @@ class LocalPlanner:
         radius = agent.radius if config.dilation_radius is None else config.dilation_radius
         self.dilation_cells = radius / self.res
         self.kernel = disk(self.dilation_cells)
+        narrow = config.narrow_fallback_radius / self.res
+        self.narrow = (disk(narrow), narrow) if 0 < narrow < self.dilation_cells else None
         self.turn_rad = math.radians(agent.turn_deg)
         step = agent.forward_step if config.subgoal_distance is None else config.subgoal_distance
         self.subgoal_cells = step / self.res
@@ -194,8 +196,10 @@ class LocalPlanner:
 
     def _plan_on(self, win: fp.Window, obstacle: np.ndarray, explored: np.ndarray,
                  goal: np.ndarray, agent_rc: tuple[int, int], rows: np.ndarray,
-                 cols: np.ndarray) -> _Plan:
+                 cols: np.ndarray, narrow: bool = False) -> _Plan:
         assert self.collisions is not None
+        kernel, radius = self.narrow if narrow and self.narrow else (self.kernel,
+                                                                     self.dilation_cells)
         sources = goal[win.slices].copy()
         clamped = bool(sources.sum() < rows.size)
         gap = 0.0
@@ -205,11 +209,11 @@ class LocalPlanner:
             sources[win.local(pr, pc)] = True
             gap = math.hypot(rows[k] - pr, cols[k] - pc) * self.res
         trav, raw = fp.traversable_window(obstacle, explored, self.collisions.grid, win,
-                                          self.kernel, self.config.unexplored_traversable)
-        band = fp.cv2.dilate(sources.astype(np.uint8), self.kernel).astype(bool)
+                                          kernel, self.config.unexplored_traversable)
+        band = fp.cv2.dilate(sources.astype(np.uint8), kernel).astype(bool)
         trav |= band & ~raw
         a = win.local(*agent_rc)
-        fp.free_agent_cell(trav, raw, a, self.dilation_cells)
+        fp.free_agent_cell(trav, raw, a, radius)
         labels = fp.agent_component(trav, sources, a)
         return _Plan(None, trav, win, sources, fp.same_component(trav, sources, a, labels),
                      gap, clamped, labels)
@@ -223,6 +227,9 @@ class LocalPlanner:
         full = fp.Window(0, obstacle.shape[0], 0, obstacle.shape[1])
         if not plan.reachable and self.config.full_map_fallback and win != full:
             plan = self._plan_on(full, obstacle, explored, goal, agent_rc, rows, cols)
+        if not plan.reachable and self.narrow is not None:
+            plan = self._plan_on(plan.win, obstacle, explored, goal, agent_rc, rows, cols,
+                                 narrow=True)
         a = plan.win.local(*agent_rc)
         if plan.reachable:
             key = (bbox, int(rows.size), plan.clamped)
