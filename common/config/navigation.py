@@ -149,7 +149,8 @@ class PlanningConfig(Strict):
     # measurement: 0.1 m, paired over val_std + val_long, 400 episodes: ssag SPL +0.008
     # [-0.002, +0.018], SR +0.023 [-0.003, +0.048]; frontier SPL +0.005 [-0.006, +0.017]).
     narrow_fallback_radius: float = Field(0.0, ge=0, le=1.0, description="m; dilation of the "
-                                          "replan when the goal is unreachable (0 = off)")
+                                          "replan when the goal is unreachable (0 = off; no "
+                                          "effect unless below dilation_radius)")
     # Window: bounding box of agent and goal plus this margin, at most window_max_size per side
     # (SemExp's local map: 240 cells = 12 m at 5 cm); a goal beyond it is clamped toward the agent.
     window_margin: float = Field(2.0, ge=0.25, le=20.0, description="m around agent+goal (§3.4)")
