@@ -168,6 +168,11 @@ def pair_merges(room_map: np.ndarray, free: np.ndarray, labels: np.ndarray, reso
     if not (room_map.shape == free.shape == labels.shape) or room_map.ndim != 2:
         raise ValueError(f"room_map {room_map.shape}, free {free.shape} and labels "
                          f"{labels.shape} must be one 2-D shape")
+    if free.dtype != np.bool_:
+        raise ValueError(f"free must be a bool grid, got dtype {free.dtype}")
+    for name, arr in (("room_map", room_map), ("labels", labels)):
+        if not np.issubdtype(arr.dtype, np.integer):
+            raise ValueError(f"{name} must hold integer ids, got dtype {arr.dtype}")
     out = {k: {"pairs": 0, "merged": 0, "merged_narrow": 0} for k in ("door", "open")}
     ids = [int(i) for i in np.unique(room_map[free]) if i >= 0
            and int(((room_map == i) & free).sum()) > min_cells]

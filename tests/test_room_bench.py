@@ -122,6 +122,10 @@ def test_pair_merges_by_opening_and_by_narrow_room():
     assert (shares["rooms"], shares["narrow_rooms"]) == (5, 1)
     with pytest.raises(ValueError, match="one 2-D shape"):
         pair_merges(closet, free[:, :10], merged, RES)
+    with pytest.raises(ValueError, match="free must be a bool grid"):
+        pair_merges(closet, free.astype(np.uint8), merged, RES)
+    with pytest.raises(ValueError, match="labels must hold integer ids"):
+        pair_merges(closet, free, merged.astype(np.float32), RES)
 
 
 def test_mode_variants_parse_and_bad_ones_exit_naming_the_field():
