@@ -505,6 +505,19 @@ def test_stop_just_inside_and_outside() -> None:
         should_stop((cx, cy), mask, RES, 1.0, 1.0)
 
 
+@settings(max_examples=60, deadline=None)
+@given(cells=st.lists(st.tuples(st.integers(0, 39), st.integers(0, 49)), max_size=8),
+       x=st.floats(-1.0, 3.5), y=st.floats(-1.0, 3.0))
+def test_distance_to_mask_is_the_nearest_cell_centre_by_brute_force(cells, x, y) -> None:
+    """The bounding-box crop changes nothing: the same float as the minimum over all cells."""
+    mask = np.zeros((40, 50), bool)
+    for r, c in cells:
+        mask[r, c] = True
+    want = min((math.hypot((c + 0.5) * RES - x, (r + 0.5) * RES - y) for r, c in set(cells)),
+               default=math.inf)
+    assert distance_to_mask((x, y), mask, RES) == pytest.approx(want, rel=1e-12, abs=0)
+
+
 # ---- bad input ----------------------------------------------------------------------------
 
 

@@ -102,11 +102,23 @@ def distance_to_mask(agent: PositionLike, mask: np.ndarray, resolution: float) -
                          f"{getattr(mask, 'shape', type(mask).__name__)}")
     mask = check_mask(mask, mask.shape, "goal_mask")
     x, y = position_xy(agent)
-    rr, cc = np.nonzero(mask)
-    if rr.size == 0:
+    box = _bounding_box(mask)
+    if box is None:
         return math.inf
+    r0, r1, c0, c1 = box
+    rr, cc = np.nonzero(mask[r0:r1, c0:c1])
+    rr, cc = rr + r0, cc + c0
     d2 = ((cc + 0.5) * res - x) ** 2 + ((rr + 0.5) * res - y) ** 2
     return float(math.sqrt(float(d2.min())))
+
+
+def _bounding_box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    """``(r0, r1, c0, c1)``, the half-open box of a bool mask's cells, or ``None`` when it
+    has none: from row and column ``any()``, 15× cheaper than ``np.nonzero`` on a 480² map."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if rows.size == 0:
+        return None
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
 
 
 def should_stop(agent: PositionLike, goal_mask: np.ndarray, resolution: float,
@@ -136,13 +148,13 @@ def stop_region(goal_mask: np.ndarray, resolution: float, radius: float) -> np.n
                          f"{getattr(goal_mask, 'shape', type(goal_mask).__name__)}")
     mask = check_mask(goal_mask, goal_mask.shape, "goal_mask")
     out = np.zeros(mask.shape, dtype=bool)
-    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-    if rows.size == 0:  # the bounding box by rows and columns: 15x cheaper than np.nonzero
+    box = _bounding_box(mask)
+    if box is None:
         return out
     k = int(math.floor(radius / res)) + 1
     h, w = mask.shape
-    r0, r1 = max(int(rows[0]) - k, 0), min(int(rows[-1]) + k + 1, h)
-    c0, c1 = max(int(cols[0]) - k, 0), min(int(cols[-1]) + k + 1, w)
+    r0, r1 = max(box[0] - k, 0), min(box[1] + k, h)
+    c0, c1 = max(box[2] - k, 0), min(box[3] + k, w)
     free = (~mask[r0:r1, c0:c1]).astype(np.uint8)
     dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     out[r0:r1, c0:c1] = dist * res <= radius + 1e-6
