@@ -3,6 +3,9 @@
 Every step (``act``): the perception stage integrates the observation (semantic map every
 step; rooms and room graph every ``PerceptionConfig.graph_interval`` steps, §3.1–3.2). Then:
 
+0. **Look around** (``goals.look_around_turns`` > 0, ours) — the first actions turn LEFT in
+   place until the agent has looked all around or a goal is on the map; then the room graph
+   is rebuilt on that view and step 2 chooses the first long-term goal from it.
 1. **Goal seen** — the goal category's semantic channel holds an accepted blob
    (:func:`common.goals.detection.detect_goal`): plan to the blob, and STOP once
    :func:`~common.goals.detection.should_stop` says the estimated position is within the
@@ -98,6 +101,7 @@ class ModularAgent:
         self.verify_turns = 0  # verification steps spent on the current blob
         self.verify_passes = 0  # facing frames that showed it
         self.rejections = 0
+        self.looking_around = self.config.goals.look_around_turns > 0  # the start's turns
         self.left_map = False  # the estimated position left the map (the agent STOPped)
         self._memo: _SelectionMemo | None = None  # the last PoE selection and its inputs
 
@@ -209,6 +213,11 @@ class ModularAgent:
         goal_mask = det.mask if self.rejected is None else det.mask & ~self.rejected
         found = bool(goal_mask.any())
         self.searching = not found  # no goal on the map: long-term goals drive the agent
+        if self.looking_around:
+            if not found and self.steps <= self.config.goals.look_around_turns:
+                self._time("goal", t0)
+                return Action.LEFT
+            rebuilt = self._end_look_around(rebuilt, found)
         if found:
             if self.goal_seen_at is None:
                 self.goal_seen_at = self.steps
@@ -252,6 +261,18 @@ class ModularAgent:
             self._retire(self.ltg)
             self.ltg = None  # choose another at the next step
         return plan.action
+
+    def _end_look_around(self, rebuilt: bool, found: bool) -> bool:
+        """The start's look-around is over (``GoalConfig.look_around_turns``): unless a goal is
+        on the map, rebuild the room graph on the full view, so that the first long-term goal
+        (a policy's first decision) reads it; returns whether the graph is now rebuilt."""
+        self.looking_around = False
+        if found or rebuilt:
+            return rebuilt
+        t0 = time.perf_counter()
+        self.perception.refresh()
+        self._time("graph", t0)
+        return True
 
     def _obstacles(self, grid: np.ndarray) -> np.ndarray:
         """The planner's obstacles: the map's, and its border band

@@ -175,6 +175,8 @@ class PolicyAgent(IntervalDecisionAgent):
             pobs = replace(pobs, critic=self._critic_features())
         start = self._episode_start
         self._episode_start = False
+        if start and self.reward is not None:
+            self.reward.take()  # the start's look-around (goals.look_around_turns) is no decision's
         hidden_before = self.hidden[0].numpy().copy()
         log_prior = expert_log_prior(sel, self.config.goals.eps, self.config.policy)
         with torch.no_grad():

@@ -118,6 +118,16 @@ class GoalConfig(Strict):
     # camera cannot clear (unknown cells under furniture, behind door frames).
     retire_radius: float = Field(1.0, ge=0, description="m; frontier retired around a goal "
                                  "reached or unreachable")
+    # Look around at the start (ours; common/agents/modular.py): the first look_around_turns
+    # actions turn LEFT in place, unless a goal is on the map, before the first long-term goal
+    # is chosen; then the room graph is rebuilt and the first goal (a policy's first decision)
+    # is chosen on the full view. Turns add no path length (SPL) but count as steps (500).
+    # 10 turns of 30° with the 79° field of view see all around (300° + 79°). 0 = off: with
+    # 10, paired against 0 (README, "A look around at the start"), the mean SPL of ssag,
+    # ssag-ppo and frontier per episode: val_std +0.025 [+0.000, +0.047], held-out val_long
+    # -0.010 [-0.047, +0.024]; not adopted.
+    look_around_turns: int = Field(0, ge=0, le=36, description="LEFT turns at the episode "
+                                   "start before the first long-term goal; 0 = off")
 
     @model_validator(mode="after")
     def _passes_within_frames(self) -> GoalConfig:
