@@ -404,6 +404,15 @@ def test_unreachable_frontier_is_not_a_goal() -> None:
     loose = CFG.model_copy(update={"reachable_only": False})
     r = poe_goal(g, lab, probs, table, BED, AGENT, RES, loose)
     assert r.block == (3, 3) and 31 < r.goal_cell[0] < 38 and r.source == "frontier"
+    # the agent's own path (passable) through room 2's bottom wall and the box's top wall
+    # opens the box to the reachability, and nothing else changes
+    path = np.zeros((S, S), bool)
+    path[26:34, 30] = True
+    r = poe_goal(g, lab, probs, table, BED, AGENT, RES, CFG, passable=path)
+    assert r.block == (3, 3) and 31 < r.goal_cell[0] < 38 and r.source == "frontier"
+    assert not r.frontier[path].any()  # passable, not explored: no frontier of its own
+    with pytest.raises(ValueError, match="passable"):
+        poe_goal(g, lab, probs, table, BED, AGENT, RES, CFG, passable=path.astype(np.uint8))
 
 
 def test_no_frontier_falls_back_to_traversable_cells() -> None:

@@ -559,3 +559,31 @@ def test_narrow_fallback_passes_a_gap_that_the_map_drew_too_narrow():
         results[radius] = (ok, steps[0].reachable)
     assert results[0.0] == (False, False)  # the nearest reachable cell, then stuck recoveries
     assert results[0.1] == (True, True)
+
+
+def test_the_visited_path_keeps_open_a_gap_that_the_map_later_draws_too_narrow():
+    """Through the 0.5 m gap while the map draws it right, then back after the map has drawn
+    it 0.3 m wide (as drift thickens walls): with ``visited_traversable`` (SemExp's visited
+    map) the way back runs along the agent's own path; without it the gap is closed."""
+    walls = box(100, 100)
+    walls[48:52, :] = True
+    walls[48:52, 45:55] = False
+    there, back = goal_at(walls.shape, 2.5, 4.0), goal_at(walls.shape, 2.5, 1.0)
+    results = {}
+    for visited in (False, True):
+        sim = Sim(walls, (2.5, 1.0, math.pi / 2), known=True)
+        planner = LocalPlanner(CFG.model_copy(update={"visited_traversable": visited}), AGENT,
+                               RES)
+        ok, *_ = drive(sim, there, (2.5, 4.0), planner, 120)
+        assert ok
+        sim.obstacle[48:52, 45:47] = sim.obstacle[48:52, 53:55] = True
+        ok, _, _, steps = drive(sim, back, (2.5, 1.0), planner, 120)
+        results[visited] = (ok, steps[0].reachable)
+        if visited:  # the path is one 4-connected line from the start's cell to the last
+            v = planner.visited
+            assert v[int(1.0 / RES), int(2.5 / RES)] and v[48:52, 45:55].any(axis=1).all()
+            assert not v[:, :40].any() and not v[:, 60:].any()
+    assert results[False] == (False, False)
+    assert results[True] == (True, True)
+    planner.reset()
+    assert planner.visited is None

@@ -331,15 +331,18 @@ class ModularAgent:
         graph, probs = self._goal_graph(truth)
         memo = self._memo
         cell = self.perception.map.agent_cell
-        if memo is not None and memo.same_inputs(grid, graph, probs, cell, self.retired):
+        visited = self.planner.visited
+        if memo is not None and memo.same_inputs(grid, graph, probs, cell, self.retired,
+                                                 visited):
             sel = memo.selection  # the same inputs give the same selection (argmax: no rng)
         else:
             sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal,
                            self.perception.map.pose, self.res, self.config.goals,
                            room_ids=graph.room_ids, rng=self.rng,
-                           also_explored=self._retired_mask())
+                           also_explored=self._retired_mask(), passable=visited)
             if self.config.goals.selection == "argmax" and sel.goal_cell is not None:
-                self._memo = _SelectionMemo(grid, graph, probs, cell, self.retired, sel)
+                self._memo = _SelectionMemo(grid, graph, probs, cell, self.retired, visited,
+                                            sel)
         self.selection = sel
         return sel
 
@@ -424,27 +427,31 @@ class IntervalDecisionAgent(ModularAgent):
 
 class _SelectionMemo:
     """A PoE selection with the inputs it read (``poe_goal``: the map's explored and obstacle
-    channels, the room graph and its P(room_c | R_i), the agent's cell, the retired cells):
-    asked again with the same inputs, the argmax selection is the same, so it is reused. An
+    channels, the room graph and its P(room_c | R_i), the agent's cell, the retired cells, the
+    visited path): asked again with the same inputs, the argmax selection is the same, so it
+    is reused. An
     agent that reaches a long-term goal next to itself and turns in place (nothing new in
     view) would otherwise repeat the same selection every step."""
 
     def __init__(self, grid: np.ndarray, graph: RoomGraph, probs: np.ndarray,
                  cell: tuple[int, int], retired: np.ndarray | None,
-                 selection: GoalSelection) -> None:
+                 visited: np.ndarray | None, selection: GoalSelection) -> None:
         self.explored = grid[EXPLORED].copy()
         self.obstacle = grid[OBSTACLE].copy()
         self.graph, self.probs, self.cell = graph, probs.copy(), tuple(cell)
         self.retired = None if retired is None else retired.copy()
+        self.visited = None if visited is None else visited.copy()
         self.selection = selection
 
     def same_inputs(self, grid: np.ndarray, graph: RoomGraph, probs: np.ndarray,
-                    cell: tuple[int, int], retired: np.ndarray | None) -> bool:
+                    cell: tuple[int, int], retired: np.ndarray | None,
+                    visited: np.ndarray | None = None) -> bool:
         if graph is not self.graph or tuple(cell) != self.cell:
             return False
-        if (retired is None) != (self.retired is None):
-            return False
-        if retired is not None and not np.array_equal(retired, self.retired):
-            return False
+        for now, then in ((retired, self.retired), (visited, self.visited)):
+            if (now is None) != (then is None):
+                return False
+            if now is not None and not np.array_equal(now, then):
+                return False
         return (np.array_equal(probs, self.probs) and np.array_equal(grid[OBSTACLE], self.obstacle)
                 and np.array_equal(grid[EXPLORED], self.explored))

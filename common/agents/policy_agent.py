@@ -195,5 +195,6 @@ class PolicyAgent(IntervalDecisionAgent):
             self._close(done=False)
             self._open = Decision(pobs, a, logp, float(out.value[0]), log_prior, hidden_before,
                                   start, (pose.x, pose.y, pose.yaw))
-        cell, _ = block_goal_cell(grid, sel, a, pose, self.res, self.config.goals, retired)
+        cell, _ = block_goal_cell(grid, sel, a, pose, self.res, self.config.goals, retired,
+                                  self.planner.visited)
         return cell if cell is not None else self._random_cell(grid.shape[1], pose)

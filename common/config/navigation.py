@@ -161,6 +161,14 @@ class PlanningConfig(Strict):
     narrow_fallback_radius: float = Field(0.0, ge=0, le=1.0, description="m; dilation of the "
                                           "replan when the goal is unreachable (0 = off; no "
                                           "effect unless below dilation_radius)")
+    # SemExp's visited map: the cells of the agent's own estimated path (a 4-connected line
+    # between successive positions) are traversable whatever the map says, so a doorway the
+    # agent came through stays open when drift thickens its walls or a collision strip lands
+    # in it; the PoE's reachability (goals.reachable_only) counts them as passable too. Off
+    # by measurement, val_std 300 paired against off: ssag SPL -0.003 [-0.019, +0.012], SR
+    # +0.017 [-0.017, +0.050]; frontier SPL -0.005 [-0.018, +0.009] (README, "Walled in").
+    visited_traversable: bool = Field(False, description="the agent's own path is traversable "
+                                      "(SemExp's visited map)")
     # Window: bounding box of agent and goal plus this margin, at most window_max_size per side
     # (SemExp's local map: 240 cells = 12 m at 5 cm); a goal beyond it is clamped toward the agent.
     window_margin: float = Field(2.0, ge=0.25, le=20.0, description="m around agent+goal (§3.4)")

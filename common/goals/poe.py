@@ -3,7 +3,8 @@
 :func:`poe_goal` does, in order (``S×S`` map, ``G = GoalConfig.goal_grid_size``):
 
 1. Cells (:mod:`common.goals.frontier`): traversable, frontier ``F_frt`` and, with
-   ``reachable_only``, both restricted to the agent's reachable component; with
+   ``reachable_only``, both restricted to the agent's reachable component (the
+   ``passable`` cells never blocking it); with
    ``goal_min_distance`` > 0, both without the cells closer than that to the agent (ours).
 2. Cell experts: ``M_geo`` (Eq. 13, :func:`~common.goals.frontier.geometric_expert`) on the
    reachable frontier; ``P(o_goal | R_g)`` (Eq. 12, :func:`~common.goals.heatmap.
@@ -184,6 +185,17 @@ def _beyond(traversable: np.ndarray, frontier: np.ndarray, cell: tuple[int, int]
     return t, f
 
 
+def _unblock(blocked: np.ndarray, passable: np.ndarray | None, size: int) -> np.ndarray:
+    """``blocked`` without the ``passable`` cells (checked: bool (S, S))."""
+    if passable is None:
+        return blocked
+    if not (isinstance(passable, np.ndarray) and passable.dtype == bool
+            and passable.shape == (size, size)):
+        got = getattr(passable, "shape", type(passable).__name__)
+        raise ValueError(f"passable: expected a bool ({size}, {size}) mask, got {got}")
+    return blocked & ~passable
+
+
 def check_policy(policy: np.ndarray | None, g: int) -> np.ndarray:
     """``π_θ(g|s)`` (G, G), a distribution; uniform when ``None``. float64."""
     if policy is None:
@@ -256,7 +268,8 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
              config: GoalConfig, *, room_ids: np.ndarray | None = None,
              policy: np.ndarray | None = None,
              rng: np.random.Generator | None = None,
-             also_explored: np.ndarray | None = None) -> GoalSelection:
+             also_explored: np.ndarray | None = None,
+             passable: np.ndarray | None = None) -> GoalSelection:
     """Select a long-term goal by Eq. (11) (module docstring).
 
     ``grid`` (19, S, S); ``labels`` int (S, S) rooms (0 = none) with ``room_probs`` (n, 7)
@@ -265,7 +278,9 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
     ``agent`` the estimated map-frame position (``Pose`` or ``(x, y)`` m); ``policy`` π_θ
     (G, G) or ``None``; ``rng`` for ``selection="sample"`` (default: a generator seeded with
     ``config.seed`` — pass one generator per episode for independent draws); ``also_explored``
-    bool (S, S): cells counted as explored too (no frontier there: an agent's retired cells).
+    bool (S, S): cells counted as explored too (no frontier there: an agent's retired cells);
+    ``passable`` bool (S, S): cells never blocked for the reachability of rule 1 (the agent's
+    own path, ``PlanningConfig.visited_traversable``).
     """
     size = check_grid(grid)
     res = check_resolution(resolution)
@@ -281,7 +296,7 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
     frontier = frontier_of(explored, traversable,
                            min_frontier_cells(config.frontier_min_length, res))
     if config.reachable_only:
-        reachable = reachable_mask(blocked, cell, res)
+        reachable = reachable_mask(_unblock(blocked, passable, size), cell, res)
         traversable &= reachable
         frontier &= reachable
     if config.goal_min_distance > 0:

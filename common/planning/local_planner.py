@@ -115,6 +115,9 @@ class LocalPlanner:
         self._cache: tuple[fp.Window, np.ndarray, np.ndarray, float | None, np.ndarray] | None \
             = None
         self._hint: tuple[tuple, float] | None = None  # (goal key, last distance to it)
+        #: bool (S, S), the cells of the estimated path (``visited_traversable``), else None
+        self.visited: np.ndarray | None = None
+        self._last_rc: tuple[int, int] | None = None
 
     # ---- input checks --------------------------------------------------------------------
 
@@ -194,6 +197,17 @@ class LocalPlanner:
                                               bound)
         return out
 
+    def _visit(self, rc: tuple[int, int], shape: tuple[int, int]) -> None:
+        """Add the 4-connected line from the last planned cell to ``rc`` to :attr:`visited`
+        (SemExp's visited map; ``PlanningConfig.visited_traversable``)."""
+        if self.visited is None or self.visited.shape != shape:
+            self.visited, self._last_rc = np.zeros(shape, dtype=bool), None
+        last = self._last_rc if self._last_rc is not None else rc
+        # drawn in place: a bool array viewed as uint8 takes cv2's 1s as True
+        fp.cv2.line(self.visited.view(np.uint8), (last[1], last[0]), (rc[1], rc[0]), 1, 1,
+                    lineType=4)
+        self._last_rc = rc
+
     def _plan_on(self, win: fp.Window, obstacle: np.ndarray, explored: np.ndarray,
                  goal: np.ndarray, agent_rc: tuple[int, int], rows: np.ndarray,
                  cols: np.ndarray, narrow: bool = False) -> _Plan:
@@ -212,6 +226,8 @@ class LocalPlanner:
                                           kernel, self.config.unexplored_traversable)
         band = fp.cv2.dilate(sources.astype(np.uint8), kernel).astype(bool)
         trav |= band & ~raw
+        if self.visited is not None:
+            trav |= self.visited[win.slices]  # SemExp: the visited map wins over the obstacles
         a = win.local(*agent_rc)
         fp.free_agent_cell(trav, raw, a, radius)
         labels = fp.agent_component(trav, sources, a)
@@ -257,6 +273,8 @@ class LocalPlanner:
         x, y, yaw = (float(v) for v in pose)
         if self.collisions is None or self.collisions.grid.shape != obstacle.shape:
             self.collisions = CollisionMap(obstacle.shape, self.res, self.config)
+        if self.config.visited_traversable:
+            self._visit(agent_rc, obstacle.shape)
         if self._last_action == Action.FORWARD:
             if collided_last:
                 self.collisions.mark_ahead(x, y, yaw)

@@ -66,12 +66,14 @@ def action_distribution(logits: Tensor, log_prior: Tensor | None = None) -> Cate
 
 def block_goal_cell(grid: np.ndarray, selection: GoalSelection, block: int,
                     agent: PositionLike, resolution: float, config: GoalConfig,
-                    also_explored: np.ndarray | None = None
+                    also_explored: np.ndarray | None = None,
+                    passable: np.ndarray | None = None
                     ) -> tuple[tuple[int, int] | None, str]:
     """The map goal cell ``(row, col)`` of grid block ``block`` (row-major index) and its source
     (``"frontier"``, ``"traversable"``, ``"none"``): the reachable frontier cell of the block
     nearest its centre, else its reachable traversable cell nearest the centre (ties
-    row-major), as rule 6 of :func:`common.goals.poe.poe_goal` (``also_explored`` as there)."""
+    row-major), as rule 6 of :func:`common.goals.poe.poe_goal` (``also_explored`` and
+    ``passable`` as there)."""
     g = selection.distribution.shape[0]
     if not 0 <= int(block) < g * g:
         raise ValueError(f"block: expected 0..{g * g - 1}, got {block}")
@@ -86,6 +88,8 @@ def block_goal_cell(grid: np.ndarray, selection: GoalSelection, block: int,
         _, blocked, traversable = cell_classes(grid, resolution, config.clearance,
                                                also_explored)
         if config.reachable_only:
+            if passable is not None:
+                blocked = blocked & ~passable
             traversable &= reachable_mask(blocked, agent_cell(agent, resolution,
                                                               grid.shape[1]), resolution)
         if traversable[rs, cs].any():
