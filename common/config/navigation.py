@@ -73,6 +73,7 @@ class GoalConfig(Strict):
                                            description="share of a typical footprint")
     # STOP when the Euclidean distance from the estimated position to the nearest goal-blob
     # cell centre <= success_distance (§4.1: 1 m) - stop_margin (pose drift, geodesic >= line).
+    # 0.15 measured (val_std 300, paired): ssag SPL +0.003 [-0.015, +0.020], wrong stops 13 -> 16.
     stop_margin: float = Field(0.25, ge=0, lt=1.0, description="m below the success distance")
     # The planner's target once a goal is on the map (ours): False = the goal cells (SemExp);
     # True = every cell within the stop distance of them, less one cell for the pose's offset
