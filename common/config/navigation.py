@@ -95,6 +95,7 @@ class GoalConfig(Strict):
     # wrong stops; 3/2: 0.88, 0.420, 0; 1/1: 0.90, 0.403, 2 (differences within the CIs).
     verify_frames: int = Field(2, ge=1, description="facing frames voting on the goal")
     verify_min_passes: int = Field(1, ge=1, description="frames that must show the goal")
+    # 35 measured (ssag, paired): val_std SPL +0.003 [-0.005, +0.011], val_long -0.009.
     verify_heading_deg: float = Field(20.0, gt=0, le=180, description="deg, facing the goal")
     verify_depth_slack: float = Field(1.0, ge=0, description="m beyond the blob's distance")
     # Rejected goal blobs are forgotten this many steps after the last rejection (ours), so a
