@@ -429,9 +429,8 @@ class _SelectionMemo:
     """A PoE selection with the inputs it read (``poe_goal``: the map's explored and obstacle
     channels, the room graph and its P(room_c | R_i), the agent's cell, the retired cells, the
     visited path): asked again with the same inputs, the argmax selection is the same, so it
-    is reused. An
-    agent that reaches a long-term goal next to itself and turns in place (nothing new in
-    view) would otherwise repeat the same selection every step."""
+    is reused. An agent that reaches a long-term goal next to itself and turns in place
+    (nothing new in view) would otherwise repeat the same selection every step."""
 
     def __init__(self, grid: np.ndarray, graph: RoomGraph, probs: np.ndarray,
                  cell: tuple[int, int], retired: np.ndarray | None,

@@ -111,12 +111,21 @@ def geometric_expert(frontier: np.ndarray, eps: float) -> np.ndarray:
     return np.where(frontier.astype(bool), np.float32(1.0), np.float32(eps))
 
 
-def reachable_mask(blocked: np.ndarray, cell: tuple[int, int], resolution: float) -> np.ndarray:
+def reachable_mask(blocked: np.ndarray, cell: tuple[int, int], resolution: float,
+                   passable: np.ndarray | None = None) -> np.ndarray:
     """Cells 4-connected to ``cell`` through non-``blocked`` cells (module docstring).
 
-    ``blocked`` bool ``S×S`` (from :func:`cell_classes`); ``cell`` ``(row, col)`` on the map.
-    All False when no passable cell lies within :data:`NEAREST_PASSABLE_SEARCH` of ``cell``.
+    ``blocked`` bool ``S×S`` (from :func:`cell_classes`); ``cell`` ``(row, col)`` on the map;
+    ``passable`` bool ``S×S``: cells never blocked (the agent's own path,
+    ``PlanningConfig.visited_traversable``). All False when no passable cell lies within
+    :data:`NEAREST_PASSABLE_SEARCH` of ``cell``.
     """
+    if passable is not None:
+        if not (isinstance(passable, np.ndarray) and passable.dtype == bool
+                and passable.shape == blocked.shape):
+            got = getattr(passable, "shape", type(passable).__name__)
+            raise ValueError(f"passable: expected a bool {blocked.shape} mask, got {got}")
+        blocked = blocked & ~passable
     h, w = blocked.shape
     row, col = cell
     if not (0 <= row < h and 0 <= col < w):

@@ -185,17 +185,6 @@ def _beyond(traversable: np.ndarray, frontier: np.ndarray, cell: tuple[int, int]
     return t, f
 
 
-def _unblock(blocked: np.ndarray, passable: np.ndarray | None, size: int) -> np.ndarray:
-    """``blocked`` without the ``passable`` cells (checked: bool (S, S))."""
-    if passable is None:
-        return blocked
-    if not (isinstance(passable, np.ndarray) and passable.dtype == bool
-            and passable.shape == (size, size)):
-        got = getattr(passable, "shape", type(passable).__name__)
-        raise ValueError(f"passable: expected a bool ({size}, {size}) mask, got {got}")
-    return blocked & ~passable
-
-
 def check_policy(policy: np.ndarray | None, g: int) -> np.ndarray:
     """``π_θ(g|s)`` (G, G), a distribution; uniform when ``None``. float64."""
     if policy is None:
@@ -296,7 +285,7 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
     frontier = frontier_of(explored, traversable,
                            min_frontier_cells(config.frontier_min_length, res))
     if config.reachable_only:
-        reachable = reachable_mask(_unblock(blocked, passable, size), cell, res)
+        reachable = reachable_mask(blocked, cell, res, passable)
         traversable &= reachable
         frontier &= reachable
     if config.goal_min_distance > 0:

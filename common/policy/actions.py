@@ -88,10 +88,9 @@ def block_goal_cell(grid: np.ndarray, selection: GoalSelection, block: int,
         _, blocked, traversable = cell_classes(grid, resolution, config.clearance,
                                                also_explored)
         if config.reachable_only:
-            if passable is not None:
-                blocked = blocked & ~passable
             traversable &= reachable_mask(blocked, agent_cell(agent, resolution,
-                                                              grid.shape[1]), resolution)
+                                                              grid.shape[1]), resolution,
+                                          passable)
         if traversable[rs, cs].any():
             cells, source = traversable[rs, cs], "traversable"
     if cells is None:
