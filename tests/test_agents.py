@@ -486,3 +486,22 @@ def test_oracle_decision_needs_truth_and_heads_for_the_goal():
     res = run_episode(make(QUIET), make_agent("oracle-decision", cfg), ep)
     assert res.agent == "oracle-decision"
     assert res.stopped and res.metrics["success"] == 1.0, res.metrics
+
+
+def test_policy_agents_pool_their_experts_as_they_were_trained():
+    """``goals.pooling`` (mean by default) drives the heuristic PoE agents; the policy agents
+    replace it by ``policy.expert_pooling`` (max: the packaged policies' training), leaving the
+    rest of the goal settings as given."""
+    from common.config import ConfigError
+
+    cfg = load_config(overrides=QUIET)
+    assert cfg.goals.pooling == "mean" and cfg.policy.expert_pooling == "max"
+    assert make_agent("ssag", cfg).config.goals.pooling == "mean"
+    for name in ("ssag-ppo", "semexp"):
+        agent = make_agent(name, cfg)
+        assert agent.config.goals.pooling == "max"
+        assert agent.config.goals.model_copy(update={"pooling": "mean"}) == cfg.goals
+    other = load_config(overrides=[*QUIET, "policy.expert_pooling=mean"])
+    assert make_agent("ssag-ppo", other).config.goals.pooling == "mean"
+    with pytest.raises(ConfigError, match="expert_pooling"):
+        load_config(overrides=["policy.expert_pooling=median"])

@@ -281,7 +281,8 @@ def test_pooling_max_mean_and_masked() -> None:
 
 S = 40
 AGENT = ((10 + 0.5) * RES, (20 + 0.5) * RES)  # map (x, y) of cell (row 20, col 10)
-CFG = GoalConfig(goal_grid_size=4, clearance=RES, frontier_min_length=0.0, eps=0.01)
+CFG = GoalConfig(goal_grid_size=4, clearance=RES, frontier_min_length=0.0, eps=0.01,
+                 pooling="max")  # the hand-computed values below pool by max
 
 
 def house() -> tuple[np.ndarray, np.ndarray]:

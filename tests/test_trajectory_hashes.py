@@ -8,7 +8,9 @@ The truthful explored rule (``perception.mapping.explored_high_points=False``) c
 defaults' trajectories on purpose; with SemExp's rule the agents still play the hashes recorded
 before it (:data:`RECORDED_SEMEXP_EXPLORED`). So did planning to the STOP region
 (``goals.approach_stop_region``); with it off they play the hashes recorded before it
-(:data:`RECORDED_GOAL_CELLS`)."""
+(:data:`RECORDED_GOAL_CELLS`). Mean pooling of the PoE experts (``goals.pooling``, the default
+since it was measured) changes no choice on these two episodes; the older hashes were recorded
+with max pooling, so their rows set it."""
 
 from __future__ import annotations
 
@@ -65,9 +67,10 @@ def played(name: str, episodes, scenes, cfg) -> str:
 @needs_data
 @pytest.mark.parametrize("overrides,recorded", [
     ((), RECORDED),
-    (("goals.approach_stop_region=false",), RECORDED_GOAL_CELLS),
-    (("goals.approach_stop_region=false", "perception.mapping.explored_high_points=true"),
-     RECORDED_SEMEXP_EXPLORED)])
+    (("goals.pooling=max",), RECORDED),
+    (("goals.pooling=max", "goals.approach_stop_region=false"), RECORDED_GOAL_CELLS),
+    (("goals.pooling=max", "goals.approach_stop_region=false",
+      "perception.mapping.explored_high_points=true"), RECORDED_SEMEXP_EXPLORED)])
 def test_agents_play_the_recorded_trajectories(overrides, recorded):
     from common.world.catalog import SceneCatalog
     from common.world.task.episodes import load_episodes

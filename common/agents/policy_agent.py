@@ -94,6 +94,9 @@ class PolicyAgent(IntervalDecisionAgent):
     def __init__(self, config: SSAGConfig, cooccurrence: Cooccurrence,
                  network: PolicyNetwork | None = None, seed: int = 0, sample: bool = True,
                  record: bool = False) -> None:
+        # the PoE experts pooled as the policy was trained (PolicyConfig.expert_pooling)
+        config = config.model_copy(update={"goals": config.goals.model_copy(
+            update={"pooling": config.policy.expert_pooling})})
         g = config.goals.goal_grid_size
         self.network = network or PolicyNetwork(config.policy, config.reasoning, g)
         self.network.eval()

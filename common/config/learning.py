@@ -115,6 +115,12 @@ class PolicyConfig(Strict):
                                             "Table 2 'w/o PoE' (π_θ's cell directly)")
     mask_unselectable: bool = Field(True, description="give 0 probability to goal blocks "
                                     "without a reachable traversable cell (either mode)")
+    # The pooling of the PoE experts a policy agent decides with (it replaces
+    # GoalConfig.pooling for ssag-ppo / semexp): the packaged policies were trained against
+    # max-pooled experts, and the packaged ssag-ppo with mean-pooled ones loses SPL (val_std
+    # -0.012 [-0.029, +0.006], val_long -0.015; README, "Mean pooling of the experts").
+    expert_pooling: Literal["max", "mean"] = Field("max", description="cells -> blocks of "
+                                                   "the policy agents' PoE experts")
     # One global decision per long-term-goal interval (§3.4; SemExp: every 25 steps): the
     # policy decides only when the room graph is rebuilt (PerceptionConfig.graph_interval);
     # a goal reached or found unreachable earlier is replaced by the nearest frontier (not a

@@ -27,9 +27,11 @@ class GoalConfig(Strict):
     # G of the coarse G×G goal grid of π_θ(g|s) and Eq. (11); 24 blocks over the 480-cell
     # (24 m, §4.1) map = 1 m blocks (ours; the paper does not state the grid).
     goal_grid_size: int = Field(24, ge=1, le=480, description="G, goal grid side (Eq. 11)")
-    # "mean" measured (README, "Mean pooling of the experts"): ssag SPL, paired over val_std
-    # + val_long, +0.036 [+0.013, +0.059]; the packaged ssag-ppo (trained on max) -0.012.
-    pooling: PoolingMode = Field("max", description="cells -> G×G blocks, per expert (Eq. 11)")
+    # "mean" (ours; the paper does not say) by measurement (README, "Mean pooling of the
+    # experts"): ssag SPL, paired over val_std + val_long, +0.036 [+0.013, +0.059] against
+    # "max" (chosen on val_long, confirmed on val_std: +0.036 [+0.011, +0.062]). The policy
+    # agents take theirs from PolicyConfig.expert_pooling (max: as they were trained).
+    pooling: PoolingMode = Field("mean", description="cells -> G×G blocks, per expert (Eq. 11)")
     # Pool the semantic heatmap over a block's room cells only (blocks without any room cell
     # take the outside value); False pools over every cell of the block.
     heatmap_rooms_only: bool = Field(True, description="semantic pooling over room cells")
