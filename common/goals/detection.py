@@ -97,10 +97,7 @@ def distance_to_mask(agent: PositionLike, mask: np.ndarray, resolution: float) -
     """Euclidean distance (m) from a map-frame position to the nearest cell centre of
     ``mask``; ``inf`` for an empty mask."""
     res = check_resolution(resolution)
-    if not isinstance(mask, np.ndarray) or mask.ndim != 2:
-        raise ValueError(f"goal_mask: expected a 2-D boolean array, got "
-                         f"{getattr(mask, 'shape', type(mask).__name__)}")
-    mask = check_mask(mask, mask.shape, "goal_mask")
+    mask = _goal_mask(mask)
     x, y = position_xy(agent)
     box = _bounding_box(mask)
     if box is None:
@@ -110,6 +107,14 @@ def distance_to_mask(agent: PositionLike, mask: np.ndarray, resolution: float) -
     rr, cc = rr + r0, cc + c0
     d2 = ((cc + 0.5) * res - x) ** 2 + ((rr + 0.5) * res - y) ** 2
     return float(math.sqrt(float(d2.min())))
+
+
+def _goal_mask(mask: np.ndarray) -> np.ndarray:
+    """``mask`` as a 2-D bool array; anything else is refused naming ``goal_mask``."""
+    if not isinstance(mask, np.ndarray) or mask.ndim != 2:
+        raise ValueError(f"goal_mask: expected a 2-D boolean array, got "
+                         f"{getattr(mask, 'shape', type(mask).__name__)}")
+    return check_mask(mask, mask.shape, "goal_mask")
 
 
 def _bounding_box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
@@ -143,10 +148,7 @@ def stop_region(goal_mask: np.ndarray, resolution: float, radius: float) -> np.n
     res = check_resolution(resolution)
     if not (math.isfinite(radius) and radius >= 0):
         raise ValueError(f"radius: must be a finite distance >= 0 m, got {radius}")
-    if not isinstance(goal_mask, np.ndarray) or goal_mask.ndim != 2:
-        raise ValueError(f"goal_mask: expected a 2-D boolean array, got "
-                         f"{getattr(goal_mask, 'shape', type(goal_mask).__name__)}")
-    mask = check_mask(goal_mask, goal_mask.shape, "goal_mask")
+    mask = _goal_mask(goal_mask)
     out = np.zeros(mask.shape, dtype=bool)
     box = _bounding_box(mask)
     if box is None:
