@@ -566,9 +566,11 @@ def test_table2_ablations_collect_with_their_own_room_types_and_reasoner(tmp_pat
     with torch.no_grad():
         next(model.parameters()).add_(1.0)
     save_checkpoint(path, model)
+    # the driver's PoE pooling shapes its states too (policy.expert_pooling drives, not goals')
+    pooled = load_config(overrides=[*over, "policy.expert_pooling=mean"])
     keys = {data_key(base, 0, None), data_key(prior, 0, None), k_custom,
-            data_key(custom, 0, None)}
-    assert len(keys) == 4
+            data_key(custom, 0, None), data_key(pooled, 0, None)}
+    assert len(keys) == 5
     from common.reasoning import CheckpointError
 
     missing = load_config(overrides=[*over, f"reasoning.checkpoint={tmp_path / 'none.pt'}"])

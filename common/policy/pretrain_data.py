@@ -392,8 +392,10 @@ def data_key(config: SSAGConfig, seed: int, weights: str | None) -> str:
     h = hashlib.sha256()
     # what the policy input and decision schedule are made of (the driving network itself is
     # the packaged reasoner + a uniform actor, or the weights file hashed below)
+    # and the driver's PoE pooling (expert_pooling, not goals.pooling: a PolicyAgent drives)
     pol = config.policy.model_dump_json(include={"map_input_size", "local_view", "local_crop",
-                                                 "mask_unselectable", "decide_at_interval"})
+                                                 "mask_unselectable", "decide_at_interval",
+                                                 "expert_pooling"})
     for part in (str(DATA_VERSION), str(seed), config.world.model_dump_json(),
                  config.env.model_dump_json(), config.perception.model_dump_json(),
                  config.goals.model_dump_json(), config.planning.model_dump_json(),
