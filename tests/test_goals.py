@@ -346,6 +346,27 @@ def test_goal_in_the_likely_room_by_hand() -> None:
     assert r.block == (2, 1) and r.goal_cell == (28, 14)
 
 
+def test_semantic_floor_lifts_unlikely_rooms_to_the_unknown_room_value_by_hand() -> None:
+    """κ = 1: the bathroom's 0.05 rises to the marginal 1.45/7 ≈ 0.207 (an unknown room),
+    the bedroom's 0.9 stays; κ = 0.5 floors at 0.104; κ = 0 is Eq. (12) as before."""
+    g, lab = house()
+    table = table_with_bed_row([0.9, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1])
+    marginal = 1.45 / 7
+    probs = np.stack([one_hot(BATHROOM), one_hot(BEDROOM)])
+    for kappa, h1 in ((1.0, marginal), (0.5, 0.5 * marginal), (0.0, 0.05)):
+        cfg = CFG.model_copy(update={"semantic_floor": kappa})
+        r = poe_goal(g, lab, probs, table, BED, AGENT, RES, cfg)
+        np.testing.assert_allclose(r.distribution,
+                                   expected_distribution(h1, 0.9, marginal, 0.01), rtol=1e-6)
+        assert r.cell_experts["semantic"].min() == pytest.approx(max(kappa * marginal, 0.05),
+                                                                 rel=1e-6)
+    # a floor above the bedroom's own value makes the two rooms equal: the geometric tie-break
+    table = table_with_bed_row([0.08, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1])  # marginal 0.63/7
+    cfg = CFG.model_copy(update={"semantic_floor": 1.0})
+    r = poe_goal(g, lab, probs, table, BED, AGENT, RES, cfg)
+    np.testing.assert_allclose(r.experts["semantic"], np.full((4, 4), 0.63 / 7), rtol=1e-6)
+
+
 def test_goal_cell_is_reachable_free_and_inside_block() -> None:
     g, lab = house()
     table = table_with_bed_row(BED_ROW)

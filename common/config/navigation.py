@@ -41,6 +41,14 @@ class GoalConfig(Strict):
     # Heatmap value of cells in no room: "marginal" = Eq. (12) with a uniform room type
     # distribution; "eps" = ε.
     outside_room: OutsideRoomValue = Field("marginal", description="Eq. (12) outside rooms")
+    # A floor under the semantic expert (ours, not the paper's): every cell's P(o_goal | R_g)
+    # is at least κ · mean_c P(o_goal | room_c), the value of a room of unknown type. A
+    # frontier of a room unlikely to hold the goal (a corridor, a kitchen for a bed) may still
+    # lead out of it into unseen rooms; Eq. (12) read literally weighs it down to ε against
+    # one of the goal's room type. 0 = off = the paper's Eq. (12), the default by measurement
+    # (val_long, paired against 0: κ = 1 ssag ΔSPL -0.012 [-0.045, +0.020], ssag-prior +0.004).
+    semantic_floor: float = Field(0.0, ge=0, le=1.0,
+                                  description="κ, floor of Eq. (12) in units of the marginal")
     selection: GoalSelectionMode = Field("argmax", description="argmax or sample of Eq. (11)")
     # Candidate goal cells (and the frontier of M_geo) closer than this to the agent are left
     # out (ours; the frontier baseline's frontier_min_distance plays the same part). With 0 the

@@ -8,7 +8,8 @@
    ``goal_min_distance`` > 0, both without the cells closer than that to the agent (ours).
 2. Cell experts: ``M_geo`` (Eq. 13, :func:`~common.goals.frontier.geometric_expert`) on the
    reachable frontier; ``P(o_goal | R_g)`` (Eq. 12, :func:`~common.goals.heatmap.
-   semantic_heatmap`).
+   semantic_heatmap`), with ``semantic_floor`` κ > 0 (ours) floored at κ times its value for
+   a room of unknown type.
 3. Pooling onto the G×G blocks (:func:`block_edges`: block ``i`` spans cells
    ``edges[i]:edges[i+1]``, ``edges = round(linspace(0, S, G+1))``), ``pooling`` = ``"max"``
    or ``"mean"`` over the block's cells. The semantic expert, with ``heatmap_rooms_only``,
@@ -296,6 +297,11 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
                                   room_ids=room_ids, outside=config.outside_room,
                                   eps=config.eps)
     fill = outside_value(object_given_room, goal, config.outside_room, config.eps)
+    if config.semantic_floor > 0:  # ours (GoalConfig.semantic_floor): rooms that lead beyond
+        floor = config.semantic_floor * outside_value(object_given_room, goal, "marginal",
+                                                      config.eps)
+        heat_cells = np.maximum(heat_cells, np.float32(floor))
+        fill = max(fill, floor)
     room_cells = labels > 0 if config.heatmap_rooms_only else None
     experts = {
         "policy": pi,
