@@ -625,6 +625,8 @@ def test_config_fields_fail_naming_the_field() -> None:
         load_config(overrides=["goals.pooling=median"])
     with pytest.raises(ConfigError, match="goals.goal_grid_size"):
         load_config(overrides=["goals.goal_grid_size=0"])
+    with pytest.raises(ConfigError, match="goals.semantic_floor"):
+        load_config(overrides=["goals.semantic_floor=1.5"])
     cfg = load_config(overrides=["goals.selection=sample", "goals.goal_grid_size=12"]).goals
     assert cfg.selection == "sample" and cfg.goal_grid_size == 12
 
