@@ -1,9 +1,9 @@
 """``python deploy/local_all.py``: the whole training system on one machine.
 
-Starts the learner, N actors (default: CPU cores − 1, at least 1) and, when the
-``services.evaluator`` module is there, the evaluator, each as a ``spawn`` process (never
-fork: Zenoh sessions do not survive it), or all in this process with ``--in-process``
-(threads, each service with its own Zenoh session; what the tests use). The learner listens
+Starts the learner, N actors (default: CPU cores − 1, at least 1) and the evaluator
+(unless ``--no-evaluator``), each as a ``spawn`` process (never fork: Zenoh sessions do not
+survive it), or all in this process with ``--in-process`` (threads, each service with its own
+Zenoh session; what the tests use). The learner listens
 on a loopback port; every other service connects to it (peers, no multicast scouting).
 
 Shows progress (env steps/s received by the learner, updates, policy version, rejects,
