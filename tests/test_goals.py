@@ -28,7 +28,7 @@ from common.goals import (
     semantic_heatmap_for_graph,
     should_stop,
 )
-from common.goals.frontier import cell_classes
+from common.goals.frontier import cell_classes, frontier_gain_expert
 from common.mapping.channels import EXPLORED, NUM_CHANNELS, OBSTACLE, semantic_channel
 from common.ssag.cooccurrence import Cooccurrence
 from common.ssag.room_graph import build_room_graph
@@ -207,6 +207,62 @@ def test_geometric_expert_values() -> None:
     f = np.array([[True, False], [False, True]])
     np.testing.assert_array_equal(geometric_expert(f, 0.01),
                                   np.array([[1, 0.01], [0.01, 1]], np.float32))
+
+
+def test_frontier_gain_is_the_unknown_share_of_the_square_by_hand() -> None:
+    """Explored cols 0..4 of a 10×10 map, unknown cols 5..9, frontier col 4. A 3×3 square
+    (k = 1) around (r, 4) holds col 5's three unknown cells: 3/9; at the top and bottom rows the
+    square leaves the map, whose outside counts as explored: 2/9. k = 2: 10/25 and 6/25."""
+    explored = np.zeros((10, 10), bool)
+    explored[:, :5] = True
+    frontier = np.zeros((10, 10), bool)
+    frontier[:, 4] = True
+    m = frontier_gain_expert(frontier, explored, 1, 0.01)
+    expect = np.full((10, 10), 0.01, np.float32)
+    expect[1:9, 4] = 3 / 9
+    expect[[0, 9], 4] = 2 / 9
+    np.testing.assert_allclose(m, expect, rtol=1e-6)
+    m = frontier_gain_expert(frontier, explored, 2, 0.01)
+    np.testing.assert_allclose(m[2:8, 4], 10 / 25, rtol=1e-6)
+    np.testing.assert_allclose(m[[0, 9], 4], 6 / 25, rtol=1e-6)
+    # a frontier cell beside a one-cell pocket of unknown scores 1/9, less than open unknown
+    explored[:] = True
+    explored[5, 5] = False
+    frontier[:] = False
+    frontier[5, 4] = True
+    assert frontier_gain_expert(frontier, explored, 1, 0.01)[5, 4] == pytest.approx(1 / 9)
+    with pytest.raises(ValueError, match="radius_cells"):
+        frontier_gain_expert(frontier, explored, 0, 0.01)
+    with pytest.raises(ValueError, match="explored"):
+        frontier_gain_expert(frontier, explored[:-1], 1, 0.01)
+
+
+def test_poe_takes_the_frontier_gain_expert_when_asked() -> None:
+    g, lab = house()
+    table = table_with_bed_row(BED_ROW)
+    probs = np.stack([one_hot(BATHROOM), one_hot(BEDROOM)])
+    r0 = poe_goal(g, lab, probs, table, BED, AGENT, RES, CFG)
+    cfg = CFG.model_copy(update={"frontier_gain_radius": 2 * RES})  # k = 2 cells
+    r = poe_goal(g, lab, probs, table, BED, AGENT, RES, cfg)
+    explored = g[EXPLORED] > 0.5
+    np.testing.assert_array_equal(r.frontier, r0.frontier)
+    np.testing.assert_array_equal(r.cell_experts["geometric"],
+                                  frontier_gain_expert(r.frontier, explored, 2, CFG.eps))
+    assert not np.array_equal(r.experts["geometric"], r0.experts["geometric"])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 4))
+def test_frontier_gain_is_eps_off_the_frontier_and_a_share_on_it(seed: int, k: int) -> None:
+    rng = np.random.default_rng(seed)
+    explored = rng.random((24, 24)) < 0.6
+    frontier = explored & (rng.random((24, 24)) < 0.3)
+    m = frontier_gain_expert(frontier, explored, k, 0.01)
+    np.testing.assert_array_equal(m[~frontier], np.float32(0.01))
+    # brute force: the unknown count of the square (outside the map = explored) / its area
+    for r, c in zip(*np.nonzero(frontier), strict=True):
+        win = ~explored[max(r - k, 0):r + k + 1, max(c - k, 0):c + k + 1]
+        assert m[r, c] == pytest.approx(max(win.sum() / (2 * k + 1) ** 2, 0.01), abs=1e-6)
 
 
 def test_reachable_stops_at_walls_and_uses_nearest_passable_cell() -> None:
@@ -627,6 +683,8 @@ def test_config_fields_fail_naming_the_field() -> None:
         load_config(overrides=["goals.goal_grid_size=0"])
     with pytest.raises(ConfigError, match="goals.semantic_floor"):
         load_config(overrides=["goals.semantic_floor=1.5"])
+    with pytest.raises(ConfigError, match="goals.frontier_gain_radius"):
+        load_config(overrides=["goals.frontier_gain_radius=-1"])
     cfg = load_config(overrides=["goals.selection=sample", "goals.goal_grid_size=12"]).goals
     assert cfg.selection == "sample" and cfg.goal_grid_size == 12
 

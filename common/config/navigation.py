@@ -49,6 +49,13 @@ class GoalConfig(Strict):
     # (val_long, paired against 0: κ = 1 ssag ΔSPL -0.012 [-0.045, +0.020], ssag-prior +0.004).
     semantic_floor: float = Field(0.0, ge=0, le=1.0,
                                   description="κ, floor of Eq. (12) in units of the marginal")
+    # M_geo weighing each frontier cell by the share of unknown cells within this distance
+    # (a square; ours, not the paper's Eq. 13, which gives every frontier cell 1): blocks whose
+    # frontier faces open unknown space win over blocks beside a speck of it. m; 0 = off, the
+    # default by measurement (ssag, paired against 0: val_long 0.5 / 1 / 2 m ΔSPL -0.009 /
+    # +0.014 / -0.004, intervals ±0.03-0.04; val_std, held out, 1 m -0.009 [-0.027, +0.008]).
+    frontier_gain_radius: float = Field(0.0, ge=0, le=5.0,
+                                        description="m, unknown-area weight of M_geo (0 = off)")
     selection: GoalSelectionMode = Field("argmax", description="argmax or sample of Eq. (11)")
     # Candidate goal cells (and the frontier of M_geo) closer than this to the agent are left
     # out (ours; the frontier baseline's frontier_min_distance plays the same part). With 0 the

@@ -18,6 +18,7 @@ Cell classes (thresholds at 0.5 of the binary channels):
   1 m of it.
 
 ``M_geo(g) = 1`` on ``F_frt``, ``ε`` elsewhere (:func:`geometric_expert`, Eq. 13).
+:func:`frontier_gain_expert` (ours) weighs each frontier cell by the unknown space around it.
 """
 
 from __future__ import annotations
@@ -109,6 +110,30 @@ def geometric_expert(frontier: np.ndarray, eps: float) -> np.ndarray:
     if not (math.isfinite(eps) and 0 < eps <= 1):
         raise ValueError(f"eps: must be in (0, 1], got {eps}")
     return np.where(frontier.astype(bool), np.float32(1.0), np.float32(eps))
+
+
+def frontier_gain_expert(frontier: np.ndarray, explored: np.ndarray, radius_cells: int,
+                         eps: float) -> np.ndarray:
+    """A geometric expert that weighs each frontier cell by what it may reveal (ours, not the
+    paper's Eq. 13; ``GoalConfig.frontier_gain_radius``): float32, on ``frontier`` cells the
+    share of unknown (not ``explored``) cells in the ``(2k+1)²`` square around it (k =
+    ``radius_cells``; cells beyond the map edge count as explored), at least ``eps``; ``eps``
+    elsewhere. A frontier facing open unknown space scores near 1/2, one beside a speck of
+    unknown near 1/(2k+1)²."""
+    m = geometric_expert(frontier, eps)
+    if not (isinstance(explored, np.ndarray) and explored.shape == frontier.shape):
+        raise ValueError(f"explored: expected a {frontier.shape} mask, got "
+                         f"{getattr(explored, 'shape', type(explored).__name__)}")
+    if isinstance(radius_cells, bool) or not isinstance(radius_cells, (int, np.integer)) \
+            or radius_cells < 1:
+        raise ValueError(f"radius_cells: must be an int >= 1, got {radius_cells!r}")
+    k = 2 * int(radius_cells) + 1
+    unknown = (~explored.astype(bool)).astype(np.float32)
+    share = cv2.boxFilter(unknown, cv2.CV_32F, (k, k), normalize=True,
+                          borderType=cv2.BORDER_CONSTANT)
+    f = frontier.astype(bool)
+    m[f] = np.maximum(share[f], np.float32(eps))
+    return m
 
 
 def reachable_mask(blocked: np.ndarray, cell: tuple[int, int], resolution: float,

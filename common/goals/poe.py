@@ -9,7 +9,9 @@
 2. Cell experts: ``M_geo`` (Eq. 13, :func:`~common.goals.frontier.geometric_expert`) on the
    reachable frontier; ``P(o_goal | R_g)`` (Eq. 12, :func:`~common.goals.heatmap.
    semantic_heatmap`), with ``semantic_floor`` κ > 0 (ours) floored at κ times its value for
-   a room of unknown type.
+   a room of unknown type; with ``frontier_gain_radius`` > 0 (ours) ``M_geo`` weighs each
+   frontier cell by the unknown share of the square around it
+   (:func:`~common.goals.frontier.frontier_gain_expert`).
 3. Pooling onto the G×G blocks (:func:`block_edges`: block ``i`` spans cells
    ``edges[i]:edges[i+1]``, ``edges = round(linspace(0, S, G+1))``), ``pooling`` = ``"max"``
    or ``"mean"`` over the block's cells. The semantic expert, with ``heatmap_rooms_only``,
@@ -43,6 +45,7 @@ from common.config import GoalConfig, PoolingMode
 from common.goals.checks import PositionLike, agent_cell, check_grid, check_resolution
 from common.goals.frontier import (
     cell_classes,
+    frontier_gain_expert,
     frontier_of,
     geometric_expert,
     min_frontier_cells,
@@ -292,7 +295,11 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
     if config.goal_min_distance > 0:
         traversable, frontier = _beyond(traversable, frontier, cell, config.goal_min_distance / res)
 
-    geo_cells = geometric_expert(frontier, config.eps)
+    if config.frontier_gain_radius > 0:  # ours: frontier cells weighed by the unknown around
+        k = max(1, round(config.frontier_gain_radius / res))
+        geo_cells = frontier_gain_expert(frontier, explored, k, config.eps)
+    else:
+        geo_cells = geometric_expert(frontier, config.eps)
     heat_cells = semantic_heatmap(labels, room_probs, object_given_room, goal,
                                   room_ids=room_ids, outside=config.outside_room,
                                   eps=config.eps)
