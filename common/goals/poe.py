@@ -256,6 +256,23 @@ def _select_block(p: np.ndarray, selectable: np.ndarray, edges: np.ndarray,
     return divmod(k, g)
 
 
+def _semantic_cells(labels: np.ndarray, room_probs: np.ndarray,
+                    object_given_room: np.ndarray, goal: int, room_ids: np.ndarray | None,
+                    config: GoalConfig) -> tuple[np.ndarray, float]:
+    """The semantic cell expert of rule 2 and its value outside rooms: Eq. (12) painted over
+    the rooms, floored with ``semantic_floor`` κ > 0 (ours) at κ times the value of a room of
+    unknown type."""
+    heat = semantic_heatmap(labels, room_probs, object_given_room, goal, room_ids=room_ids,
+                            outside=config.outside_room, eps=config.eps)
+    fill = outside_value(object_given_room, goal, config.outside_room, config.eps)
+    if config.semantic_floor > 0:
+        floor = config.semantic_floor * outside_value(object_given_room, goal, "marginal",
+                                                      config.eps)
+        heat = np.maximum(heat, np.float32(floor))
+        fill = max(fill, floor)
+    return heat, fill
+
+
 def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
              object_given_room: np.ndarray, goal: int, agent: PositionLike, resolution: float,
              config: GoalConfig, *, room_ids: np.ndarray | None = None,
@@ -300,15 +317,8 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
         geo_cells = frontier_gain_expert(frontier, explored, k, config.eps)
     else:
         geo_cells = geometric_expert(frontier, config.eps)
-    heat_cells = semantic_heatmap(labels, room_probs, object_given_room, goal,
-                                  room_ids=room_ids, outside=config.outside_room,
-                                  eps=config.eps)
-    fill = outside_value(object_given_room, goal, config.outside_room, config.eps)
-    if config.semantic_floor > 0:  # ours (GoalConfig.semantic_floor): rooms that lead beyond
-        floor = config.semantic_floor * outside_value(object_given_room, goal, "marginal",
-                                                      config.eps)
-        heat_cells = np.maximum(heat_cells, np.float32(floor))
-        fill = max(fill, floor)
+    heat_cells, fill = _semantic_cells(labels, room_probs, object_given_room, goal, room_ids,
+                                       config)
     room_cells = labels > 0 if config.heatmap_rooms_only else None
     experts = {
         "policy": pi,
