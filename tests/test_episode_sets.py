@@ -166,7 +166,7 @@ def test_shipped_standard_sets_match_semexp(name: str) -> None:
 
 
 @needs_data
-@pytest.mark.parametrize("name", ["val_long", "test_long"])
+@pytest.mark.parametrize("name", ["val_long", "val_long2", "test_long"])
 def test_shipped_long_sets_start_far_outside_the_goal_room(name: str) -> None:
     from common.world.catalog import SceneCatalog
 
@@ -188,7 +188,7 @@ def test_shipped_sets_match_todays_scenes() -> None:
     from common.world.catalog import SceneCatalog
 
     cat = SceneCatalog(CFG.world, CFG.env.agent)
-    for name in ("val_std", "val_long"):
+    for name in ("val_std", "val_long", "val_long2"):
         path = EPISODE_DIR / f"{name}.json"
         eps, meta = load_episode_file(path)
         check_episode_set(meta, str(path), eps, lambda n: cat.load(cat.find(n)), CFG)
