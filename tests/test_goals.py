@@ -423,6 +423,23 @@ def test_semantic_floor_lifts_unlikely_rooms_to_the_unknown_room_value_by_hand()
     np.testing.assert_allclose(r.experts["semantic"], np.full((4, 4), 0.63 / 7), rtol=1e-6)
 
 
+def test_without_the_semantic_expert_the_rooms_do_not_matter() -> None:
+    """use_semantic_expert=false: Eq. (11) of the geometric expert alone (uniform π), so the
+    bathroom's frontier ties with the bedroom's and swapping the room types changes nothing."""
+    g, lab = house()
+    table = table_with_bed_row([0.9, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1])
+    probs = np.stack([one_hot(BATHROOM), one_hot(BEDROOM)])
+    cfg = CFG.model_copy(update={"use_semantic_expert": False})
+    r = poe_goal(g, lab, probs, table, BED, AGENT, RES, cfg)
+    flat = expected_distribution(1.0, 1.0, 1.0, 0.01)  # every semantic block equal
+    np.testing.assert_allclose(r.distribution, flat)
+    swapped = poe_goal(g, lab, probs[::-1].copy(), table, BED, AGENT, RES, cfg)
+    np.testing.assert_array_equal(swapped.distribution, r.distribution)
+    assert swapped.block == r.block
+    on = poe_goal(g, lab, probs[::-1].copy(), table, BED, AGENT, RES, CFG)
+    assert not np.allclose(on.distribution, r.distribution)
+
+
 def test_goal_cell_is_reachable_free_and_inside_block() -> None:
     g, lab = house()
     table = table_with_bed_row(BED_ROW)

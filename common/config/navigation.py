@@ -41,6 +41,9 @@ class GoalConfig(Strict):
     # Heatmap value of cells in no room: "marginal" = Eq. (12) with a uniform room type
     # distribution; "eps" = ε.
     outside_room: OutsideRoomValue = Field("marginal", description="Eq. (12) outside rooms")
+    # False leaves the semantic expert out of Eq. (11) (an ablation, ours: the PoE of the
+    # geometric and policy experts only, what the room graph adds is then nothing).
+    use_semantic_expert: bool = Field(True, description="P(o_goal | R_g) in Eq. (11)")
     # A floor under the semantic expert (ours, not the paper's): every cell's P(o_goal | R_g)
     # is at least κ · mean_c P(o_goal | room_c), the value of a room of unknown type. A
     # frontier of a room unlikely to hold the goal (a corridor, a kitchen for a bed) may still

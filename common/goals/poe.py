@@ -11,7 +11,8 @@
    semantic_heatmap`), with ``semantic_floor`` κ > 0 (ours) floored at κ times its value for
    a room of unknown type; with ``frontier_gain_radius`` > 0 (ours) ``M_geo`` weighs each
    frontier cell by the unknown share of the square around it
-   (:func:`~common.goals.frontier.frontier_gain_expert`).
+   (:func:`~common.goals.frontier.frontier_gain_expert`). With ``use_semantic_expert`` off
+   (an ablation) the pooled semantic expert is 1 everywhere.
 3. Pooling onto the G×G blocks (:func:`block_edges`: block ``i`` spans cells
    ``edges[i]:edges[i+1]``, ``edges = round(linspace(0, S, G+1))``), ``pooling`` = ``"max"``
    or ``"mean"`` over the block's cells. The semantic expert, with ``heatmap_rooms_only``,
@@ -322,7 +323,8 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
     room_cells = labels > 0 if config.heatmap_rooms_only else None
     experts = {
         "policy": pi,
-        "semantic": pool_to_grid(heat_cells, g, config.pooling, room_cells, fill),
+        "semantic": (pool_to_grid(heat_cells, g, config.pooling, room_cells, fill)
+                     if config.use_semantic_expert else np.ones((g, g))),
         "geometric": pool_to_grid(geo_cells, g, config.pooling),
     }
     selectable = _block_reduce(traversable, g, "max")
