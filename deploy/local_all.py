@@ -3,8 +3,8 @@
 Starts the learner, N actors (default: CPU cores − 1, at least 1) and the evaluator
 (unless ``--no-evaluator``), each as a ``spawn`` process (never fork: Zenoh sessions do not
 survive it), or all in this process with ``--in-process`` (threads, each service with its own
-Zenoh session; what the tests use). The learner listens
-on a loopback port; every other service connects to it (peers, no multicast scouting).
+Zenoh session; what the tests use). The learner listens on a loopback port; every other
+service connects to it (peers, no multicast scouting).
 
 Shows progress (env steps/s received by the learner, updates, policy version, rejects,
 latest SR/SPL when the evaluator publishes ``ssag/<run>/metrics/latest``); Ctrl-C stops

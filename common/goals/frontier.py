@@ -120,7 +120,7 @@ def frontier_gain_expert(frontier: np.ndarray, explored: np.ndarray, radius_cell
     ``radius_cells``; cells beyond the map edge count as explored), at least ``eps``; ``eps``
     elsewhere. A frontier facing open unknown space scores near 1/2, one beside a speck of
     unknown near 1/(2k+1)²."""
-    m = geometric_expert(frontier, eps)
+    m = geometric_expert(frontier, eps)  # checks frontier and eps
     if not (isinstance(explored, np.ndarray) and explored.shape == frontier.shape):
         raise ValueError(f"explored: expected a {frontier.shape} mask, got "
                          f"{getattr(explored, 'shape', type(explored).__name__)}")
