@@ -1,7 +1,8 @@
 """``bench frontiers``: are the map's frontier cells real? (the geometric expert's support, Eq. 13)
 
 A frontier cell (:func:`common.goals.frontier.frontier_mask`: explored, obstacle-free,
-next to unknown space) is where the PoE and the frontier agent send the agent. This plays
+next to unknown space, not retired by the agent) is where the PoE and the frontier agent send
+the agent; the cells sorted are the agent's own (its retired cells left out, as it does). This plays
 episodes of an episode file with an agent (``--agents``, same episodes for each) and every
 ``--every`` steps maps each frontier cell of the agent's map into the scene through the TRUE
 start pose (the map frame's origin) and sorts it into one class of the scene's truth:
@@ -119,8 +120,9 @@ def _job(job) -> dict:
             if run.steps % every:
                 return
             per = run.agent.perception
+            retired = getattr(run.agent, "_retired_mask", lambda: None)()
             fr = frontier_mask(per.map.grid, per.resolution, cfg.goals.frontier_min_length,
-                               cfg.goals.clearance)
+                               cfg.goals.clearance, retired)  # the frontier the agent uses
             rr, cc = np.nonzero(fr)
             xw, yw = frame.map_to_world((cc + 0.5) * per.resolution,
                                         (rr + 0.5) * per.resolution)

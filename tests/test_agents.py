@@ -156,7 +156,7 @@ def test_poe_selection_is_reused_only_while_its_inputs_are_unchanged():
         graph, probs = agent._goal_graph(None)
         fresh = real(agent.perception.map.grid, graph.labels, probs, agent.p_obj_room,
                      agent.goal, agent.perception.map.pose, agent.res, cfg.goals,
-                     room_ids=graph.room_ids, also_explored=agent._retired_mask())
+                     room_ids=graph.room_ids, retired=agent._retired_mask())
         assert fresh.goal_cell == again
         agent.perception.map._grid[modular.OBSTACLE, 0, 0] = 1.0  # a changed map: run again
         agent._select(None)

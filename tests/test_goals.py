@@ -186,21 +186,45 @@ def test_frontier_clearance_and_map_edge() -> None:
     assert not frontier_mask(g, RES, min_length=0.0).any()
 
 
-def test_also_explored_retires_frontier_cells_without_touching_the_map() -> None:
+def test_retired_cells_only_leave_the_frontier_when_not_explored() -> None:
     g = left_half_grid()
     before = g.copy()
+    plain = cells(frontier_mask(g, RES, min_length=0.0))
     retired = np.zeros(g.shape[1:], dtype=bool)
-    retired[3:5, 4] = True  # the unknown cells right of (3, 3) and (4, 3)
-    f = frontier_mask(g, RES, min_length=0.0, also_explored=retired)
-    marked = g.copy()
-    marked[EXPLORED][retired] = 1.0
-    assert cells(f) == cells(frontier_mask(marked, RES, min_length=0.0))
-    assert (3, 3) not in cells(f) and (1, 3) in cells(f)
+    retired[3:5, 3] = True  # two frontier cells of the explored half's right edge
+    retired[0:8, 5:8] = True  # unknown cells only: no rim of new frontier cells there
+    f = cells(frontier_mask(g, RES, min_length=0.0, retired=retired,
+                             retired_are_explored=False))
+    assert f == plain - {(3, 3), (4, 3)}
+    assert (1, 3) in f and (5, 4) in f  # (5, 4) touches retired unknown cells: still frontier
     np.testing.assert_array_equal(g, before)  # the caller's map is not modified
-    with pytest.raises(ValueError, match="also_explored"):
-        frontier_mask(g, RES, also_explored=retired.astype(np.uint8))
-    with pytest.raises(ValueError, match="also_explored"):
-        frontier_mask(g, RES, also_explored=retired[:-1])
+    for flag, name in ((False, "retired"), (True, "also_explored")):
+        with pytest.raises(ValueError, match=name):
+            frontier_mask(g, RES, retired=retired.astype(np.uint8), retired_are_explored=flag)
+        with pytest.raises(ValueError, match=name):
+            frontier_mask(g, RES, retired=retired[:-1], retired_are_explored=flag)
+
+
+def test_a_retired_disk_in_unknown_space_puts_no_frontier_on_its_rim() -> None:
+    """The rule's reason: a disk of retired cells around a long-term goal at the edge of the
+    explored area, counted as explored, put a frontier on the disk's rim, in unknown space."""
+    g = empty_grid(40)
+    g[EXPLORED, :, :20] = 1
+    rr, cc = np.ogrid[:40, :40]
+    disk_mask = (rr - 20) ** 2 + (cc - 19) ** 2 <= 10 ** 2
+    f = frontier_mask(g, RES, min_length=0.0, retired=disk_mask, retired_are_explored=False)
+    assert cells(f) == {(r, 19) for r in range(40)} - cells(disk_mask)
+    assert not f[:, 20:].any()
+    # counted as explored (the default), the disk's part in unknown space (columns >= 20) has
+    # a frontier on its rim: exactly its cells with a 4-neighbour in unknown space
+    rim = frontier_mask(g, RES, min_length=0.0, retired=disk_mask)
+    unknown = ~disk_mask
+    unknown[:, :20] = False
+    want = {(r, c) for r, c in cells(disk_mask) if c >= 20 and any(
+        0 <= r + dr < 40 and 0 <= c + dc < 40 and unknown[r + dr, c + dc]
+        for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)))}
+    assert {(r, c) for r, c in cells(rim) if c >= 20} == want
+    assert rim[:, 20:].sum() > 20  # about half the rim of a radius-10 disk (π·10 cells)
 
 
 def test_geometric_expert_values() -> None:

@@ -295,8 +295,14 @@ class ModularAgent:
         self.retired[r0:r1, c0:c1] |= (rr - r) ** 2 + (cc - c) ** 2 <= k * k
 
     def _retired_mask(self) -> np.ndarray | None:
-        """Retired frontier cells, counted as explored by goal selection (``also_explored``)."""
+        """Retired cells, counted as explored by goal selection or only taken out of its
+        frontier (``GoalConfig.retired_are_explored``)."""
         return self.retired if self.retired is not None and self.retired.any() else None
+
+    def _retired_explored(self) -> np.ndarray | None:
+        """The retired cells that goal selection counts as explored (``also_explored`` of the
+        policy's block helpers): all of them with ``retired_are_explored``, else none."""
+        return self._retired_mask() if self.config.goals.retired_are_explored else None
 
     # ---- long-term goals ---------------------------------------------------------------
 
@@ -339,7 +345,7 @@ class ModularAgent:
             sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal,
                            self.perception.map.pose, self.res, self.config.goals,
                            room_ids=graph.room_ids, rng=self.rng,
-                           also_explored=self._retired_mask(), passable=visited)
+                           retired=self._retired_mask(), passable=visited)
             if self.config.goals.selection == "argmax" and sel.goal_cell is not None:
                 self._memo = _SelectionMemo(grid, graph, probs, cell, self.retired, visited,
                                             sel)
@@ -392,7 +398,7 @@ class ModularAgent:
     def _nearest_frontier(self, grid: np.ndarray, pose) -> tuple[int, int] | None:
         cfg = self.config.goals
         f = frontier_mask(grid, self.res, cfg.frontier_min_length, cfg.clearance,
-                          self._retired_mask())
+                          self._retired_mask(), cfg.retired_are_explored)
         rr, cc = np.nonzero(f)
         if rr.size == 0:
             return None

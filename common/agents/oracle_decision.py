@@ -67,7 +67,7 @@ class OracleDecisionAgent(IntervalDecisionAgent):
         m = per.map
         sel = self._poe_selection(truth)
         cells = block_cells(m.grid, sel, m.pose, per.resolution, self.config.goals,
-                            self._retired_mask())
+                            self._retired_explored())
         frame = map_from_world(Pose(*start.pose), m.size, m.resolution)
         pcfg = self.config.policy.pretrain
         d_agent, d_goal = block_distances(cells, frame, truth.goal_field, truth.pose[:2],

@@ -66,7 +66,7 @@ class DecisionState:
     obs: PolicyObservation
     selection: GoalSelection
     log_prior: np.ndarray  #: float32 (G²,)
-    retired: np.ndarray | None  #: the agent's retired frontier cells (``also_explored``)
+    retired: np.ndarray | None  #: the retired cells counted as explored (``also_explored``)
     action: int
 
 
@@ -171,7 +171,7 @@ class PolicyAgent(IntervalDecisionAgent):
         per = self.perception
         grid = per.map.grid
         pose = per.map.pose
-        retired = self._retired_mask()
+        retired = self._retired_explored()
         sel = self._poe_selection(truth)
         pobs = observation_from_perception(per, self.goal, self.config.policy)
         if self.record and self.config.policy.privileged_critic:

@@ -142,6 +142,16 @@ class GoalConfig(Strict):
     # camera cannot clear (unknown cells under furniture, behind door frames).
     retire_radius: float = Field(1.0, ge=0, description="m; frontier retired around a goal "
                                  "reached or unreachable")
+    # How goal selection retires those cells (ours). True: it counts them as explored, so an
+    # unknown part of the disk puts a frontier on the disk's rim, in unknown space (on a
+    # mid-episode map 93 % of the frontier cells were such rims; M_geo then sends the agent
+    # past the real frontier). False: they only leave F_frt, which keeps every frontier cell
+    # on the map's real frontier. True by measurement (val_long2, paired against False:
+    # ssag SPL +0.020 [-0.009, +0.050], ssag-prior +0.034 [+0.004, +0.063], oracle-graph
+    # +0.018, frontier -0.018 [-0.053, +0.015]; README, "Retired frontier: rims in unknown
+    # space").
+    retired_are_explored: bool = Field(True, description="retired cells count as explored "
+                                       "(their rims become frontier)")
     # Look around at the start (ours; common/agents/modular.py): the first look_around_turns
     # actions turn LEFT in place, unless a goal is on the map, before the first long-term goal
     # is chosen; then the room graph is rebuilt and the first goal (a policy's first decision)

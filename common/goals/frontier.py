@@ -53,18 +53,26 @@ def cell_classes(grid: np.ndarray, resolution: float, clearance: float,
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(explored, blocked, traversable)`` bool ``S×S``: blocked = obstacle or near-obstacle
     (module docstring). ``also_explored``: bool ``S×S`` cells to count as explored as well
-    (an agent's retired frontier cells), so callers need not copy the map to mark them."""
+    (an agent's retired cells with ``GoalConfig.retired_are_explored``), so callers need not
+    copy the map to mark them."""
     size = check_grid(grid)
     explored = np.ascontiguousarray(grid[EXPLORED] > 0.5)
-    if also_explored is not None:
-        if not (isinstance(also_explored, np.ndarray) and also_explored.dtype == bool
-                and also_explored.shape == (size, size)):
-            got = getattr(also_explored, "shape", type(also_explored).__name__)
-            raise ValueError(f"also_explored: expected a bool ({size}, {size}) mask, got {got}")
+    if check_retired(also_explored, size, "also_explored") is not None:
         explored |= also_explored
     obstacle = np.ascontiguousarray(grid[OBSTACLE] > 0.5)
     blocked = near_obstacle(obstacle, resolution, clearance)
     return explored, blocked, explored & ~blocked
+
+
+def check_retired(retired: np.ndarray | None, size: int, name: str = "retired"
+                  ) -> np.ndarray | None:
+    """An agent's retired cells: ``None`` or a bool ``(size, size)`` mask (else ``ValueError``
+    naming the argument ``name``)."""
+    if retired is not None and not (isinstance(retired, np.ndarray) and retired.dtype == bool
+                                    and retired.shape == (size, size)):
+        got = getattr(retired, "shape", type(retired).__name__)
+        raise ValueError(f"{name}: expected a bool ({size}, {size}) mask, got {got}")
+    return retired
 
 
 def min_frontier_cells(min_length: float, resolution: float) -> int:
@@ -75,21 +83,30 @@ def min_frontier_cells(min_length: float, resolution: float) -> int:
 
 
 def frontier_mask(grid: np.ndarray, resolution: float, min_length: float = 0.25,
-                  clearance: float = 0.0, also_explored: np.ndarray | None = None
-                  ) -> np.ndarray:
+                  clearance: float = 0.0, retired: np.ndarray | None = None,
+                  retired_are_explored: bool = True) -> np.ndarray:
     """``F_frt`` of Eq. (13): traversable cells next to unknown space, small components
-    removed (module docstring). Returns bool ``S×S``. ``also_explored``: as
-    :func:`cell_classes`."""
-    explored, _, traversable = cell_classes(grid, resolution, clearance, also_explored)
-    return frontier_of(explored, traversable, min_frontier_cells(min_length, resolution))
+    removed (module docstring). Returns bool ``S×S``. An agent's ``retired`` cells (bool
+    ``S×S``) count as explored with ``retired_are_explored`` (``GoalConfig``), else they only
+    leave the frontier."""
+    as_explored = retired if retired_are_explored else None
+    explored, _, traversable = cell_classes(grid, resolution, clearance, as_explored)
+    return frontier_of(explored, traversable, min_frontier_cells(min_length, resolution),
+                       None if retired_are_explored else check_retired(retired, grid.shape[1]))
 
 
-def frontier_of(explored: np.ndarray, traversable: np.ndarray, keep: int) -> np.ndarray:
-    """:func:`frontier_mask` from precomputed cell classes; components of >= ``keep`` cells."""
+def frontier_of(explored: np.ndarray, traversable: np.ndarray, keep: int,
+                retired: np.ndarray | None = None) -> np.ndarray:
+    """:func:`frontier_mask` from precomputed cell classes; components of >= ``keep`` cells.
+
+    ``retired`` cells are taken out of the frontier (``GoalConfig.retired_are_explored`` off:
+    counted as explored instead, an unknown disk of them puts a frontier on its rim)."""
     unknown = (~explored).view(np.uint8)
     touches_unknown = cv2.dilate(unknown, _CROSS, borderType=cv2.BORDER_CONSTANT,
                                  borderValue=0).view(bool)
     frontier = traversable & touches_unknown
+    if retired is not None:
+        frontier &= ~retired
     if keep > 1:
         x, y, w, h = cv2.boundingRect(frontier.view(np.uint8))
         if w and h:  # label only the frontier's bounding box

@@ -2,7 +2,9 @@
 
 :func:`poe_goal` does, in order (``S×S`` map, ``G = GoalConfig.goal_grid_size``):
 
-1. Cells (:mod:`common.goals.frontier`): traversable, frontier ``F_frt`` and, with
+1. Cells (:mod:`common.goals.frontier`): traversable, frontier ``F_frt`` (the agent's
+   ``retired`` cells counted as explored with ``retired_are_explored``, else left out of
+   ``F_frt``) and, with
    ``reachable_only``, both restricted to the agent's reachable component (the
    ``passable`` cells never blocking it); with
    ``goal_min_distance`` > 0, both without the cells closer than that to the agent (ours).
@@ -46,6 +48,7 @@ from common.config import GoalConfig, PoolingMode
 from common.goals.checks import PositionLike, agent_cell, check_grid, check_resolution
 from common.goals.frontier import (
     cell_classes,
+    check_retired,
     frontier_gain_expert,
     frontier_of,
     geometric_expert,
@@ -279,7 +282,7 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
              config: GoalConfig, *, room_ids: np.ndarray | None = None,
              policy: np.ndarray | None = None,
              rng: np.random.Generator | None = None,
-             also_explored: np.ndarray | None = None,
+             retired: np.ndarray | None = None,
              passable: np.ndarray | None = None) -> GoalSelection:
     """Select a long-term goal by Eq. (11) (module docstring).
 
@@ -288,8 +291,9 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
     ``P(o | room_c)`` (:func:`~common.goals.heatmap.object_given_room`); ``goal`` 0..5;
     ``agent`` the estimated map-frame position (``Pose`` or ``(x, y)`` m); ``policy`` π_θ
     (G, G) or ``None``; ``rng`` for ``selection="sample"`` (default: a generator seeded with
-    ``config.seed`` — pass one generator per episode for independent draws); ``also_explored``
-    bool (S, S): cells counted as explored too (no frontier there: an agent's retired cells);
+    ``config.seed`` — pass one generator per episode for independent draws); ``retired``
+    bool (S, S): an agent's retired cells, counted as explored (``retired_are_explored``) or
+    only taken out of the frontier;
     ``passable`` bool (S, S): cells never blocked for the reachability of rule 1 (the agent's
     own path, ``PlanningConfig.visited_traversable``).
     """
@@ -303,9 +307,12 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
     pi = check_policy(policy, g)
     cell = agent_cell(agent, res, size)
 
-    explored, blocked, traversable = cell_classes(grid, res, config.clearance, also_explored)
+    retired = check_retired(retired, size)
+    as_explored = retired if config.retired_are_explored else None
+    explored, blocked, traversable = cell_classes(grid, res, config.clearance, as_explored)
     frontier = frontier_of(explored, traversable,
-                           min_frontier_cells(config.frontier_min_length, res))
+                           min_frontier_cells(config.frontier_min_length, res),
+                           None if config.retired_are_explored else retired)
     if config.reachable_only:
         reachable = reachable_mask(blocked, cell, res, passable)
         traversable &= reachable

@@ -291,7 +291,7 @@ class _DecisionStates(EpisodeHooks):
             # agent's behaviour is the same with or without these states)
             sel = agent.poe_selection_now()
             obs = observation_from_perception(agent.perception, agent.goal, config.policy)
-            self._keep(run, obs, sel, agent._retired_mask(), true_xy, decision=False)
+            self._keep(run, obs, sel, agent._retired_explored(), true_xy, decision=False)
         return action
 
     def _keep(self, run: EpisodeRun, obs, selection, retired, true_xy, decision: bool) -> None:
