@@ -418,7 +418,8 @@ def main(argv: list[str] | None = None) -> int:
 
         try:
             load_policy(config.ppo.init_from, PolicyNetwork(config.policy, config.reasoning,
-                                                            config.goals.goal_grid_size))
+                                                            config.goals.goal_grid_size),
+                        expert_pooling=config.policy.expert_pooling)
         except ValueError as e:
             print(f"error: --init-from: {e}", file=sys.stderr)
             return 2

@@ -352,6 +352,13 @@ def test_trained_policy_agents_load_their_checkpoint(tmp_path, name):
     env = make(over)
     r = run_episode(env, agent, episode(env, 1.5, 1.0, 3.0, goal="bed"))
     assert r.agent == name and r.metrics["steps"] <= 20
+    # a policy trained against mean-pooled experts is refused by a max-pooling config
+    save_policy(path, net, expert_pooling="mean")
+    with pytest.raises(ValueError, match="policy.expert_pooling=mean"):
+        make_agent(name, cfg)
+    mean = load_config(overrides=[*over, f"policy.checkpoint={path}",
+                                  "policy.expert_pooling=mean"])
+    assert make_agent(name, mean).config.goals.pooling == "mean"
 
 
 def test_policy_decides_once_per_interval_unless_told_otherwise():

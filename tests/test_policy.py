@@ -511,9 +511,13 @@ def test_state_dict_round_trip_weights_only(tmp_path) -> None:
     loss.backward()
     opt.step()
     path = tmp_path / "policy.pt"
-    save_policy(path, model, opt, {"updates": 7, "env_steps": 1234})
+    save_policy(path, model, opt, {"updates": 7, "env_steps": 1234}, expert_pooling="mean")
     raw = torch.load(path, weights_only=True)
-    assert set(raw) == {"format", "model", "optimizer", "counters"}
+    assert set(raw) == {"format", "model", "optimizer", "counters", "expert_pooling"}
+    assert raw["expert_pooling"] == "mean"
+    with pytest.raises(ValueError, match="pooled by 'mean'.*pools by 'max'"):
+        load_policy(path, net(seed=1), expert_pooling="max")
+    load_policy(path, net(seed=1), expert_pooling="mean")
     other = net(seed=1)
     opt2 = torch.optim.Adam(other.parameters(), lr=1e-3)
     counters = load_policy(path, other, opt2)

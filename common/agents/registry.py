@@ -108,7 +108,7 @@ def _policy_agent(semexp: bool):
         name = "semexp" if semexp else "ssag-ppo"
         path = cfg.policy.checkpoint or default_policy(name)
         net = PolicyNetwork(cfg.policy, cfg.reasoning, cfg.goals.goal_grid_size)
-        load_policy(path, net)
+        load_policy(path, net, expert_pooling=cfg.policy.expert_pooling)
         agent = PolicyAgent(cfg, load_cooccurrence(), network=net, seed=seed, sample=False)
         agent.name = "semexp" if semexp else "ssag-ppo"
         return agent

@@ -89,7 +89,7 @@ def _train(cfg, name: str, ds, out: Path, net, extra: dict, progress: bool) -> P
         save_policy(path, model, counters={"pretrain_best_epoch": hist.best_epoch,
                                            "pretrain_states": ds.size,
                                            "goal_grid_size": cfg.goals.goal_grid_size},
-                    half=True)
+                    half=True, expert_pooling=cfg.policy.expert_pooling)
         info = dict(extra, train_seconds=time.perf_counter() - t0, states=ds.size,
                     episodes=len(ds.sequences()), pretrain=cfg.policy.pretrain.model_dump())
         (out / f"{name}.metrics.json").write_text(history_json(hist, info) + "\n")

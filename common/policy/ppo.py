@@ -182,12 +182,15 @@ class PPOTrainer:
 
 def save_policy(path: str | os.PathLike[str], model: nn.Module,
                 optimizer: torch.optim.Optimizer | None = None,
-                counters: dict[str, int | float] | None = None, half: bool = False) -> None:
+                counters: dict[str, int | float] | None = None, half: bool = False,
+                expert_pooling: str | None = None) -> None:
     """Write ``{"format": POLICY_FORMAT, "model": state_dict, "optimizer": state_dict | None,
-    "counters": {...}}`` atomically and durably (temp file, fsync, rename, fsync of the folder):
-    after a crash the file is the old one or the new one, never torn; tensors and plain numbers
-    only. ``half`` stores floating weights as float16 (the packaged files: half the size;
-    loading casts them back to the model's dtype)."""
+    "counters": {...}, "expert_pooling": str | None}`` atomically and durably (temp file,
+    fsync, rename, fsync of the folder): after a crash the file is the old one or the new one,
+    never torn; tensors, plain numbers and strings only. ``half`` stores floating weights as
+    float16 (the packaged files: half the size; loading casts them back to the model's dtype).
+    ``expert_pooling``: the ``PolicyConfig.expert_pooling`` the policy was trained against
+    (π_θ learns around the PoE experts it is multiplied with), checked by :func:`load_policy`."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
 
@@ -200,6 +203,7 @@ def save_policy(path: str | os.PathLike[str], model: nn.Module,
         "model": {k: tensor(v) for k, v in model.state_dict().items()},
         "optimizer": None if optimizer is None else optimizer.state_dict(),
         "counters": dict(counters or {}),
+        "expert_pooling": expert_pooling,
     }
     fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=p.name, suffix=".tmp")
     try:
@@ -223,9 +227,14 @@ def save_policy(path: str | os.PathLike[str], model: nn.Module,
 
 
 def load_policy(path: str | os.PathLike[str], model: nn.Module,
-                optimizer: torch.optim.Optimizer | None = None) -> dict[str, int | float]:
+                optimizer: torch.optim.Optimizer | None = None,
+                expert_pooling: str | None = None) -> dict[str, int | float]:
     """Load :func:`save_policy`'s file with ``weights_only=True`` into ``model`` (and the
     optimizer when given and stored); returns the counters. Errors name the file.
+
+    ``expert_pooling``: the pooling the caller will play or train the policy with; a file that
+    records another (:func:`save_policy`) is refused, naming both (a file without the record,
+    such as the packaged ones made before it, loads whatever is given).
 
     The privileged critic term (``TRAINING_ONLY`` parameters, ``PolicyConfig.
     privileged_critic``) is the one part allowed to differ: a file without it (a warm start)
@@ -240,6 +249,11 @@ def load_policy(path: str | os.PathLike[str], model: nn.Module,
     if payload.get("format") != POLICY_FORMAT:
         raise ValueError(f"policy checkpoint {path}: format {payload.get('format')!r}, expected "
                          f"{POLICY_FORMAT!r} (written by another code version)")
+    trained = payload.get("expert_pooling")
+    if expert_pooling is not None and trained is not None and trained != expert_pooling:
+        raise ValueError(f"policy checkpoint {path}: trained against PoE experts pooled by "
+                         f"{trained!r}, this config pools by {expert_pooling!r}: --set "
+                         f"policy.expert_pooling={trained}")
     grid = getattr(model, "num_actions", None)
     actor = payload["model"].get("actor.bias")
     if grid is not None and isinstance(actor, Tensor) and actor.shape != (grid,):

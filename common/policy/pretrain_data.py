@@ -346,7 +346,7 @@ def driver_network(config: SSAGConfig, weights: str | None):
             net.actor.weight.zero_()
             net.actor.bias.zero_()
     else:
-        load_policy(weights, net)
+        load_policy(weights, net, expert_pooling=config.policy.expert_pooling)
     net.eval()
     return net
 

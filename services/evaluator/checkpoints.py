@@ -78,7 +78,8 @@ def load_verified_bytes(config: SSAGConfig, data: bytes, content_hash: str, labe
     try:
         # load_policy hands its argument to torch.load(weights_only=True), which reads a file
         # object as well as a path: these are exactly the bytes that were hashed.
-        counters = load_policy(_NamedBytes(data, label), network)  # type: ignore[arg-type]
+        counters = load_policy(_NamedBytes(data, label), network,  # type: ignore[arg-type]
+                               expert_pooling=config.policy.expert_pooling)
     except ValueError as e:
         raise CheckpointRejected("rejected_unloadable", str(e)) from None
     import torch

@@ -70,10 +70,12 @@ def file_sha256(path: Path) -> str:
 
 def write_checkpoint(run_dir: Path, version: int, model: nn.Module,
                      optimizer: torch.optim.Optimizer,
-                     counters: dict[str, int | float], keep: int) -> tuple[Path, str]:
-    """Save atomically, delete all but the newest ``keep`` files; ``(path, sha256)``."""
+                     counters: dict[str, int | float], keep: int,
+                     expert_pooling: str | None = None) -> tuple[Path, str]:
+    """Save atomically (recording ``expert_pooling``, :func:`~common.policy.ppo.save_policy`),
+    delete all but the newest ``keep`` files; ``(path, sha256)``."""
     path = checkpoint_path(run_dir, version)
-    save_policy(path, model, optimizer, counters)
+    save_policy(path, model, optimizer, counters, expert_pooling=expert_pooling)
     digest = file_sha256(path)
     for _, old in list_checkpoints(run_dir)[:-keep]:
         old.unlink(missing_ok=True)

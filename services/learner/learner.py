@@ -204,7 +204,8 @@ class LearnerCore:
                               f"v{found[-1][0]}): continue them with --resume, or start in "
                               "another run folder (transport.run_id); nothing was changed")
         if self.resumed_from is None and config.ppo.init_from:
-            load_policy(config.ppo.init_from, self.model)  # ValueError naming a bad file
+            load_policy(config.ppo.init_from, self.model,  # ValueError naming a bad file
+                        expert_pooling=config.policy.expert_pooling)
         #: this learner's incarnation: higher than every earlier start in this run folder
         self.incarnation = next_incarnation(self.run_dir, inherited)
         self.filter.set_lineage(self.incarnation, self.forks)
@@ -400,7 +401,8 @@ class LearnerCore:
         counters = self.counters()
         path, digest = write_checkpoint(self.run_dir, self.version, self.model,
                                         self.trainer.optimizer, counters,
-                                        self.config.services.keep_checkpoints)
+                                        self.config.services.keep_checkpoints,
+                                        self.config.policy.expert_pooling)
         return CheckpointNotice(self.version, str(path.resolve()), digest, counters,
                                 incarnation=self.incarnation)
 
