@@ -22,6 +22,13 @@ room being known to the goal being seen, and SR/SPL. Per source too. If ``room-k
 small part of the search for every agent, even a perfect room graph has little to act on: the
 lever is then what lies beyond the explored map (the policy's job, §3.4), not room types.
 
+For the PoE agents it also reads every new long-term-goal selection (:func:`selection_facts`,
+per phase): whether the agent's reachable frontier was empty (the agent walled in by its map,
+or all of it explored or retired), whether any of it lay in a goal room, whether the chosen
+block does, and whether the block changes when the semantic expert of Eq. (12) is left out of
+Eq. (11) (the same pooled experts, the argmax of the rest): how often the room graph changes a
+choice at all, and whether it sends the agent into the goal room when it could.
+
 The map drifts with pose noise while the true rooms are placed by the true start pose (as for
 ``oracle-graph``): goal-room cells are counted where the TRUE rooms land on the agent's map.
 """
@@ -42,6 +49,10 @@ from tqdm import tqdm
 from common.cli import add_scene_args, config_from_args, sources_from_args
 
 PHASES = ("room-unknown", "room-known", "goal-seen")
+#: what :func:`selection_facts` counts, per phase, over an episode's selections
+SELECTION_FACTS = ("selections", "no_frontier", "goal_room_frontier", "chose_goal_room",
+                   "semantic_changed", "nosem_goal_room", "chose_given_frontier",
+                   "nosem_given_frontier")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -70,6 +81,8 @@ class EpisodePhases:
     seen_at: int | None = None
     success: float = 0.0
     spl: float = 0.0
+    #: phase → counts of :data:`SELECTION_FACTS` over the PoE selections made in it
+    selections: dict[str, dict[str, int]] = field(default_factory=dict)
 
 
 def goal_room_mask(scene, goal: int, frame) -> np.ndarray:
@@ -80,6 +93,37 @@ def goal_room_mask(scene, goal: int, frame) -> np.ndarray:
     every = np.ones((frame.map_size, frame.map_size), dtype=bool)
     labels = true_room_labels(scene, frame, every).labels
     return np.isin(labels, [r + 1 for r in rooms]) if rooms else np.zeros_like(every)
+
+
+def _block_in_mask(sel, block: tuple[int, int], mask: np.ndarray) -> bool:
+    """Whether ``block``'s goal cell lies in ``mask``: its frontier cell nearest the block
+    centre (rule 6 of :func:`~common.goals.poe.poe_goal`), else the block centre."""
+    rs, cs = sel.block_slices(*block)
+    centre = ((rs.start + rs.stop - 1) / 2.0, (cs.start + cs.stop - 1) / 2.0)
+    f = sel.frontier[rs, cs] if sel.frontier is not None else None
+    if f is None or not f.any():
+        return bool(mask[int(centre[0]), int(centre[1])])
+    rr, cc = np.nonzero(f)
+    k = int(np.argmin((rr + rs.start - centre[0]) ** 2 + (cc + cs.start - centre[1]) ** 2))
+    return bool(mask[rr[k] + rs.start, cc[k] + cs.start])
+
+
+def selection_facts(sel, mask: np.ndarray, agent_cell: tuple[int, int],
+                    eps: float) -> dict[str, int]:
+    """One PoE selection (:class:`~common.goals.poe.GoalSelection` with a chosen block) read
+    against the goal-room ``mask``: counts (0/1) of :data:`SELECTION_FACTS` (module doc)."""
+    from common.goals.poe import argmax_block_without
+
+    frontier = sel.frontier if sel.frontier is not None else np.zeros_like(mask)
+    nosem = argmax_block_without(sel, "semantic", eps, agent_cell)
+    chose = _block_in_mask(sel, sel.block, mask)
+    other = nosem is not None and _block_in_mask(sel, nosem, mask)
+    goal_frontier = bool((frontier & mask).any())
+    return {"selections": 1, "no_frontier": int(not frontier.any()),
+            "goal_room_frontier": int(goal_frontier), "chose_goal_room": int(chose),
+            "semantic_changed": int(nosem != sel.block), "nosem_goal_room": int(other),
+            "chose_given_frontier": int(goal_frontier and chose),
+            "nosem_given_frontier": int(goal_frontier and other)}
 
 
 def play(env, agent, episode, min_cells: int) -> EpisodePhases:
@@ -95,6 +139,8 @@ def play(env, agent, episode, min_cells: int) -> EpisodePhases:
     mask = goal_room_mask(env.scene, episode.goal, frame)
     out = EpisodePhases(agent.name, episode.source, episode.episode_id,
                         start_in_goal_room=bool(mask[m.agent_cell]))
+    eps = agent.config.goals.eps
+    last = None
     while True:
         done = run.step()
         k = run.steps
@@ -109,6 +155,14 @@ def play(env, agent, episode, min_cells: int) -> EpisodePhases:
         if phase != "room-unknown" and out.known_at is None:
             out.known_at = k
         out.steps[phase] += 1
+        sel = getattr(agent, "selection", None)
+        if sel is not None and sel is not last and sel.block is not None:
+            counts = out.selections.setdefault(phase, dict.fromkeys(SELECTION_FACTS, 0))
+            # the map's pose is still the one the selection was made from: the agent integrates
+            # the step's observation at its next act
+            for key, v in selection_facts(sel, mask, m.agent_cell, eps).items():
+                counts[key] += v
+        last = sel
         if done:
             break
     metrics = run.info["metrics"]
@@ -139,7 +193,25 @@ def summarise(rows: list[EpisodePhases]) -> dict:
             r.seen_at is None or r.known_at < r.seen_at)) for r in rows]),
         "known_to_seen_steps_median": float(np.median(lead)) if lead else None,
         "known_to_seen_steps_mean": _mean(lead),
+        "selections": {p: _selection_shares(rows, p) for p in PHASES[:2]},
     }
+
+
+def _selection_shares(rows: list[EpisodePhases], phase: str) -> dict:
+    """The PoE selections of ``phase`` over ``rows``: their count per episode and the share of
+    each fact (``chose`` / ``nosem_given_frontier`` among those with a goal-room frontier)."""
+    tot = dict.fromkeys(SELECTION_FACTS, 0)
+    for r in rows:
+        for k, v in r.selections.get(phase, {}).items():
+            tot[k] += v
+    n, nf = tot["selections"], tot["goal_room_frontier"]
+    out = {"per_episode": round(n / len(rows), 2) if rows else None}
+    for k in ("no_frontier", "goal_room_frontier", "chose_goal_room", "semantic_changed",
+              "nosem_goal_room"):
+        out[k] = round(tot[k] / n, 3) if n else None
+    for k in ("chose_given_frontier", "nosem_given_frontier"):
+        out[k] = round(tot[k] / nf, 3) if nf else None
+    return out
 
 
 def _job(job) -> EpisodePhases:
@@ -212,6 +284,10 @@ def run(args: argparse.Namespace) -> dict:
         print(f"{name:14s} SR {s['sr']} SPL {s['spl']}  steps {s['steps']}  room-known share "
               f"of search {s['room_known_share_of_search']}  start in goal room "
               f"{s['start_in_goal_room']}  known→seen median {s['known_to_seen_steps_median']}")
+        for phase, sh in s["selections"].items():
+            if sh["per_episode"]:
+                print(f"{'':14s} {phase} selections: " + ", ".join(f"{k} {v}"
+                                                                  for k, v in sh.items()))
     for name, d in out["paired"].items():
         print(f"{name} − {agents[0]} steps: " + ", ".join(
             f"{p} {d[p]['diff']:+.1f} [{d[p]['ci'][0]:+.1f}, {d[p]['ci'][1]:+.1f}]"

@@ -77,3 +77,51 @@ def test_paired_phase_steps_on_common_episodes():
     assert d["goal-seen"] == {"diff": 0.0, "ci": [0.0, 0.0]}
     lo, hi = d["room-unknown"]["ci"]
     assert -10.0 <= lo <= -5.0 <= hi <= 0.0
+
+
+def test_selection_facts_by_hand():
+    """A 4×4-cell map of 2×2 blocks: frontier in blocks (0, 0) and (1, 1), the goal room the
+    right half. The semantic expert favours (1, 1), the geometric one (0, 0)."""
+    from bench.phases import selection_facts
+    from common.goals.poe import GoalSelection
+
+    frontier = np.zeros((4, 4), dtype=bool)
+    frontier[0, 0:2] = True  # block (0, 0): two frontier cells
+    frontier[3, 3] = True  # block (1, 1): one
+    mask = np.zeros((4, 4), dtype=bool)
+    mask[:, 2:] = True
+    experts = {"policy": np.full((2, 2), 0.25), "semantic": np.array([[0.1, 0.1], [0.1, 1.0]]),
+               "geometric": np.array([[0.5, 0.0], [0.0, 0.25]])}
+    sel = GoalSelection(distribution=np.full((2, 2), 0.25), block=(1, 1), goal_cell=(3, 3),
+                        goal_mask=np.zeros((4, 4), dtype=bool), source="frontier",
+                        edges=np.array([0, 2, 4]), experts=experts, frontier=frontier,
+                        selectable=np.ones((2, 2), dtype=bool))
+    f = selection_facts(sel, mask, (0, 0), 1e-3)
+    assert f == {"selections": 1, "no_frontier": 0, "goal_room_frontier": 1,
+                 "chose_goal_room": 1, "semantic_changed": 1, "nosem_goal_room": 0,
+                 "chose_given_frontier": 1, "nosem_given_frontier": 0}
+    # without a frontier in the goal room, and none at all
+    f = selection_facts(sel, np.zeros_like(mask), (0, 0), 1e-3)
+    assert f["goal_room_frontier"] == 0 and f["chose_given_frontier"] == 0
+    empty = GoalSelection(distribution=sel.distribution, block=(0, 1), goal_cell=(1, 3),
+                          goal_mask=sel.goal_mask, source="traversable", edges=sel.edges,
+                          experts=experts, frontier=np.zeros_like(frontier),
+                          selectable=sel.selectable)
+    f = selection_facts(empty, mask, (0, 0), 1e-3)
+    assert f["no_frontier"] == 1 and f["chose_goal_room"] == 1  # block (0, 1)'s centre
+
+
+def test_phases_count_the_poe_selections_of_an_episode():
+    cfg = load_config(overrides=QUIET)
+    env = make(QUIET)
+    ep = episode(env, 2.0, 2.5, math.pi, goal="bed")  # the living room, back to the bedroom
+    res = cfg.perception.mapping.resolution
+    min_cells = math.ceil(cfg.perception.segmentation.min_room_area / res ** 2)
+    out = play(env, make_agent("ssag-prior", cfg, seed=0), ep, min_cells)
+    n = sum(c["selections"] for c in out.selections.values())
+    assert n >= 1 and set(out.selections) <= set(PHASES)
+    for c in out.selections.values():
+        assert all(0 <= c[k] <= c["selections"] for k in c)
+        assert c["chose_given_frontier"] <= c["goal_room_frontier"]
+    s = summarise([out])["selections"]
+    assert set(s) == {"room-unknown", "room-known"}

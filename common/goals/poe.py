@@ -260,6 +260,21 @@ def _select_block(p: np.ndarray, selectable: np.ndarray, edges: np.ndarray,
     return divmod(k, g)
 
 
+def argmax_block_without(selection: GoalSelection, expert: str, eps: float,
+                         agent: tuple[int, int]) -> tuple[int, int] | None:
+    """The block Eq. (11)'s argmax (rule 5) picks from ``selection``'s pooled experts without
+    the one named ``expert`` (e.g. ``"semantic"``: what the room graph changed), for the
+    agent's map cell ``agent``; ``None`` when nothing was selectable."""
+    if expert not in selection.experts:
+        raise ValueError(f"expert: {expert!r} is not one of {sorted(selection.experts)}")
+    if selection.selectable is None or not selection.selectable.any():
+        return None
+    rest = [v for k, v in selection.experts.items() if k != expert]
+    p = product_of_experts(rest, eps) if rest else np.ones_like(selection.distribution)
+    return _select_block(p, selection.selectable, selection.edges, agent, "argmax",
+                         np.random.default_rng(0))
+
+
 def _semantic_cells(labels: np.ndarray, room_probs: np.ndarray,
                     object_given_room: np.ndarray, goal: int, room_ids: np.ndarray | None,
                     config: GoalConfig) -> tuple[np.ndarray, float]:
