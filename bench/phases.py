@@ -24,7 +24,8 @@ lever is then what lies beyond the explored map (the policy's job, §3.4), not r
 
 For the PoE agents it also reads every new long-term-goal selection (:func:`selection_facts`,
 per phase): whether the agent's reachable frontier was empty (the agent walled in by its map,
-or all of it explored or retired), whether any of it lay in a goal room, whether the chosen
+or all of it explored or retired; ``no_frontier_share_of_search`` is the share of search steps
+that chase a goal chosen so), whether any of it lay in a goal room, whether the chosen
 block does, and whether the block changes when the semantic expert of Eq. (12) is left out of
 Eq. (11) (the same pooled experts, the argmax of the rest): how often the room graph changes a
 choice at all, and whether it sends the agent into the goal room when it could.
@@ -83,6 +84,8 @@ class EpisodePhases:
     spl: float = 0.0
     #: phase → counts of :data:`SELECTION_FACTS` over the PoE selections made in it
     selections: dict[str, dict[str, int]] = field(default_factory=dict)
+    #: phase → steps driven by a PoE selection made with no reachable frontier
+    no_frontier_steps: dict[str, int] = field(default_factory=dict)
 
 
 def goal_room_mask(scene, goal: int, frame) -> np.ndarray:
@@ -163,6 +166,9 @@ def play(env, agent, episode, min_cells: int) -> EpisodePhases:
             for key, v in selection_facts(sel, mask, m.agent_cell, eps).items():
                 counts[key] += v
         last = sel
+        if sel is not None and phase != "goal-seen" and agent.searching \
+                and (sel.frontier is None or not sel.frontier.any()):
+            out.no_frontier_steps[phase] = out.no_frontier_steps.get(phase, 0) + 1
         if done:
             break
     metrics = run.info["metrics"]
@@ -194,6 +200,8 @@ def summarise(rows: list[EpisodePhases]) -> dict:
         "known_to_seen_steps_median": float(np.median(lead)) if lead else None,
         "known_to_seen_steps_mean": _mean(lead),
         "selections": {p: _selection_shares(rows, p) for p in PHASES[:2]},
+        "no_frontier_share_of_search": round(sum(
+            sum(r.no_frontier_steps.values()) for r in rows) / search, 3) if search else None,
     }
 
 
@@ -283,7 +291,8 @@ def run(args: argparse.Namespace) -> dict:
         s = a["all"]
         print(f"{name:14s} SR {s['sr']} SPL {s['spl']}  steps {s['steps']}  room-known share "
               f"of search {s['room_known_share_of_search']}  start in goal room "
-              f"{s['start_in_goal_room']}  known→seen median {s['known_to_seen_steps_median']}")
+              f"{s['start_in_goal_room']}  known→seen median {s['known_to_seen_steps_median']}"
+              f"  search steps without a reachable frontier {s['no_frontier_share_of_search']}")
         for phase, sh in s["selections"].items():
             if sh["per_episode"]:
                 print(f"{'':14s} {phase} selections: " + ", ".join(f"{k} {v}"

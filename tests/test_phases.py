@@ -123,5 +123,9 @@ def test_phases_count_the_poe_selections_of_an_episode():
     for c in out.selections.values():
         assert all(0 <= c[k] <= c["selections"] for k in c)
         assert c["chose_given_frontier"] <= c["goal_room_frontier"]
-    s = summarise([out])["selections"]
-    assert set(s) == {"room-unknown", "room-known"}
+    s = summarise([out])
+    assert set(s["selections"]) == {"room-unknown", "room-known"}
+    search = out.steps["room-unknown"] + out.steps["room-known"]
+    assert 0 <= sum(out.no_frontier_steps.values()) <= search
+    assert s["no_frontier_share_of_search"] == round(sum(out.no_frontier_steps.values())
+                                                     / search, 3)
