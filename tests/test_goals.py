@@ -447,6 +447,28 @@ def test_semantic_floor_lifts_unlikely_rooms_to_the_unknown_room_value_by_hand()
     np.testing.assert_allclose(r.experts["semantic"], np.full((4, 4), 0.63 / 7), rtol=1e-6)
 
 
+def test_heat_spread_carries_room_values_beyond_the_rooms_by_hand() -> None:
+    """heat_spread = 2 cells: the door cells between the rooms (label 0) take the bedroom's
+    0.9 (the larger of the two rooms within 2 cells), so do the bathroom's cells within 2 cells
+    of the bedroom; the unknown row below the bathroom takes its 0.05 up to 2 cells away, the
+    marginal beyond; rooms farther than 2 cells from the bedroom keep their own value. The
+    semantic expert is then pooled over the spread cells too."""
+    g, lab = house()
+    table = table_with_bed_row([0.9, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1])
+    marginal = 1.45 / 7
+    probs = np.stack([one_hot(BATHROOM), one_hot(BEDROOM)])
+    cfg = CFG.model_copy(update={"heat_spread": 2 * RES})
+    heat = poe_goal(g, lab, probs, table, BED, AGENT, RES, cfg).cell_experts["semantic"]
+    assert heat[20, 20] == pytest.approx(0.9)  # the door: 1 cell from either room
+    assert heat[15, 19] == pytest.approx(0.9)  # bathroom, 2 cells from the bedroom
+    assert heat[15, 18] == pytest.approx(0.05)  # bathroom, 3 cells from it
+    assert heat[29, 10] == pytest.approx(0.05) and heat[30, 10] == pytest.approx(0.05)
+    assert heat[31, 10] == pytest.approx(marginal)
+    assert heat[5, 10] == pytest.approx(marginal)  # far from every room
+    off = poe_goal(g, lab, probs, table, BED, AGENT, RES, CFG).cell_experts["semantic"]
+    assert off[20, 20] == pytest.approx(marginal) and off[15, 19] == pytest.approx(0.05)
+
+
 def test_without_the_semantic_expert_the_rooms_do_not_matter() -> None:
     """use_semantic_expert=false: Eq. (11) of the geometric expert alone (uniform π), so the
     bathroom's frontier ties with the bedroom's and swapping the room types changes nothing."""
@@ -726,6 +748,8 @@ def test_config_fields_fail_naming_the_field() -> None:
         load_config(overrides=["goals.semantic_floor=1.5"])
     with pytest.raises(ConfigError, match="goals.frontier_gain_radius"):
         load_config(overrides=["goals.frontier_gain_radius=-1"])
+    with pytest.raises(ConfigError, match="goals.heat_spread"):
+        load_config(overrides=["goals.heat_spread=-0.5"])
     cfg = load_config(overrides=["goals.selection=sample", "goals.goal_grid_size=12"]).goals
     assert cfg.selection == "sample" and cfg.goal_grid_size == 12
 

@@ -59,6 +59,14 @@ class GoalConfig(Strict):
     # +0.014 / -0.004, intervals ±0.03-0.04; val_std, held out, 1 m -0.009 [-0.027, +0.008]).
     frontier_gain_radius: float = Field(0.0, ge=0, le=5.0,
                                         description="m, unknown-area weight of M_geo (0 = off)")
+    # Spread each room's Eq. (12) value this far beyond the room's cells (ours; the largest
+    # value within the distance wins): the frontier that leads into a room seen only through
+    # its doorway lies outside it, in the corridor or room it was seen from, and would carry
+    # that room's value instead. m; 0 = off (the paper's Eq. 12 on the room cells), the default
+    # by measurement (val_long2 200, paired, 1.0 m against 0: ssag SPL -0.019 [-0.040, 0.000],
+    # ssag-prior -0.020 [-0.038, -0.003], oracle-graph -0.015 [-0.042, +0.014]).
+    heat_spread: float = Field(0.0, ge=0, le=5.0, description="m; room values reach this "
+                               "far beyond the room (0 = off)")
     selection: GoalSelectionMode = Field("argmax", description="argmax or sample of Eq. (11)")
     # Candidate goal cells (and the frontier of M_geo) closer than this to the agent are left
     # out (ours; the frontier baseline's frontier_min_distance plays the same part). With 0 the

@@ -56,6 +56,7 @@ from common.goals.frontier import (
     reachable_mask,
 )
 from common.goals.heatmap import outside_value, semantic_heatmap
+from common.world.raster import disk
 from common.world.task.geodesic import geodesic_distance
 
 #: ``π_θ`` must sum to 1 within this.
@@ -277,10 +278,14 @@ def argmax_block_without(selection: GoalSelection, expert: str, eps: float,
 
 def _semantic_cells(labels: np.ndarray, room_probs: np.ndarray,
                     object_given_room: np.ndarray, goal: int, room_ids: np.ndarray | None,
-                    config: GoalConfig) -> tuple[np.ndarray, float]:
-    """The semantic cell expert of rule 2 and its value outside rooms: Eq. (12) painted over
+                    config: GoalConfig, res: float
+                    ) -> tuple[np.ndarray, float, np.ndarray | None]:
+    """The semantic cell expert of rule 2, its value outside rooms and the cells it is pooled
+    over (``heatmap_rooms_only``: the room cells; else ``None``, all): Eq. (12) painted over
     the rooms, floored with ``semantic_floor`` κ > 0 (ours) at κ times the value of a room of
-    unknown type."""
+    unknown type; with ``heat_spread`` r > 0 (ours) every cell within r of a room cell takes
+    the largest room value within r (its own room's included), so a frontier just outside a
+    room (its doorway, the corridor it was seen from) carries the room's value."""
     heat = semantic_heatmap(labels, room_probs, object_given_room, goal, room_ids=room_ids,
                             outside=config.outside_room, eps=config.eps)
     fill = outside_value(object_given_room, goal, config.outside_room, config.eps)
@@ -289,7 +294,15 @@ def _semantic_cells(labels: np.ndarray, room_probs: np.ndarray,
                                                       config.eps)
         heat = np.maximum(heat, np.float32(floor))
         fill = max(fill, floor)
-    return heat, fill
+    rooms = labels > 0
+    if config.heat_spread > 0 and rooms.any():
+        kernel = disk(config.heat_spread / res)
+        spread = cv2.dilate(np.where(rooms, heat, np.float32(0)), kernel)
+        near = cv2.dilate(rooms.view(np.uint8), kernel).view(bool)
+        heat = np.where(near, np.maximum(np.where(rooms, heat, np.float32(0)), spread),
+                        heat).astype(np.float32)
+        rooms = near
+    return heat, fill, rooms if config.heatmap_rooms_only else None
 
 
 def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
@@ -340,9 +353,8 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
         geo_cells = frontier_gain_expert(frontier, explored, k, config.eps)
     else:
         geo_cells = geometric_expert(frontier, config.eps)
-    heat_cells, fill = _semantic_cells(labels, room_probs, object_given_room, goal, room_ids,
-                                       config)
-    room_cells = labels > 0 if config.heatmap_rooms_only else None
+    heat_cells, fill, room_cells = _semantic_cells(labels, room_probs, object_given_room, goal,
+                                                   room_ids, config, res)
     experts = {
         "policy": pi,
         "semantic": (pool_to_grid(heat_cells, g, config.pooling, room_cells, fill)
