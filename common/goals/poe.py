@@ -305,6 +305,25 @@ def _semantic_cells(labels: np.ndarray, room_probs: np.ndarray,
     return heat, fill, rooms if config.heatmap_rooms_only else None
 
 
+def _candidate_cells(grid: np.ndarray, res: float, config: GoalConfig, cell: tuple[int, int],
+                     retired: np.ndarray | None, passable: np.ndarray | None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Rule 1: ``(explored, blocked, traversable, frontier)`` bool (S, S), the last two
+    restricted to the reachable cells beyond ``goal_min_distance``."""
+    as_explored = retired if config.retired_are_explored else None
+    explored, blocked, traversable = cell_classes(grid, res, config.clearance, as_explored)
+    frontier = frontier_of(explored, traversable,
+                           min_frontier_cells(config.frontier_min_length, res),
+                           None if config.retired_are_explored else retired)
+    if config.reachable_only:
+        reachable = reachable_mask(blocked, cell, res, passable)
+        traversable &= reachable
+        frontier &= reachable
+    if config.goal_min_distance > 0:
+        traversable, frontier = _beyond(traversable, frontier, cell, config.goal_min_distance / res)
+    return explored, blocked, traversable, frontier
+
+
 def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
              object_given_room: np.ndarray, goal: int, agent: PositionLike, resolution: float,
              config: GoalConfig, *, room_ids: np.ndarray | None = None,
@@ -335,19 +354,8 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
     pi = check_policy(policy, g)
     cell = agent_cell(agent, res, size)
 
-    retired = check_retired(retired, size)
-    as_explored = retired if config.retired_are_explored else None
-    explored, blocked, traversable = cell_classes(grid, res, config.clearance, as_explored)
-    frontier = frontier_of(explored, traversable,
-                           min_frontier_cells(config.frontier_min_length, res),
-                           None if config.retired_are_explored else retired)
-    if config.reachable_only:
-        reachable = reachable_mask(blocked, cell, res, passable)
-        traversable &= reachable
-        frontier &= reachable
-    if config.goal_min_distance > 0:
-        traversable, frontier = _beyond(traversable, frontier, cell, config.goal_min_distance / res)
-
+    explored, blocked, traversable, frontier = _candidate_cells(
+        grid, res, config, cell, check_retired(retired, size), passable)
     if config.frontier_gain_radius > 0:  # ours: frontier cells weighed by the unknown around
         k = max(1, round(config.frontier_gain_radius / res))
         geo_cells = frontier_gain_expert(frontier, explored, k, config.eps)
