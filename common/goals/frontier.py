@@ -9,8 +9,9 @@ Cell classes (thresholds at 0.5 of the binary channels):
   obstacles the same way, so a goal there would be unreachable;
 * traversable = explored, not obstacle, not near-obstacle;
 * FRONTIER ``F_frt`` (:func:`frontier_mask`) = traversable cells with an unknown 4-neighbour
-  (cells beyond the map edge are not unknown), then 8-connected components of fewer than
-  ``ceil(min_length / res)`` cells removed (specks from sensor noise);
+  (cells beyond the map edge are not unknown), an agent's retired cells left out (or, with
+  ``GoalConfig.retired_are_explored``, counted as explored), then 8-connected components of
+  fewer than ``ceil(min_length / res)`` cells removed (specks from sensor noise);
 * REACHABLE (:func:`reachable_mask`) = the 4-connected component of non-obstacle,
   non-near-obstacle cells (unknown cells included: the FMM planner treats unknown as free)
   that holds the agent's cell; when that cell is itself blocked (an agent hugging a wall, or
@@ -99,8 +100,10 @@ def frontier_of(explored: np.ndarray, traversable: np.ndarray, keep: int,
                 retired: np.ndarray | None = None) -> np.ndarray:
     """:func:`frontier_mask` from precomputed cell classes; components of >= ``keep`` cells.
 
-    ``retired`` cells are taken out of the frontier (``GoalConfig.retired_are_explored`` off:
-    counted as explored instead, an unknown disk of them puts a frontier on its rim)."""
+    ``retired`` cells are taken out of the frontier (``GoalConfig.retired_are_explored``
+    off). With it on, callers count them as explored instead (``also_explored`` of
+    :func:`cell_classes`) and pass none here: then an unknown disk of them puts a frontier on
+    its rim, in unknown space."""
     unknown = (~explored).view(np.uint8)
     touches_unknown = cv2.dilate(unknown, _CROSS, borderType=cv2.BORDER_CONSTANT,
                                  borderValue=0).view(bool)
