@@ -147,7 +147,9 @@ class GoalConfig(Strict):
                                          "ignores frontier cells closer than this")
     # Around a long-term goal that was reached (or found unreachable) the frontier is retired
     # for the rest of the episode, so the agent does not oscillate between frontiers that the
-    # camera cannot clear (unknown cells under furniture, behind door frames).
+    # camera cannot clear (unknown cells under furniture, behind door frames). 1 m (ours) by
+    # measurement (ssag, val_long2 200, paired against 1 m: 0.5 m SPL -0.028 [-0.056, -0.003],
+    # 1.5 m -0.024 [-0.052, +0.002]).
     retire_radius: float = Field(1.0, ge=0, description="m; frontier retired around a goal "
                                  "reached or unreachable")
     # How goal selection retires those cells (ours). True: it counts them as explored, so an
