@@ -25,7 +25,9 @@ lever is then what lies beyond the explored map (the policy's job, §3.4), not r
 For the PoE agents it also reads every new long-term-goal selection (:func:`selection_facts`,
 per phase): whether the agent's reachable frontier was empty (the agent walled in by its map,
 or all of it explored or retired; ``no_frontier_share_of_search`` is the share of search steps
-that chase a goal chosen so), whether any of it lay in a goal room, whether the chosen
+that chase a goal chosen so; at the end, ``retired_unexplored_ratio`` says how far retired
+disks have flooded unknown space, and ``retired_flood_share`` in how many episodes past the
+explored area itself), whether any of it lay in a goal room, whether the chosen
 block does, and whether the block changes when the semantic expert of Eq. (12) is left out of
 Eq. (11) (the same pooled experts, the argmax of the rest): how often the room graph changes a
 choice at all, and whether it sends the agent into the goal room when it could.
@@ -86,6 +88,9 @@ class EpisodePhases:
     selections: dict[str, dict[str, int]] = field(default_factory=dict)
     #: phase → steps driven by a PoE selection made with no reachable frontier
     no_frontier_steps: dict[str, int] = field(default_factory=dict)
+    #: at the end: the agent's retired cells that the map has not explored, per explored cell
+    #: (``goals.retired_are_explored``: how far retired disks have flooded unknown space)
+    retired_unexplored_ratio: float = 0.0
 
 
 def goal_room_mask(scene, goal: int, frame) -> np.ndarray:
@@ -173,6 +178,11 @@ def play(env, agent, episode, min_cells: int) -> EpisodePhases:
             break
     metrics = run.info["metrics"]
     out.success, out.spl = float(metrics["success"]), float(metrics["spl"])
+    retired = getattr(agent, "retired", None)
+    if retired is not None:
+        explored = m.grid[EXPLORED] > 0.5
+        out.retired_unexplored_ratio = round(float((retired & ~explored).sum())
+                                             / max(int(explored.sum()), 1), 4)
     return out
 
 
@@ -202,7 +212,13 @@ def summarise(rows: list[EpisodePhases]) -> dict:
         "selections": {p: _selection_shares(rows, p) for p in PHASES[:2]},
         "no_frontier_share_of_search": round(sum(
             sum(r.no_frontier_steps.values()) for r in rows) / search, 3) if search else None,
+        "retired_unexplored_ratio_median": _median([r.retired_unexplored_ratio for r in rows]),
+        "retired_flood_share": _mean([float(r.retired_unexplored_ratio > 1) for r in rows]),
     }
+
+
+def _median(v) -> float | None:
+    return round(float(np.median(v)), 3) if v else None
 
 
 def _selection_shares(rows: list[EpisodePhases], phase: str) -> dict:
@@ -292,7 +308,9 @@ def run(args: argparse.Namespace) -> dict:
         print(f"{name:14s} SR {s['sr']} SPL {s['spl']}  steps {s['steps']}  room-known share "
               f"of search {s['room_known_share_of_search']}  start in goal room "
               f"{s['start_in_goal_room']}  known→seen median {s['known_to_seen_steps_median']}"
-              f"  search steps without a reachable frontier {s['no_frontier_share_of_search']}")
+              f"  search steps without a reachable frontier {s['no_frontier_share_of_search']}"
+              f"  retired-unexplored / explored at the end: median "
+              f"{s['retired_unexplored_ratio_median']}, > 1 in {s['retired_flood_share']}")
         for phase, sh in s["selections"].items():
             if sh["per_episode"]:
                 print(f"{'':14s} {phase} selections: " + ", ".join(f"{k} {v}"

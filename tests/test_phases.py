@@ -6,10 +6,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from bench.phases import PHASES, EpisodePhases, goal_room_mask, play, summarise
 from common.agents.registry import make_agent
 from common.config import load_config
+from common.mapping.channels import EXPLORED
 from common.mapping.frames import map_from_world
 from common.world.sim.noise import Pose
 from tests.test_env import QUIET, episode, make
@@ -117,7 +119,8 @@ def test_phases_count_the_poe_selections_of_an_episode():
     ep = episode(env, 2.0, 2.5, math.pi, goal="bed")  # the living room, back to the bedroom
     res = cfg.perception.mapping.resolution
     min_cells = math.ceil(cfg.perception.segmentation.min_room_area / res ** 2)
-    out = play(env, make_agent("ssag-prior", cfg, seed=0), ep, min_cells)
+    agent = make_agent("ssag-prior", cfg, seed=0)
+    out = play(env, agent, ep, min_cells)
     n = sum(c["selections"] for c in out.selections.values())
     assert n >= 1 and set(out.selections) <= set(PHASES)
     for c in out.selections.values():
@@ -129,3 +132,10 @@ def test_phases_count_the_poe_selections_of_an_episode():
     assert 0 <= sum(out.no_frontier_steps.values()) <= search
     assert s["no_frontier_share_of_search"] == round(sum(out.no_frontier_steps.values())
                                                      / search, 3)
+    # the flood ratio, by hand from the agent's own retired cells and final map
+    explored = agent.perception.map.grid[EXPLORED] > 0.5
+    retired = agent.retired if agent.retired is not None else np.zeros_like(explored)
+    want = (retired & ~explored).sum() / explored.sum()
+    assert out.retired_unexplored_ratio == pytest.approx(want, abs=1e-4)
+    assert s["retired_flood_share"] == float(want > 1)
+    assert s["retired_unexplored_ratio_median"] == round(out.retired_unexplored_ratio, 3)
