@@ -103,35 +103,38 @@ def goal_room_mask(scene, goal: int, frame) -> np.ndarray:
     return np.isin(labels, [r + 1 for r in rooms]) if rooms else np.zeros_like(every)
 
 
-def _block_in_mask(sel, block: tuple[int, int], mask: np.ndarray) -> bool:
-    """Whether ``block``'s goal cell lies in ``mask``: its frontier cell nearest the block
-    centre (rule 6 of :func:`~common.goals.poe.poe_goal`), else the block centre."""
-    rs, cs = sel.block_slices(*block)
-    centre = ((rs.start + rs.stop - 1) / 2.0, (cs.start + cs.stop - 1) / 2.0)
-    f = sel.frontier[rs, cs] if sel.frontier is not None else None
-    if f is None or not f.any():
-        return bool(mask[int(centre[0]), int(centre[1])])
-    rr, cc = np.nonzero(f)
-    k = int(np.argmin((rr + rs.start - centre[0]) ** 2 + (cc + cs.start - centre[1]) ** 2))
-    return bool(mask[rr[k] + rs.start, cc[k] + cs.start])
-
-
-def selection_facts(sel, mask: np.ndarray, agent_cell: tuple[int, int],
-                    eps: float) -> dict[str, int]:
+def selection_facts(sel, mask: np.ndarray, agent_cell: tuple[int, int], eps: float,
+                    cell_of) -> dict[str, int]:
     """One PoE selection (:class:`~common.goals.poe.GoalSelection` with a chosen block) read
-    against the goal-room ``mask``: counts (0/1) of :data:`SELECTION_FACTS` (module doc)."""
+    against the goal-room ``mask``: counts (0/1) of :data:`SELECTION_FACTS` (module doc).
+    ``cell_of(block)``: the goal cell rule 6 of :func:`~common.goals.poe.poe_goal` takes in
+    ``block`` (``None`` when it has none), for the block chosen without the semantic expert."""
     from common.goals.poe import argmax_block_without
 
     frontier = sel.frontier if sel.frontier is not None else np.zeros_like(mask)
     nosem = argmax_block_without(sel, "semantic", eps, agent_cell)
-    chose = _block_in_mask(sel, sel.block, mask)
-    other = nosem is not None and _block_in_mask(sel, nosem, mask)
+    chose = sel.goal_cell is not None and bool(mask[sel.goal_cell])
+    other_cell = None if nosem is None else (sel.goal_cell if nosem == sel.block
+                                              else cell_of(nosem))
+    other = other_cell is not None and bool(mask[other_cell])
     goal_frontier = bool((frontier & mask).any())
     return {"selections": 1, "no_frontier": int(not frontier.any()),
             "goal_room_frontier": int(goal_frontier), "chose_goal_room": int(chose),
             "semantic_changed": int(nosem != sel.block), "nosem_goal_room": int(other),
             "chose_given_frontier": int(goal_frontier and chose),
             "nosem_given_frontier": int(goal_frontier and other)}
+
+
+def _rule6_cell(agent, sel, block: tuple[int, int]) -> tuple[int, int] | None:
+    """The goal cell the agent's PoE would take in ``block`` of ``sel`` (rule 6)."""
+    from common.policy.actions import block_goal_cell
+
+    m = agent.perception.map
+    g = sel.distribution.shape[0]
+    cell, _ = block_goal_cell(m.grid, sel, block[0] * g + block[1], m.pose, m.resolution,
+                              agent.config.goals, agent._retired_explored(),
+                              agent.planner.visited)
+    return cell
 
 
 def play(env, agent, episode, min_cells: int) -> EpisodePhases:
@@ -168,7 +171,9 @@ def play(env, agent, episode, min_cells: int) -> EpisodePhases:
             counts = out.selections.setdefault(phase, dict.fromkeys(SELECTION_FACTS, 0))
             # the map's pose is still the one the selection was made from: the agent integrates
             # the step's observation at its next act
-            for key, v in selection_facts(sel, mask, m.agent_cell, eps).items():
+            facts = selection_facts(sel, mask, m.agent_cell, eps,
+                                    lambda b, s=sel: _rule6_cell(agent, s, b))
+            for key, v in facts.items():
                 counts[key] += v
         last = sel
         if sel is not None and phase != "goal-seen" and agent.searching \

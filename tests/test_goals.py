@@ -198,11 +198,13 @@ def test_retired_cells_only_leave_the_frontier_when_not_explored() -> None:
     assert f == plain - {(3, 3), (4, 3)}
     assert (1, 3) in f and (5, 4) in f  # (5, 4) touches retired unknown cells: still frontier
     np.testing.assert_array_equal(g, before)  # the caller's map is not modified
-    for flag, name in ((False, "retired"), (True, "also_explored")):
-        with pytest.raises(ValueError, match=name):
+    for flag in (False, True):
+        with pytest.raises(ValueError, match="retired"):
             frontier_mask(g, RES, retired=retired.astype(np.uint8), retired_are_explored=flag)
-        with pytest.raises(ValueError, match=name):
+        with pytest.raises(ValueError, match="retired"):
             frontier_mask(g, RES, retired=retired[:-1], retired_are_explored=flag)
+    with pytest.raises(ValueError, match="also_explored"):
+        cell_classes(g, RES, 0.0, retired[:-1])
 
 
 def test_a_retired_disk_in_unknown_space_puts_no_frontier_on_its_rim() -> None:

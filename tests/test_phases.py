@@ -98,19 +98,20 @@ def test_selection_facts_by_hand():
                         goal_mask=np.zeros((4, 4), dtype=bool), source="frontier",
                         edges=np.array([0, 2, 4]), experts=experts, frontier=frontier,
                         selectable=np.ones((2, 2), dtype=bool))
-    f = selection_facts(sel, mask, (0, 0), 1e-3)
+    cell_of = {(0, 0): (0, 1), (0, 1): (1, 3), (1, 0): (3, 0), (1, 1): (3, 3)}.get  # rule 6
+    f = selection_facts(sel, mask, (0, 0), 1e-3, cell_of)
     assert f == {"selections": 1, "no_frontier": 0, "goal_room_frontier": 1,
                  "chose_goal_room": 1, "semantic_changed": 1, "nosem_goal_room": 0,
                  "chose_given_frontier": 1, "nosem_given_frontier": 0}
     # without a frontier in the goal room, and none at all
-    f = selection_facts(sel, np.zeros_like(mask), (0, 0), 1e-3)
+    f = selection_facts(sel, np.zeros_like(mask), (0, 0), 1e-3, cell_of)
     assert f["goal_room_frontier"] == 0 and f["chose_given_frontier"] == 0
     empty = GoalSelection(distribution=sel.distribution, block=(0, 1), goal_cell=(1, 3),
                           goal_mask=sel.goal_mask, source="traversable", edges=sel.edges,
                           experts=experts, frontier=np.zeros_like(frontier),
                           selectable=sel.selectable)
-    f = selection_facts(empty, mask, (0, 0), 1e-3)
-    assert f["no_frontier"] == 1 and f["chose_goal_room"] == 1  # block (0, 1)'s centre
+    f = selection_facts(empty, mask, (0, 0), 1e-3, cell_of)
+    assert f["no_frontier"] == 1 and f["chose_goal_room"] == 1  # its goal cell (1, 3)
 
 
 def test_phases_count_the_poe_selections_of_an_episode():

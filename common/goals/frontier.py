@@ -90,10 +90,11 @@ def frontier_mask(grid: np.ndarray, resolution: float, min_length: float = 0.25,
     removed (module docstring). Returns bool ``S×S``. An agent's ``retired`` cells (bool
     ``S×S``) count as explored with ``retired_are_explored`` (``GoalConfig``), else they only
     leave the frontier."""
-    as_explored = retired if retired_are_explored else None
-    explored, _, traversable = cell_classes(grid, resolution, clearance, as_explored)
+    retired = check_retired(retired, check_grid(grid))
+    explored, _, traversable = cell_classes(grid, resolution, clearance,
+                                            retired if retired_are_explored else None)
     return frontier_of(explored, traversable, min_frontier_cells(min_length, resolution),
-                       None if retired_are_explored else check_retired(retired, grid.shape[1]))
+                       None if retired_are_explored else retired)
 
 
 def frontier_of(explored: np.ndarray, traversable: np.ndarray, keep: int,

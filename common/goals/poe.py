@@ -297,10 +297,9 @@ def _semantic_cells(labels: np.ndarray, room_probs: np.ndarray,
     rooms = labels > 0
     if config.heat_spread > 0 and rooms.any():
         kernel = disk(config.heat_spread / res)
-        spread = cv2.dilate(np.where(rooms, heat, np.float32(0)), kernel)
+        in_rooms = np.where(rooms, heat, np.float32(0))
         near = cv2.dilate(rooms.view(np.uint8), kernel).view(bool)
-        heat = np.where(near, np.maximum(np.where(rooms, heat, np.float32(0)), spread),
-                        heat).astype(np.float32)
+        heat = np.where(near, cv2.dilate(in_rooms, kernel), heat).astype(np.float32)
         rooms = near
     return heat, fill, rooms if config.heatmap_rooms_only else None
 
