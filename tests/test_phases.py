@@ -110,6 +110,11 @@ def test_selection_facts_by_hand():
                           goal_mask=sel.goal_mask, source="traversable", edges=sel.edges,
                           experts=experts, frontier=np.zeros_like(frontier),
                           selectable=sel.selectable)
+    from common.goals.poe import argmax_block_without
+
+    with pytest.raises(ValueError, match="expert: 'distance'"):
+        argmax_block_without(sel, "distance", 1e-3, (0, 0))
+    assert argmax_block_without(sel, "semantic", 1e-3, (0, 0)) == (0, 0)
     f = selection_facts(empty, mask, (0, 0), 1e-3, cell_of)
     assert f["no_frontier"] == 1 and f["chose_goal_room"] == 1  # its goal cell (1, 3)
 
