@@ -100,6 +100,34 @@ def test_selected_episodes_obey_the_protocol(tmp_path: Path) -> None:
                 assert int(scene.room_map[row, col]) not in goal_rooms
 
 
+@needs_data
+def test_candidates_are_mobile_where_the_shipped_val_std_start_is_not() -> None:
+    """val_std's start 03_26_…_0001:semexp-001 (bed) allows no free 0.25 m step in any of the
+    180 headings; drawn again with the same seeded rng, it is no candidate any more, and every
+    candidate left can move."""
+    from common.categories import goal_index
+    from common.world.catalog import SceneCatalog
+    from common.world.task.episode_sets import _pair_rng, scene_candidates
+    from common.world.task.motion import can_move
+
+    cat = SceneCatalog()
+    name = "03_26_cde238773a5128e7e3c5cd2fae0e_0001"
+    (ref,) = [r for r in cat.refs("val") if r.name == name]
+    scene, goal, agent = cat.load(ref), goal_index("bed"), CFG.env.agent
+    field = goal_field(scene, goal, agent, CFG.env.task)
+    stuck = (0.925, 1.925)  # the shipped start
+    step = agent.forward_step
+    assert not can_move(field.navigable, scene.resolution, *stuck, step)
+    p = PROTOCOLS["semexp"]
+    found = scene_candidates(scene, goal, field, p, _pair_rng(0, scene, goal, p), step)
+    starts = [scene.cell_center(c.row, c.col) for cands in found.values() for c in cands]
+    assert starts and stuck not in starts
+    assert all(can_move(field.navigable, scene.resolution, x, y, step) for x, y in starts)
+    # the same draw without the check (a step of one cell: every navigable cell passes) holds it
+    loose = scene_candidates(scene, goal, field, p, _pair_rng(0, scene, goal, p), 1e-9)
+    assert stuck in [scene.cell_center(c.row, c.col) for cs in loose.values() for c in cs]
+
+
 def test_semexp_selection_stratifies_start_distances(tmp_path: Path) -> None:
     scene = two_room_house()
     eps = select_episodes([scene], "val", 20, PROTOCOLS["semexp"], _cfg(tmp_path), seed=0)

@@ -46,6 +46,7 @@ from common.config import SSAGConfig
 from common.world.scene import Scene, object_footprint
 from common.world.task.episodes import Episode, EpisodeFileError
 from common.world.task.geodesic import GEODESIC_VERSION, GoalField, goal_field
+from common.world.task.motion import can_move
 
 #: SemExp Gibson val (v1.1, 999 episodes): start distance (m) → cumulative share. Measured points
 #: min 1.54, p10 1.90, 34 % under 3 m, median 4.12, p90 9.22, 8 % over 10 m, max 16.4; the
@@ -155,9 +156,13 @@ def _goal_rooms(scene: Scene, goal: int) -> set[int]:
 
 
 def scene_candidates(scene: Scene, goal: int, field: GoalField, protocol: Protocol,
-                     rng: np.random.Generator) -> dict[int, list[Candidate]]:
+                     rng: np.random.Generator, step: float) -> dict[int, list[Candidate]]:
     """Per stratum index of ``protocol``: up to :data:`CANDIDATES_PER_BIN` starts of (scene,
-    goal) that pass the protocol's rules (distance range, start room, straight-line thinning)."""
+    goal) that pass the protocol's rules (distance range, start room, straight-line thinning)
+    and from which a forward ``step`` (m) is free for some heading (``can_move``, as the
+    random episodes of :mod:`common.world.task.episodes` require; checked after the thinning
+    draw, so it consumes no random numbers). Sets shipped before this check may hold an
+    immobile start: ``val_std`` holds one (``03_26_cde2…_0001:semexp-001``)."""
     d = field.distance_to_success
     ok = field.navigable & np.isfinite(d) & (d >= protocol.min_distance) & \
         (d <= protocol.max_distance)
@@ -182,6 +187,8 @@ def scene_candidates(scene: Scene, goal: int, field: GoalField, protocol: Protoc
             geo = float(field.object_distance[row, col])
             ratio = geo / euclid if euclid > 0 else math.inf
             if rng.random() >= straight_keep_probability(ratio):
+                continue
+            if not can_move(field.navigable, scene.resolution, x, y, step):
                 continue
             picked.append(Candidate(scene, goal, row, col, float(d[row, col]), ratio))
             if len(picked) >= CANDIDATES_PER_BIN:
@@ -216,8 +223,8 @@ def select_episodes(scenes: Iterable[Scene], split: str, count: int, protocol: P
                       disable=not progress):
         for g in scene_goals(scene, agent, task, cache):
             field = goal_field(scene, g, agent, task, cache)
-            found = scene_candidates(scene, g, field, protocol, _pair_rng(seed, scene, g,
-                                                                          protocol))
+            found = scene_candidates(scene, g, field, protocol,
+                                     _pair_rng(seed, scene, g, protocol), agent.forward_step)
             for b, cands in found.items():
                 pool.setdefault(b, {}).setdefault(g, {})[scene.name] = cands
     goal_used: dict[int, int] = {}
