@@ -419,6 +419,78 @@ def test_oracle_graph_nodes_are_the_explored_true_rooms_with_their_types():
     assert np.array_equal(lab, np.where(explored, world_ids, 0))
 
 
+def test_oracle_layout_nodes_are_all_true_rooms_seen_or_not():
+    """oracle-layout: at reset, facing away from the door, the unseen bedroom is already a node
+    with its true type and all its cells, explored or not; oracle-graph has only what it saw."""
+    from common.agents.agent import Truth
+    from common.categories import room_index
+    from common.mapping.channels import EXPLORED
+    from common.mapping.frames import map_from_world
+    from common.world.sim.noise import Pose
+
+    cfg = load_config(overrides=QUIET)
+    env = make(QUIET)
+    ep = episode(env, 2.5, 2.5, math.pi, goal="bed")  # living room, back to the door
+    obs, info = env.reset(seed=0, options={"episode": ep})
+    truth = Truth(env.scene, env.goal_field, info["pose"])
+    layout, graph_agent = make_agent("oracle-layout", cfg), make_agent("oracle-graph", cfg)
+    assert layout.privileged and layout.name == "oracle-layout"
+    layout.reset(obs, truth)
+    graph_agent.reset(obs, truth)
+    g, probs = layout.true_graph(truth)
+    assert g.room_ids.tolist() == [1, 2]
+    assert probs.argmax(axis=1).tolist() == [room_index("living room"), room_index("bedroom")]
+    seen, _ = graph_agent.true_graph(truth)
+    assert 2 not in seen.room_ids.tolist()  # the bedroom is behind the agent
+    frame = map_from_world(Pose(*info["pose"]), g.labels.shape[0], 0.05)
+    world_ids = frame.world_grid_to_map(env.scene.room_map.astype(np.int64) + 1, 0.05, fill=0)
+    assert np.array_equal(g.labels, world_ids)
+    explored = layout.perception.map.grid[EXPLORED] > 0.5
+    assert (g.labels[~explored] == 2).any() and not (seen.labels[~explored] > 0).any()
+
+
+def test_success_cell_on_path_is_where_the_geodesic_enters_the_success_region():
+    """Two-room house, goal bed (x 7.5–9.5, y 1.7–3.3; success = within 1 m of it): from the
+    living room the shortest path comes through the door (y 2–3) and enters the region at its
+    west edge, x ≈ 6.5; from inside a wall there is no path."""
+    from common.agents.oracle_goal import success_cell_on_path
+
+    env = make(QUIET)
+    env.reset(seed=0, options={"episode": episode(env, 2.5, 2.5, 0.0, goal="bed")})
+    field = env.goal_field
+    r, c = success_cell_on_path(field, 2.5, 2.5)
+    assert field.success_region[r, c] and field.distance_to_success[r, c] == 0
+    x, y = (c + 0.5) * field.resolution, (r + 0.5) * field.resolution
+    assert 6.4 <= x <= 6.6 and 2.0 <= y <= 3.0, (x, y)
+    assert success_cell_on_path(field, 5.55, 1.0) is None  # the dividing wall
+    assert success_cell_on_path(field, 6.8, 2.5) == field.cell(6.8, 2.5)  # already there
+
+
+def test_oracle_goal_heads_for_the_true_goal_before_seeing_it():
+    """Back to the door in the living room: oracle-goal's first long-term goal is the success
+    cell behind the wall (sent into its map), and it finds the bed."""
+    from common.agents.agent import Truth
+    from common.agents.oracle_goal import success_cell_on_path
+
+    cfg = load_config(overrides=QUIET)
+    env = make(QUIET)
+    ep = episode(env, 2.5, 2.5, math.pi, goal="bed")
+    agent = make_agent("oracle-goal", cfg)
+    assert agent.privileged and agent.name == "oracle-goal"
+    obs, info = env.reset(seed=0, options={"episode": ep})
+    agent.reset(obs, Truth(env.scene, env.goal_field, info["pose"]))
+    r, c = success_cell_on_path(env.goal_field, 2.5, 2.5)
+    # yaw π: map x = 2.5 - world x (+ the map centre), map y = 2.5 - world y (+ centre)
+    centre = agent.perception.map.size * agent.res / 2
+    wx, wy = (c + 0.5) * 0.05, (r + 0.5) * 0.05
+    expect = (int((centre + (2.5 - wy)) // agent.res), int((centre + (2.5 - wx)) // agent.res))
+    assert abs(agent.oracle_cell[0] - expect[0]) <= 1 and abs(agent.oracle_cell[1] - expect[1]) <= 1
+    res = run_episode(make(QUIET), make_agent("oracle-goal", cfg), ep)
+    assert res.stopped and res.metrics["success"] == 1.0, res.metrics
+    with pytest.raises(ValueError, match="privileged"):
+        make_agent("oracle-goal", cfg).reset(obs, None)
+
+
 def test_oracle_graph_needs_truth_and_finds_the_bed():
     cfg = load_config(overrides=QUIET)
     agent = make_agent("oracle-graph", cfg)

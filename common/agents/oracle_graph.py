@@ -11,6 +11,12 @@ rebuilt exactly when the perception rebuilds its own (every ``graph_interval`` s
 sees the same map at the same moments. With ``oracle-rooms`` (true types on the agent's OWN
 segments) it separates what is lost to segmentation from what is lost to type inference.
 
+``oracle-layout`` (:class:`OracleLayoutAgent`) goes one step further: its nodes are ALL the
+scene's true rooms, explored or not, with their true types, so the semantic expert of Eq. (12)
+also covers the unknown cells of rooms not yet seen (the rooms behind a frontier). It is the
+ceiling of any room reasoning, the prediction of unseen rooms' types and extents included
+(ours; the paper's GAT types only the rooms on the map). Everything else is ``oracle-graph``'s.
+
 The map drifts with dead reckoning while the true rooms are placed by the true start pose, as
 for ``oracle-rooms``: with pose noise the true rooms land up to the drift away from the map.
 """
@@ -52,6 +58,10 @@ class OracleGraphAgent(ModularAgent):
         graph, probs = self.true_graph(self.start_truth)
         return graph.labels, graph, probs
 
+    def _room_cells(self, grid: np.ndarray) -> np.ndarray:
+        """The map cells the true rooms are cut to: the explored ones."""
+        return grid[EXPLORED] > 0.5
+
     def true_graph(self, truth: Truth | None) -> tuple[RoomGraph, np.ndarray]:
         """The true-room graph of the current map and its one-hot true types (n, 7)."""
         from common.mapping.frames import map_from_world
@@ -66,7 +76,7 @@ class OracleGraphAgent(ModularAgent):
         frame = map_from_world(Pose(*start.pose), m.size, m.resolution)
         seg = self.config.perception.segmentation
         min_cells = int(math.ceil(seg.min_room_area / (m.resolution * m.resolution) - 1e-9))
-        rooms = true_room_labels(truth.scene, frame, m.grid[EXPLORED] > 0.5, min_cells)
+        rooms = true_room_labels(truth.scene, frame, self._room_cells(m.grid), min_cells)
         graph = build_room_graph(m.grid, rooms.labels, per.cooccurrence, per.config.graph,
                                  m.resolution)
         # build_room_graph orders nodes by increasing id, as true_room_labels does
@@ -74,3 +84,14 @@ class OracleGraphAgent(ModularAgent):
         if not np.array_equal(graph.room_ids, rooms.room_ids):
             raise RuntimeError("oracle-graph: graph nodes differ from the true rooms")
         return graph, probs
+
+
+class OracleLayoutAgent(OracleGraphAgent):
+    """The PoE agent whose room graph is the WHOLE true room layout, unseen rooms included
+    (module docstring): the ceiling of room reasoning that also predicts unseen rooms."""
+
+    name: ClassVar[str] = "oracle-layout"
+
+    def _room_cells(self, grid: np.ndarray) -> np.ndarray:
+        """Every map cell: the true rooms, explored or not."""
+        return np.ones(grid.shape[1:], dtype=bool)

@@ -7,7 +7,11 @@ PoE with the GAT fused with the prior by Eq. (8) (needs a trained reasoner,
 :mod:`common.reasoning`); ``oracle-rooms``: PoE with the true room type under each of the
 agent's own segments (privileged); ``oracle-graph``: PoE on the TRUE rooms the agent has
 explored with their true types (privileged: the ceiling of a perfect room graph,
-:mod:`common.agents.oracle_graph`); ``oracle-path``: follows the true geodesic (privileged: the
+:mod:`common.agents.oracle_graph`); ``oracle-layout``: PoE on ALL the true rooms, unseen ones
+included (privileged: the ceiling of room reasoning that predicts unseen rooms);
+``oracle-goal``: heads for the true nearest goal on its own map (privileged: the ceiling of
+any search with this agent's navigation and STOP, :mod:`common.agents.oracle_goal`);
+``oracle-path``: follows the true geodesic (privileged: the
 SPL ceiling); ``oracle-decision``: ``ssag-ppo`` deciding by the warm start's privileged
 target (the ceiling of a perfectly learned π_θ, :mod:`common.agents.oracle_decision`);
 ``oracle-reachable``: the ``ssag`` PoE's choice among the truly reachable blocks only;
@@ -84,6 +88,18 @@ def _oracle_graph(cfg: SSAGConfig, seed: int) -> Agent:
     return OracleGraphAgent(cfg, load_cooccurrence(), seed=seed)
 
 
+def _oracle_layout(cfg: SSAGConfig, seed: int) -> Agent:
+    from common.agents.oracle_graph import OracleLayoutAgent
+
+    return OracleLayoutAgent(cfg, load_cooccurrence(), seed=seed)
+
+
+def _oracle_goal(cfg: SSAGConfig, seed: int) -> Agent:
+    from common.agents.oracle_goal import OracleGoalAgent
+
+    return OracleGoalAgent(cfg, load_cooccurrence(), seed=seed)
+
+
 def _oracle_path(cfg: SSAGConfig, seed: int) -> Agent:
     return OraclePathAgent(cfg.env.agent, cfg.agents.oracle_path)
 
@@ -125,6 +141,8 @@ AGENTS: dict[str, Callable[[SSAGConfig, int], Agent]] = {
     "ssag": _modular(GATAgent, "poe", GATRoomTypes.from_config),
     "oracle-rooms": _modular(OracleRoomsAgent, "poe"),
     "oracle-graph": _oracle_graph,
+    "oracle-layout": _oracle_layout,
+    "oracle-goal": _oracle_goal,
     "oracle-path": _oracle_path,
     "oracle-decision": _modular(OracleDecisionAgent, "poe", GATRoomTypes.from_config),
     "oracle-reachable": _modular(OracleReachableAgent, "poe", GATRoomTypes.from_config),
