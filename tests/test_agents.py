@@ -467,10 +467,12 @@ def test_success_cell_on_path_is_where_the_geodesic_enters_the_success_region():
 
 
 def test_oracle_goal_heads_for_the_true_goal_before_seeing_it():
-    """Back to the door in the living room: oracle-goal's first long-term goal is the success
-    cell behind the wall (sent into its map), and it finds the bed."""
+    """Back to the door in the living room: oracle-goal's long-term goal is the bed's west
+    edge behind the wall (the footprint cell nearest where the shortest path enters the
+    success region, sent into its map), and it finds the bed."""
     from common.agents.agent import Truth
-    from common.agents.oracle_goal import success_cell_on_path
+    from common.agents.oracle_goal import nearest_instance_cell, success_cell_on_path
+    from common.categories import goal_index
 
     cfg = load_config(overrides=QUIET)
     env = make(QUIET)
@@ -479,7 +481,9 @@ def test_oracle_goal_heads_for_the_true_goal_before_seeing_it():
     assert agent.privileged and agent.name == "oracle-goal"
     obs, info = env.reset(seed=0, options={"episode": ep})
     agent.reset(obs, Truth(env.scene, env.goal_field, info["pose"]))
-    r, c = success_cell_on_path(env.goal_field, 2.5, 2.5)
+    r, c = nearest_instance_cell(env.scene, goal_index("bed"),
+                                 success_cell_on_path(env.goal_field, 2.5, 2.5))
+    assert 7.5 <= (c + 0.5) * 0.05 <= 7.55 and 2.0 <= (r + 0.5) * 0.05 <= 3.0  # the bed's edge
     # yaw π: map x = 2.5 - world x (+ the map centre), map y = 2.5 - world y (+ centre)
     centre = agent.perception.map.size * agent.res / 2
     wx, wy = (c + 0.5) * 0.05, (r + 0.5) * 0.05

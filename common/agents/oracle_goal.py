@@ -4,9 +4,12 @@ ceiling of any search, room reasoning included, for this agent's map, planner an
 At reset it walks the true geodesic from its true start down ``GoalField.distance_to_success``
 (steepest descent over the 8 neighbours of the world grid: the largest drop per metre) to the
 first cell of the success region: the end of the shortest path to the nearest goal instance.
-That cell, sent into the map frame through the true start pose, is its long-term goal until it
-has come within ``goals.ltg_reached`` of it once; after that, and whenever that cell is off
-the map, it chooses as ``oracle-graph`` does.
+Its long-term goal is the footprint cell of a goal instance nearest that success cell, sent
+into the map frame through the true start pose: the agent drives at the object itself, so it
+faces it when it arrives (a goal in a toilet room is seen only from its doorway). Until the
+object is on its map (then the usual approach and look before STOP take over) it keeps that
+goal; only if the agent comes within ``goals.ltg_reached`` of it without a detection, or the
+cell is off the map, does it choose as ``oracle-graph`` does.
 
 Everything else is the ``ssag`` agent's: the map from noisy odometry, the planner on that map
 (unknown space free), the goal detection, the approach to the STOP region and the look before
@@ -20,8 +23,11 @@ from __future__ import annotations
 import math
 from typing import ClassVar
 
+import numpy as np
+
 from common.agents.agent import Truth
 from common.agents.oracle_graph import OracleGraphAgent
+from common.world.scene import Scene, object_footprint
 from common.world.task.geodesic import GoalField
 
 _NEIGHBOURS = tuple((dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc)
@@ -55,6 +61,20 @@ def success_cell_on_path(field: GoalField, x: float, y: float) -> tuple[int, int
     return None
 
 
+def nearest_instance_cell(scene: Scene, goal: int, rc: tuple[int, int]) -> tuple[int, int]:
+    """The footprint cell of an instance of ``goal`` nearest (straight line) to world cell
+    ``rc``; ``rc`` itself when the scene has none."""
+    mask = np.zeros(scene.shape, dtype=bool)
+    for o in scene.objects:
+        if o.category == goal:
+            mask |= object_footprint(o, scene.shape, scene.resolution)
+    rows, cols = np.nonzero(mask)
+    if not rows.size:
+        return rc
+    k = int(np.argmin((rows - rc[0]) ** 2 + (cols - rc[1]) ** 2))
+    return int(rows[k]), int(cols[k])
+
+
 class OracleGoalAgent(OracleGraphAgent):
     """The PoE agent whose long-term goal is the true nearest goal (module docstring)."""
 
@@ -75,6 +95,7 @@ class OracleGoalAgent(OracleGraphAgent):
         rc = success_cell_on_path(truth.goal_field, x, y)
         if rc is None:
             return None
+        rc = nearest_instance_cell(truth.scene, self.goal, rc)
         res_w = truth.goal_field.resolution
         m = self.perception.map
         frame = map_from_world(Pose(*truth.pose), m.size, m.resolution)
@@ -100,4 +121,4 @@ class OracleGoalAgent(OracleGraphAgent):
         super()._retire(cell)
 
 
-__all__ = ["OracleGoalAgent", "success_cell_on_path"]
+__all__ = ["OracleGoalAgent", "nearest_instance_cell", "success_cell_on_path"]
