@@ -495,6 +495,39 @@ def test_oracle_goal_heads_for_the_true_goal_before_seeing_it():
         make_agent("oracle-goal", cfg).reset(obs, None)
 
 
+def test_inmost_cell_is_the_middle_of_a_rectangle():
+    from common.agents.oracle_room_search import inmost_cell
+
+    mask = np.zeros((30, 40), dtype=bool)
+    mask[5:14, 10:31] = True  # 9 × 21 cells: one middle cell
+    assert inmost_cell(mask) == (9, 20)
+    with pytest.raises(ValueError, match="no cell"):
+        inmost_cell(np.zeros((4, 4), dtype=bool))
+
+
+def test_oracle_room_search_goes_to_the_bedroom_first_for_a_bed():
+    """Back to the door in the living room, goal bed: the room of the best P(bed | type) over
+    distance is the unseen bedroom (P 0.94 against the living room's 0.02 next to the agent),
+    so the first long-term goal is the bedroom's middle; the agent finds the bed."""
+    from common.agents.agent import Truth
+    from common.agents.oracle_room_search import inmost_cell
+    from common.mapping.frames import map_from_world
+    from common.world.sim.noise import Pose
+
+    cfg = load_config(overrides=QUIET)
+    env = make(QUIET)
+    ep = episode(env, 2.5, 2.5, math.pi, goal="bed")
+    obs, info = env.reset(seed=0, options={"episode": ep})
+    agent = make_agent("oracle-room-search", cfg)
+    agent.reset(obs, Truth(env.scene, env.goal_field, info["pose"]))
+    assert agent.next_room() == 2  # Room.id 1 + 1: the bedroom
+    frame = map_from_world(Pose(*info["pose"]), agent.perception.map.size, 0.05)
+    bedroom = frame.world_grid_to_map((env.scene.room_map == 1).astype(np.int64), 0.05, fill=0)
+    assert agent.room_cell[2] == inmost_cell(bedroom > 0)
+    r = run_episode(make(QUIET), make_agent("oracle-room-search", cfg), ep)
+    assert r.stopped and r.metrics["success"] == 1.0, r.metrics
+
+
 def test_oracle_graph_needs_truth_and_finds_the_bed():
     cfg = load_config(overrides=QUIET)
     agent = make_agent("oracle-graph", cfg)

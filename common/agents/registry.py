@@ -9,7 +9,9 @@ agent's own segments (privileged); ``oracle-graph``: PoE on the TRUE rooms the a
 explored with their true types (privileged: the ceiling of a perfect room graph,
 :mod:`common.agents.oracle_graph`); ``oracle-layout``: PoE on ALL the true rooms, unseen ones
 included (privileged: the ceiling of room reasoning that predicts unseen rooms);
-``oracle-goal``: heads for the true nearest goal on its own map (privileged: the ceiling of
+``oracle-room-search``: visits the true rooms greedily by P(goal | type) over distance
+(privileged: a decisive use of perfect room knowledge); ``oracle-goal``: heads for the true
+nearest goal on its own map (privileged: the ceiling of
 any search with this agent's navigation and STOP, :mod:`common.agents.oracle_goal`);
 ``oracle-path``: follows the true geodesic (privileged: the
 SPL ceiling); ``oracle-decision``: ``ssag-ppo`` deciding by the warm start's privileged
@@ -94,6 +96,12 @@ def _oracle_layout(cfg: SSAGConfig, seed: int) -> Agent:
     return OracleLayoutAgent(cfg, load_cooccurrence(), seed=seed)
 
 
+def _oracle_room_search(cfg: SSAGConfig, seed: int) -> Agent:
+    from common.agents.oracle_room_search import OracleRoomSearchAgent
+
+    return OracleRoomSearchAgent(cfg, load_cooccurrence(), seed=seed)
+
+
 def _oracle_goal(cfg: SSAGConfig, seed: int) -> Agent:
     from common.agents.oracle_goal import OracleGoalAgent
 
@@ -143,6 +151,7 @@ AGENTS: dict[str, Callable[[SSAGConfig, int], Agent]] = {
     "oracle-graph": _oracle_graph,
     "oracle-layout": _oracle_layout,
     "oracle-goal": _oracle_goal,
+    "oracle-room-search": _oracle_room_search,
     "oracle-path": _oracle_path,
     "oracle-decision": _modular(OracleDecisionAgent, "poe", GATRoomTypes.from_config),
     "oracle-reachable": _modular(OracleReachableAgent, "poe", GATRoomTypes.from_config),

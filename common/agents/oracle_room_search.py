@@ -1,0 +1,102 @@
+"""``oracle-room-search``: room-by-room search on the TRUE room layout (privileged: a decisive
+use of perfect room knowledge, against the PoE's soft one in ``oracle-layout``).
+
+At reset it takes the scene's true rooms in the map frame (all of them, seen or not, as
+``oracle-layout``) and their true types. Each long-term goal is the inmost cell (the one
+farthest from the room's edge) of the room with the best score
+
+    P(o_goal present | type of the room) / (1 + d),
+
+``d`` the straight-line distance (m) from the agent to the room's nearest cell, over the rooms
+not yet searched. A room counts as searched once ``SEARCHED_SHARE`` of its cells are explored on
+the agent's map, or once its goal cell has been reached or found unreachable. Rooms smaller
+than A_min (``segmentation.min_room_area``) are skipped. With no room left it chooses as
+``oracle-layout`` does. Everything else (map, detection, approach, look before STOP, planner)
+is the ``ssag`` agent's. The score is ours: the presence table of Eq. (12) over a distance
+discount, a greedy room order, not an optimal tour.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import cv2
+import numpy as np
+
+from common.agents.agent import Truth
+from common.agents.oracle_graph import OracleLayoutAgent
+from common.mapping.channels import EXPLORED
+
+#: A room is searched once this share of its cells is explored on the agent's map.
+SEARCHED_SHARE = 0.6
+
+
+class OracleRoomSearchAgent(OracleLayoutAgent):
+    """Greedy room-by-room search on the true room layout (module docstring)."""
+
+    name: ClassVar[str] = "oracle-room-search"
+
+    def reset(self, obs, truth: Truth | None) -> None:
+        super().reset(obs, truth)
+        if truth is None:
+            raise ValueError("oracle-room-search is privileged: it needs the episode's Truth")
+        graph, probs = self.true_graph(truth)
+        self.room_labels = graph.labels
+        self.room_value = {int(i): float(self.p_obj_room[self.goal, int(np.argmax(p))])
+                           for i, p in zip(graph.room_ids, probs, strict=True)}
+        self.room_cell = {i: inmost_cell(self.room_labels == i) for i in self.room_value}
+        self.searched: set[int] = set()
+        self.target_room: int | None = None
+
+    def _update_searched(self) -> None:
+        explored = self.perception.map.grid[EXPLORED] > 0.5
+        for i in self.room_value:
+            if i in self.searched:
+                continue
+            room = self.room_labels == i
+            if np.count_nonzero(room & explored) >= SEARCHED_SHARE * np.count_nonzero(room):
+                self.searched.add(i)
+
+    def next_room(self) -> int | None:
+        """The unsearched room with the best score (module docstring), or ``None``."""
+        self._update_searched()
+        pose = self.perception.map.pose
+        best: tuple[float, int] | None = None
+        for i, value in self.room_value.items():
+            if i in self.searched:
+                continue
+            rows, cols = np.nonzero(self.room_labels == i)
+            d = float(np.min(np.hypot((cols + 0.5) * self.res - pose.x,
+                                      (rows + 0.5) * self.res - pose.y)))
+            score = value / (1.0 + d)
+            if best is None or score > best[0]:
+                best = (score, i)
+        return None if best is None else best[1]
+
+    def _select(self, truth: Truth | None) -> tuple[int, int] | None:
+        self.target_room = self.next_room()
+        if self.target_room is None:
+            return super()._select(truth)
+        return self.room_cell[self.target_room]
+
+    def _retire(self, cell: tuple[int, int]) -> None:
+        if self.target_room is not None and cell == self.room_cell[self.target_room]:
+            self.searched.add(self.target_room)  # reached, or unreachable on the map
+            self.target_room = None
+        super()._retire(cell)
+
+
+def inmost_cell(mask: np.ndarray) -> tuple[int, int]:
+    """(row, col) of the cell of ``mask`` farthest from its edge (L2 distance transform); of
+    equally far cells (a long room's middle line) the one nearest the mask's centroid.
+    ``mask`` must hold a cell."""
+    if not mask.any():
+        raise ValueError("mask: no cell")
+    dist = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    rows, cols = np.nonzero(dist >= dist.max())
+    mr, mc = np.nonzero(mask)
+    k = int(np.argmin((rows - mr.mean()) ** 2 + (cols - mc.mean()) ** 2))
+    return int(rows[k]), int(cols[k])
+
+
+__all__ = ["OracleRoomSearchAgent", "SEARCHED_SHARE", "inmost_cell"]
