@@ -11,10 +11,9 @@ explored with their true types (privileged: the ceiling of a perfect room graph,
 included (privileged: the ceiling of room reasoning that predicts unseen rooms);
 ``oracle-room-search``: visits the true rooms greedily by P(goal | type) over distance
 (privileged: a decisive use of perfect room knowledge); ``oracle-goal``: heads for the true
-nearest goal on its own map (privileged: the ceiling of
-any search with this agent's navigation and STOP, :mod:`common.agents.oracle_goal`);
-``oracle-path``: follows the true geodesic (privileged: the
-SPL ceiling); ``oracle-decision``: ``ssag-ppo`` deciding by the warm start's privileged
+nearest goal on its own map (privileged: the ceiling of any search with this agent's
+navigation and STOP, :mod:`common.agents.oracle_goal`); ``oracle-path``: follows the true
+geodesic (privileged: the SPL ceiling); ``oracle-decision``: ``ssag-ppo`` deciding by the warm start's privileged
 target (the ceiling of a perfectly learned π_θ, :mod:`common.agents.oracle_decision`);
 ``oracle-reachable``: the ``ssag`` PoE's choice among the truly reachable blocks only;
 ``ssag-ppo`` / ``semexp``: a trained policy with / without the graph stream and
