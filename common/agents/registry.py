@@ -13,8 +13,9 @@ included (privileged: the ceiling of room reasoning that predicts unseen rooms);
 (privileged: a decisive use of perfect room knowledge); ``oracle-goal``: heads for the true
 nearest goal on its own map (privileged: the ceiling of any search with this agent's
 navigation and STOP, :mod:`common.agents.oracle_goal`); ``oracle-path``: follows the true
-geodesic (privileged: the SPL ceiling); ``oracle-decision``: ``ssag-ppo`` deciding by the warm start's privileged
-target (the ceiling of a perfectly learned π_θ, :mod:`common.agents.oracle_decision`);
+geodesic (privileged: the SPL ceiling); ``oracle-decision``: ``ssag-ppo`` deciding by the
+warm start's privileged target (the ceiling of a perfectly learned π_θ,
+:mod:`common.agents.oracle_decision`);
 ``oracle-reachable``: the ``ssag`` PoE's choice among the truly reachable blocks only;
 ``ssag-ppo`` / ``semexp``: a trained policy with / without the graph stream and
 PoE (``policy.checkpoint``, default the packaged warm start of :mod:`common.policy.defaults`).
