@@ -17,6 +17,7 @@ BENCHMARKS: dict[str, str] = {
     "train": "bench.train",
     "phases": "bench.phases",
     "frontiers": "bench.frontiers",
+    "clearance": "bench.clearance",
     "memory": "bench.memory",
     "table2": "bench.table2",
 }
