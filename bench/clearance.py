@@ -13,7 +13,7 @@ bottleneck is then sorted:
 
 With ``--runs NAME=PATH:AGENT`` (``bench nav`` JSON files of the same episode file, paired on
 episode id + start distance), it also reports each run's success rate on the cut-off episodes
-and on the rest.
+and on the rest. ``cut_off_episodes`` lists the cut-off episodes' ids with their cause.
 """
 
 from __future__ import annotations
@@ -95,6 +95,7 @@ def run(args: argparse.Namespace) -> dict:
     wide = cfg.env.agent.model_copy(update={"radius": cfg.env.agent.radius + args.margin})
     causes: Counter = Counter()
     cut: list[bool] = []
+    ids: list[str] = []
     scenes: dict[str, object] = {}
     for e in tqdm(episodes, desc="episodes", unit="ep"):
         if e.scene not in scenes:
@@ -104,6 +105,7 @@ def run(args: argparse.Namespace) -> dict:
         cut.append(kind is not None)
         if kind is not None:
             causes[(e.source, kind)] += 1
+            ids.append(f"{e.episode_id} ({kind})")
     keys = [(e.episode_id, round(e.start_distance, 4)) for e in episodes]
     split = {}
     for name, sr in runs.items():
@@ -115,4 +117,4 @@ def run(args: argparse.Namespace) -> dict:
     return {"episodes": len(episodes), "radius_m": wide.radius, "cut_off": int(sum(cut)),
             "cut_off_share": float(np.mean(cut)) if cut else 0.0,
             "causes": {f"{s}/{k}": n for (s, k), n in sorted(causes.items())},
-            "runs": split}
+            "runs": split, "cut_off_episodes": ids}

@@ -62,6 +62,44 @@ def test_reaches_looks_around_the_start_only_as_far_as_near():
     assert not reaches(f, -1.0, -1.0, 0.25)  # off the grid
 
 
+def test_run_counts_and_lists_the_cut_off_episodes(tmp_path, monkeypatch):
+    """run() over a two-episode file of the narrowed-door house: the start behind the door is
+    cut off (structure), the one beside the bed is not; the run's SR is split by it."""
+    import argparse
+    import json
+
+    import bench.clearance as bc
+    from common.world.task.episodes import Episode
+
+    scene = _narrow_door(9)
+    eps = [Episode("far", scene.name, "test", "val", goal_index("bed"), (2.5, 2.5, 0.0), 6.0, 0),
+           Episode("near", scene.name, "test", "val", goal_index("bed"), (7.0, 2.5, 0.0), 0.0,
+                   0)]
+
+    class Catalog:
+        def __init__(self, world):
+            pass
+
+        def find(self, name):
+            return name
+
+        def load(self, ref):
+            return scene
+
+    monkeypatch.setattr("common.world.catalog.SceneCatalog", Catalog)
+    monkeypatch.setattr("common.world.task.episodes.load_episode_file", lambda path: (eps, {}))
+    nav = tmp_path / "nav.json"
+    nav.write_text(json.dumps({"episodes": {"a": [
+        {"episode_id": "far", "start_distance": 6.0, "metrics": {"success": 0.0}},
+        {"episode_id": "near", "start_distance": 0.0, "metrics": {"success": 1.0}}]}}))
+    p = argparse.ArgumentParser()
+    bc.add_arguments(p)
+    out = bc.run(p.parse_args(["--margin", "0.05", "--runs", f"a={nav}:a"]))
+    assert out["cut_off"] == 1 and out["cut_off_episodes"] == ["far (structure)"]
+    assert out["causes"] == {"test/structure": 1}
+    assert out["runs"]["a"] == {"sr_cut_off": 0.0, "sr_rest": 1.0, "episodes": 2}
+
+
 def test_bad_margin_and_runs_are_refused(tmp_path):
     import argparse
 
