@@ -402,6 +402,24 @@ def test_connectivity_check_rejects_a_split() -> None:
     assert P._try(st, room, c)
 
 
+def test_walkway_radius_keeps_a_wider_passage() -> None:
+    """A 0.3 × 0.3 m box against the hall's side (y 0.5–0.8 of the 1.0 m hall) leaves 0.7 m:
+    enough for the agent's 0.36 m disk and for a 0.56 m walkway (radius 0.28). A 0.45 m box
+    leaves 0.55 m: the agent still passes, the walkway does not, so only the walkway rejects."""
+    from common.config import PlacementConfig
+    from common.world.sources import placement as P
+
+    box = FURNITURE["box"]
+    for walkway, side, ok in ((None, 0.45, True), (0.28, 0.3, True), (0.28, 0.45, False)):
+        scene = _make_scene((40, 100), [("None", (10, 30, 10, 90))], [], ())
+        st = P._State(scene, PlacementConfig(walkway_radius=walkway), AGENT)
+        rooms = {0: P._RoomCtx(scene, 0, st.wallish)}
+        P._register_existing(st, rooms)
+        c = P._Cand(box, "centre", 2.5, 0.5 + side / 2 + 0.01, side, side, 0.0, 0.0, 0.5)
+        assert P._try(st, rooms[0], c) is ok, (walkway, side)
+        assert st.rejections["disconnect"] == (0 if ok else 1)
+
+
 def test_goal_check_protects_an_existing_goal() -> None:
     chair = ObjectInstance(9, object_index("chair"), (4.25, 1.0), (0.45, 0.45), math.pi, 0.0,
                            0.9, room=0, label="chair")

@@ -24,7 +24,8 @@ furniture module) with fresh sizes, and keeps the first candidate that passes ev
 4. **Against the wall** where the rule says so: a point ``wall_gap + res/2`` behind the back
    face lies in a wall (or non-floor) cell.
 5. **Connectivity**: for objects that block motion (``z_min < agent.height``), the navigable map
-   ``scene.navigable_map(agent.radius, agent.height)`` is updated exactly on a crop around the
+   ``scene.navigable_map(r, agent.height)`` (``r`` the agent's radius, or the wider
+   ``walkway_radius`` of the config, ours) is updated exactly on a crop around the
    object (distance transform of the new footprint: a cell stays navigable iff it is farther
    than the radius from it, as in ``navigable_map``), and within that crop (grown by 2 cells)
    every 4- and 8-connected navigable region must stay in one piece. This is sufficient for the

@@ -109,7 +109,10 @@ class _State:
         self.shape = scene.shape
         self.room_map = scene.room_map
         self.wallish = scene.walls | ~scene.floor
-        self.nav = scene.navigable_map(agent.radius, agent.height)
+        #: the disk radius of the connectivity and goal checks (checks 5, 6): the agent's, or a
+        #: wider walkway (``cfg.walkway_radius``)
+        self.walk = agent.radius if cfg.walkway_radius is None else cfg.walkway_radius
+        self.nav = scene.navigable_map(self.walk, agent.height)
         d = scene.doors
         self.doors = np.array([[*x.center, x.width / 2 + 2 * agent.radius + cfg.door_margin]
                                for x in d]).reshape(-1, 3)
@@ -252,7 +255,7 @@ def _try(st: _State, room: _RoomCtx, c: _Cand) -> bool:
         return _reject(st, "wall")
     win, new = (0, 0, 0, 0), None
     if c.z_min < agent.height:
-        rad = int(math.ceil(agent.radius / res + 0.5)) + 1
+        rad = int(math.ceil(st.walk / res + 0.5)) + 1
         h, w = st.shape
         a0, b0 = max(i0 - rad, 0), max(j0 - rad, 0)
         a1, b1 = min(i0 + fp.shape[0] + rad, h), min(j0 + fp.shape[1] + rad, w)
@@ -260,7 +263,7 @@ def _try(st: _State, room: _RoomCtx, c: _Cand) -> bool:
         free[i0 - a0:i0 - a0 + fp.shape[0], j0 - b0:j0 - b0 + fp.shape[1]][fp] = 0
         dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
         old = st.nav[a0:a1, b0:b1]
-        cand_new = old & ((dist - 0.5) * res >= agent.radius)
+        cand_new = old & ((dist - 0.5) * res >= st.walk)
         if not np.array_equal(cand_new, old):
             p0, q0 = max(a0 - 2, 0), max(b0 - 2, 0)
             p1, q1 = min(a1 + 2, h), min(b1 + 2, w)
