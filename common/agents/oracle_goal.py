@@ -27,8 +27,8 @@ import numpy as np
 
 from common.agents.agent import Truth
 from common.agents.oracle_graph import OracleGraphAgent
-from common.world.scene import Scene, object_footprint
-from common.world.task.geodesic import GoalField
+from common.world.scene import Scene
+from common.world.task.geodesic import GoalField, goal_footprints
 
 _NEIGHBOURS = tuple((dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc)
 
@@ -64,11 +64,7 @@ def success_cell_on_path(field: GoalField, x: float, y: float) -> tuple[int, int
 def nearest_instance_cell(scene: Scene, goal: int, rc: tuple[int, int]) -> tuple[int, int]:
     """The footprint cell of an instance of ``goal`` nearest (straight line) to world cell
     ``rc``; ``rc`` itself when the scene has none."""
-    mask = np.zeros(scene.shape, dtype=bool)
-    for o in scene.objects:
-        if o.category == goal:
-            mask |= object_footprint(o, scene.shape, scene.resolution)
-    rows, cols = np.nonzero(mask)
+    rows, cols = np.nonzero(goal_footprints(scene, goal))
     if not rows.size:
         return rc
     k = int(np.argmin((rows - rc[0]) ** 2 + (cols - rc[1]) ** 2))

@@ -44,6 +44,8 @@ class OracleRoomSearchAgent(OracleLayoutAgent):
         self.room_labels = graph.labels
         self.room_value = {int(i): float(self.p_obj_room[self.goal, int(np.argmax(p))])
                            for i, p in zip(graph.room_ids, probs, strict=True)}
+        #: room id → (rows, cols) of its cells, found once per episode
+        self.room_cells = {i: np.nonzero(self.room_labels == i) for i in self.room_value}
         self.room_cell = {i: inmost_cell(self.room_labels == i) for i in self.room_value}
         self.searched: set[int] = set()
         self.target_room: int | None = None
@@ -53,8 +55,8 @@ class OracleRoomSearchAgent(OracleLayoutAgent):
         for i in self.room_value:
             if i in self.searched:
                 continue
-            room = self.room_labels == i
-            if np.count_nonzero(room & explored) >= SEARCHED_SHARE * np.count_nonzero(room):
+            rows, cols = self.room_cells[i]
+            if np.count_nonzero(explored[rows, cols]) >= SEARCHED_SHARE * rows.size:
                 self.searched.add(i)
 
     def next_room(self) -> int | None:
@@ -65,7 +67,7 @@ class OracleRoomSearchAgent(OracleLayoutAgent):
         for i, value in self.room_value.items():
             if i in self.searched:
                 continue
-            rows, cols = np.nonzero(self.room_labels == i)
+            rows, cols = self.room_cells[i]
             d = float(np.min(np.hypot((cols + 0.5) * self.res - pose.x,
                                       (rows + 0.5) * self.res - pose.y)))
             score = value / (1.0 + d)

@@ -43,9 +43,9 @@ from typing import Any
 import numpy as np
 
 from common.config import SSAGConfig
-from common.world.scene import Scene, object_footprint
+from common.world.scene import Scene
 from common.world.task.episodes import Episode, EpisodeFileError
-from common.world.task.geodesic import GEODESIC_VERSION, GoalField, goal_field
+from common.world.task.geodesic import GEODESIC_VERSION, GoalField, goal_field, goal_footprints
 from common.world.task.motion import can_move
 
 #: SemExp Gibson val (v1.1, 999 episodes): start distance (m) → cumulative share. Measured points
@@ -143,11 +143,7 @@ class Candidate:
 
 def _goal_cells(scene: Scene, goal: int) -> np.ndarray:
     """``(k, 2)`` world (x, y) centres of every footprint cell of the goal's instances."""
-    mask = np.zeros(scene.shape, dtype=bool)
-    for o in scene.objects:
-        if o.category == goal:
-            mask |= object_footprint(o, scene.shape, scene.resolution)
-    rows, cols = np.nonzero(mask)
+    rows, cols = np.nonzero(goal_footprints(scene, goal))
     return np.stack([(cols + 0.5) * scene.resolution, (rows + 0.5) * scene.resolution], axis=1)
 
 

@@ -192,14 +192,20 @@ class GoalField:
         return rc is not None and bool(self.success_region[rc])
 
 
+def goal_footprints(scene: Scene, goal: int) -> np.ndarray:
+    """Bool ``scene.shape``: the footprint cells of every instance of category ``goal``."""
+    out = np.zeros(scene.shape, dtype=bool)
+    for obj in scene.objects:
+        if obj.category == goal:
+            out |= object_footprint(obj, scene.shape, scene.resolution)
+    return out
+
+
 def compute_goal_field(scene: Scene, goal: int, agent: AgentConfig, task: TaskConfig) -> GoalField:
     """Compute a goal field from scratch (no cache); see the module docstring."""
     check_goal_index(goal)
     res = scene.resolution
-    footprints = np.zeros(scene.shape, dtype=bool)
-    for obj in scene.objects:
-        if obj.category == goal:
-            footprints |= object_footprint(obj, scene.shape, res)
+    footprints = goal_footprints(scene, goal)
     supports = np.zeros(scene.shape, dtype=bool)
     if footprints.any():
         for obj in scene.blocking_objects(agent.height):
