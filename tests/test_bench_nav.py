@@ -12,6 +12,9 @@ from bench.__main__ import main as bench_main
 from tests.scenes import needs_data
 
 VAL_STD = Path(__file__).resolve().parents[1] / "bench" / "episodes" / "val_std.json"
+#: the same set in world version 1 (before the placement kept walkways), played with WORLD1
+VAL_STD_WORLD1 = VAL_STD.parent / "world1" / "val_std.json"
+WORLD1 = "world.placement.walkway_radius=null"
 AGENTS = "random-actions,oracle-path"
 
 

@@ -97,8 +97,8 @@ def test_the_maps_border_is_an_obstacle_to_the_planner():
 
 
 def test_a_house_wider_than_the_map_no_longer_crashes_the_planner():
-    """val_std gen_00128:semexp-002: the frontier agent walked 12 m from its start, off the
-    24 m map, and the planner raised (the whole bench nav run stopped there)."""
+    """val_std gen_00128:semexp-002 (world 1): the frontier agent walked 12 m from its start,
+    off the 24 m map, and the planner raised (the whole bench nav run stopped there)."""
     from tests.scenes import needs_data
 
     if needs_data.args[0]:
@@ -106,10 +106,11 @@ def test_a_house_wider_than_the_map_no_longer_crashes_the_planner():
     from common.world.catalog import SceneCatalog
     from common.world.sim.env import ObjectNavEnv
     from common.world.task.episodes import load_episodes
-    from tests.test_bench_nav import VAL_STD
+    from tests.test_bench_nav import VAL_STD_WORLD1, WORLD1
 
-    cfg = load_config()
-    ep = next(e for e in load_episodes(VAL_STD) if e.episode_id == "gen_00128:semexp-002")
+    cfg = load_config(overrides=[WORLD1])
+    ep = next(e for e in load_episodes(VAL_STD_WORLD1)
+              if e.episode_id == "gen_00128:semexp-002")
     cat = SceneCatalog(cfg.world, cfg.env.agent)
     env = ObjectNavEnv(cfg, scenes=[cat.load(cat.find(ep.scene))], episodes=[ep])
     r = run_episode(env, make_agent("frontier", cfg, seed=ep.seed), ep, keep_trajectory=False)

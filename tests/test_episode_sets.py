@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.config import SSAGConfig
+from common.config import SSAGConfig, load_config
 from common.world.task.episode_sets import (
     PROTOCOLS,
     SEMEXP_START_CDF,
@@ -102,7 +102,8 @@ def test_selected_episodes_obey_the_protocol(tmp_path: Path) -> None:
 
 @needs_data
 def test_candidates_are_mobile_where_the_shipped_val_std_start_is_not() -> None:
-    """val_std's start 03_26_…_0001:semexp-001 (bed) allows no free 0.25 m step in any of the
+    """World 1's val_std start 03_26_…_0001:semexp-001 (bed; the scene is the same in world 2)
+    allows no free 0.25 m step in any of the
     180 headings; drawn again with the same seeded rng, it is no candidate any more, and every
     candidate left can move."""
     from common.categories import goal_index
@@ -214,10 +215,25 @@ def test_shipped_sets_match_todays_scenes() -> None:
     """If this fails the scene-building code changed: regenerate the sets with the command in
     their header (README, "Standard episode sets")."""
     from common.world.catalog import SceneCatalog
+    from tests.test_bench_nav import WORLD1
+
+    for cfg, folder in ((CFG, EPISODE_DIR), (load_config(overrides=[WORLD1]),
+                                              EPISODE_DIR / "world1")):
+        cat = SceneCatalog(cfg.world, cfg.env.agent)
+        for name in ("val_std", "val_long", "val_long2"):
+            path = folder / f"{name}.json"
+            eps, meta = load_episode_file(path)
+            check_episode_set(meta, str(path), eps, lambda n, c=cat: c.load(c.find(n)), cfg)
+            assert not math.isnan(eps[0].start_distance)
+
+
+@needs_data
+def test_a_world_1_file_is_refused_in_world_2_naming_the_setting() -> None:
+    from common.world.catalog import SceneCatalog
 
     cat = SceneCatalog(CFG.world, CFG.env.agent)
-    for name in ("val_std", "val_long", "val_long2"):
-        path = EPISODE_DIR / f"{name}.json"
-        eps, meta = load_episode_file(path)
+    path = EPISODE_DIR / "world1" / "val_long2.json"
+    eps, meta = load_episode_file(path)
+    with pytest.raises(EpisodeFileError, match=r"meta\.walkway_radius' is None but this run "
+                                               r"uses 0\.28.*walkway_radius=null"):
         check_episode_set(meta, str(path), eps, lambda n: cat.load(cat.find(n)), CFG)
-        assert not math.isnan(eps[0].start_distance)

@@ -91,21 +91,16 @@ def test_draw_start_redraws_immobile_cells_and_keeps_mobile_first_draws():
 
 
 @needs_data
-def test_generated_starts_move_and_the_one_immobile_shipped_start_is_known():
-    """Every start of the shipped episode sets lets the agent move, except one recorded before
-    the check (the motion module's docstring); the same scene's generated episodes move."""
-    from pathlib import Path
-
+def _immobile_starts(folder, overrides):
     from common.config import load_config
     from common.world.catalog import SceneCatalog
-    from common.world.task.episodes import generate_episodes, load_episodes
-    from common.world.task.geodesic import goal_field
+    from common.world.task.episodes import load_episodes
 
-    cfg = load_config()
-    agent, task = cfg.env.agent, cfg.env.task
+    cfg = load_config(overrides=overrides)
+    agent = cfg.env.agent
     cat = SceneCatalog(cfg.world, agent)
     immobile, navs = [], {}
-    for f in sorted((Path(__file__).parents[1] / "bench" / "episodes").glob("*.json")):
+    for f in sorted(folder.glob("*.json")):
         for e in load_episodes(f):
             if e.scene not in navs:
                 s = cat.load(cat.find(e.scene))
@@ -113,8 +108,29 @@ def test_generated_starts_move_and_the_one_immobile_shipped_start_is_known():
             s, nav = navs[e.scene]
             if not can_move(nav, s.resolution, e.start[0], e.start[1], agent.forward_step):
                 immobile.append(e.episode_id)
-    assert immobile == ["03_26_cde238773a5128e7e3c5cd2fae0e_0001:semexp-001"]
-    scene = navs["03_26_cde238773a5128e7e3c5cd2fae0e_0001"][0]
+    return immobile
+
+
+def test_generated_starts_move_and_the_one_immobile_shipped_start_is_known():
+    """Every start of the shipped episode sets lets the agent move. World 1's sets, drawn
+    before the check (the motion module's docstring), hold one that does not; the same
+    scene's generated episodes move."""
+    from pathlib import Path
+
+    from common.config import load_config
+    from common.world.catalog import SceneCatalog
+    from common.world.task.episodes import generate_episodes
+    from common.world.task.geodesic import goal_field
+    from tests.test_bench_nav import WORLD1
+
+    folder = Path(__file__).parents[1] / "bench" / "episodes"
+    assert _immobile_starts(folder, []) == []
+    stuck = "03_26_cde238773a5128e7e3c5cd2fae0e_0001"
+    assert _immobile_starts(folder / "world1", [WORLD1]) == [f"{stuck}:semexp-001"]
+    cfg = load_config()
+    agent, task = cfg.env.agent, cfg.env.task
+    cat = SceneCatalog(cfg.world, agent)
+    scene = cat.load(cat.find(stuck))
     for e in generate_episodes(scene, "val", 40, 0, agent, task):
         nav = goal_field(scene, e.goal, agent, task).navigable
         assert can_move(nav, scene.resolution, e.start[0], e.start[1], agent.forward_step)

@@ -336,7 +336,8 @@ def test_skips_are_counted() -> None:
 
 
 def test_incremental_navigable_map_is_exact(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The crop-wise navigable map the checks run on equals the scene's own, recomputed."""
+    """The crop-wise navigable maps the checks run on (the walkway's and the agent's) equal the
+    scene's own, recomputed."""
     from common.world.sources import placement as P
 
     states = []
@@ -349,7 +350,10 @@ def test_incremental_navigable_map_is_exact(monkeypatch: pytest.MonkeyPatch) -> 
     monkeypatch.setattr(P._State, "__init__", spy)
     for seed in range(6):
         out = furnish(generate_house(seed, WORLD), seed, CFG, AGENT)
-        assert np.array_equal(states[-1].nav, out.navigable_map(AGENT.radius, AGENT.height))
+        st = states[-1]
+        assert st.walk == CFG.walkway_radius > AGENT.radius
+        assert np.array_equal(st.nav, out.navigable_map(st.walk, AGENT.height))
+        assert np.array_equal(st.agent_nav, out.navigable_map(AGENT.radius, AGENT.height))
 
 
 def test_deterministic() -> None:
@@ -418,6 +422,24 @@ def test_walkway_radius_keeps_a_wider_passage() -> None:
         c = P._Cand(box, "centre", 2.5, 0.5 + side / 2 + 0.01, side, side, 0.0, 0.0, 0.5)
         assert P._try(st, rooms[0], c) is ok, (walkway, side)
         assert st.rejections["disconnect"] == (0 if ok else 1)
+
+
+def test_walkway_radius_still_keeps_the_agents_own_regions_whole() -> None:
+    """A 0.5 m hall is too narrow for a 0.56 m walkway (its walkway map is empty) but the
+    agent's 0.36 m disk passes it. A 0.2 m box in its middle leaves 0.15 m each side: it would
+    split nothing of the walkway map, and is still rejected, since it splits the agent's."""
+    from common.config import PlacementConfig
+    from common.world.sources import placement as P
+
+    box = FURNITURE["box"]
+    for walkway in (None, 0.28):
+        scene = _make_scene((40, 100), [("None", (15, 25, 10, 90))], [], ())
+        st = P._State(scene, PlacementConfig(walkway_radius=walkway), AGENT)
+        assert bool(st.nav.any()) is (walkway is None)
+        rooms = {0: P._RoomCtx(scene, 0, st.wallish)}
+        P._register_existing(st, rooms)
+        c = P._Cand(box, "centre", 2.5, 1.0, 0.2, 0.2, 0.0, 0.0, 0.5)
+        assert not P._try(st, rooms[0], c) and st.rejections["disconnect"] == 1, walkway
 
 
 def test_goal_check_protects_an_existing_goal() -> None:

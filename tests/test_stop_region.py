@@ -62,7 +62,7 @@ def test_any_point_of_the_agents_target_cells_may_stop(r, c, fx, fy):
 
 @needs_data
 def test_a_tv_seen_on_its_cabinet_is_approached_from_the_near_side():
-    """val_std gen_00111:semexp-000: the TV stands at the back of a cabinet, its map cells
+    """val_std gen_00111:semexp-000 (world 1): the TV stands at the back of a cabinet, its map cells
     reachable only around it. Planning to the goal cells (``approach_stop_region=false``,
     SemExp's target), the agent turns away for a 10 m detour at 1.2 m from the TV and times
     out; planning to the STOP region (the default) it stops at the TV after 25 steps."""
@@ -72,10 +72,10 @@ def test_a_tv_seen_on_its_cabinet_is_approached_from_the_near_side():
     from common.world.catalog import SceneCatalog
     from common.world.sim.env import ObjectNavEnv
     from common.world.task.episodes import load_episodes
-    from tests.test_bench_nav import VAL_STD
+    from tests.test_bench_nav import VAL_STD_WORLD1, WORLD1
 
-    cfg = load_config(overrides=["goals.approach_stop_region=true"])
-    (e,) = [e for e in load_episodes(VAL_STD) if e.episode_id == "gen_00111:semexp-000"]
+    cfg = load_config(overrides=["goals.approach_stop_region=true", WORLD1])
+    (e,) = [e for e in load_episodes(VAL_STD_WORLD1) if e.episode_id == "gen_00111:semexp-000"]
     cat = SceneCatalog(cfg.world, cfg.env.agent)
     env = ObjectNavEnv(cfg, scenes=[cat.load(cat.find(e.scene))], episodes=[e])
     run = EpisodeRun(env, make_agent("ssag", cfg, seed=e.seed), e)

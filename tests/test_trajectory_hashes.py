@@ -10,7 +10,12 @@ before it (:data:`RECORDED_SEMEXP_EXPLORED`). So did planning to the STOP region
 (``goals.approach_stop_region``); with it off they play the hashes recorded before it
 (:data:`RECORDED_GOAL_CELLS`). Mean pooling of the PoE experts (``goals.pooling``, the default
 since it was measured) changes no choice on these two episodes; the older hashes were recorded
-with max pooling, so their rows set it."""
+with max pooling, so their rows set it.
+
+World version 2 (furniture keeps 0.56 m walkways, ``world.placement.walkway_radius``) changed
+the scenes and with them the episode sets; the hashes before it are played on world 1's set
+(``bench/episodes/world1/val_std.json``) with ``world.placement.walkway_radius=null``, and
+still hold there."""
 
 from __future__ import annotations
 
@@ -24,11 +29,20 @@ from common.agents.registry import make_agent
 from common.config import load_config
 from tests.scenes import needs_data
 
-#: indices in val_std.json
+#: indices in val_std.json (world 2: gen_00120:semexp-000, 01_c1_…_0004:semexp-000) and in
+#: world1/val_std.json (gen_00120:semexp-000, 01_24_…_0002:semexp-000)
 EPISODES = (3, 10)
 #: sha256[:16] of [[actions, trajectory (mm), metrics (6 decimals), collisions, stopped], ...]
-#: with the defaults, the planner heading for the STOP region once the goal is on the map
-#: (``goals.approach_stop_region``, recorded when it became the default).
+#: with the defaults in world 2 (walkways kept, ``world.placement.walkway_radius``), recorded
+#: when it became the default.
+RECORDED_WORLD2 = {
+    "frontier": "87a160e937e3b830",
+    "ssag-prior": "7e407d051ca462a0",
+    "ssag": "3e14d97d5adfe3aa",  # here the GAT changes a choice
+}
+#: World 1 (``world.placement.walkway_radius=null``, world1/val_std.json), with the planner
+#: heading for the STOP region once the goal is on the map (``goals.approach_stop_region``,
+#: recorded when it became the default).
 RECORDED = {
     "frontier": "3278ebae22c7df9c",
     "ssag-prior": "0cca1e0d7e527bdf",
@@ -65,19 +79,24 @@ def played(name: str, episodes, scenes, cfg) -> str:
 
 
 @needs_data
-@pytest.mark.parametrize("overrides,recorded", [
-    ((), RECORDED),
-    (("goals.pooling=max",), RECORDED),
-    (("goals.pooling=max", "goals.approach_stop_region=false"), RECORDED_GOAL_CELLS),
-    (("goals.pooling=max", "goals.approach_stop_region=false",
-      "perception.mapping.explored_high_points=true"), RECORDED_SEMEXP_EXPLORED)])
-def test_agents_play_the_recorded_trajectories(overrides, recorded):
+@pytest.mark.parametrize("world,overrides,recorded", [
+    (2, (), RECORDED_WORLD2),
+    (1, (), RECORDED),
+    (1, ("goals.pooling=max",), RECORDED),
+    (1, ("goals.pooling=max", "goals.approach_stop_region=false"), RECORDED_GOAL_CELLS),
+    (1, ("goals.pooling=max", "goals.approach_stop_region=false",
+         "perception.mapping.explored_high_points=true"), RECORDED_SEMEXP_EXPLORED)])
+def test_agents_play_the_recorded_trajectories(world, overrides, recorded):
     from common.world.catalog import SceneCatalog
     from common.world.task.episodes import load_episodes
-    from tests.test_bench_nav import VAL_STD
+    from tests.test_bench_nav import VAL_STD, VAL_STD_WORLD1, WORLD1
 
-    cfg = load_config(overrides=list(overrides))
-    episodes = [load_episodes(VAL_STD)[k] for k in EPISODES]
+    if world == 1:
+        cfg = load_config(overrides=[WORLD1, *overrides])
+        episodes = [load_episodes(VAL_STD_WORLD1)[k] for k in EPISODES]
+    else:
+        cfg = load_config(overrides=list(overrides))
+        episodes = [load_episodes(VAL_STD)[k] for k in EPISODES]
     cat = SceneCatalog(cfg.world, cfg.env.agent)
     scenes = {e.scene: cat.load(cat.find(e.scene)) for e in episodes}
     got = {name: played(name, episodes, scenes, cfg) for name in recorded}

@@ -140,13 +140,16 @@ class PlacementConfig(Strict):
     goal_reach: float = Field(1.0, gt=0, le=5.0,
                               description="a goal object keeps a navigable cell of its room this "
                                           "close (straight line) = success distance (§4.1)")
-    # Ours: the connectivity and goal checks (5, 6 of placement.py) run on the navigable map
-    # of a disk this wide instead of the agent's, so furniture keeps a walkway of twice it
-    # between rooms (None = the agent's radius, 0.18 m: gaps of 0.36 m pass, and 12-14 % of the
-    # val episodes need one, `bench clearance`). Changes every furnished scene.
-    walkway_radius: float | None = Field(None, ge=0.05, le=1.0,
+    # Ours (world version 2): the connectivity and goal checks (5, 6 of placement.py) run on
+    # the navigable map of a disk this wide instead of the agent's, so furniture keeps a walkway
+    # of twice it (0.56 m) between rooms; real homes keep 0.6 m or more. None = the agent's
+    # radius, 0.18 m (world version 1, `--set world.placement.walkway_radius=null`): gaps of
+    # 0.36 m then pass, and 12-14 % of the val episodes need one (`bench clearance`).
+    walkway_radius: float | None = Field(0.28, ge=0.05, le=1.0,
                                          description="m; disk of the placement's connectivity "
-                                                     "check (None = the agent's radius)")
+                                                     "check (None = the agent's radius, the "
+                                                     "world version 1 of the episode sets "
+                                                     "before 2026-12-24)")
     max_fill: float = Field(0.5, gt=0, le=1.0,
                             description="share of a room's floor that floor-standing objects may "
                                         "cover (furnished bedrooms reach ~0.4-0.5)")

@@ -113,6 +113,10 @@ class _State:
         #: wider walkway (``cfg.walkway_radius``)
         self.walk = agent.radius if cfg.walkway_radius is None else cfg.walkway_radius
         self.nav = scene.navigable_map(self.walk, agent.height)
+        #: the agent's own navigable map where the walkway is wider: its regions must stay
+        #: whole too (check 5), so furniture never cuts off floor the agent could reach
+        self.agent_nav = (None if self.walk == agent.radius
+                          else scene.navigable_map(agent.radius, agent.height))
         d = scene.doors
         self.doors = np.array([[*x.center, x.width / 2 + 2 * agent.radius + cfg.door_margin]
                                for x in d]).reshape(-1, 3)
@@ -236,6 +240,33 @@ def _overlaps(st: _State, c: _Cand, corners: np.ndarray, floor: bool) -> bool:
     return False
 
 
+def _connected_update(st: _State, nav: np.ndarray, radius: float, i0: int, j0: int,
+                      fp: np.ndarray) -> tuple[tuple[int, int, int, int], np.ndarray | None] | None:
+    """Check 5 for one navigable map (of a disk of ``radius``): the crop of ``nav`` around the
+    footprint ``fp`` (top-left cell ``i0, j0``) with the object added, as ``(window, cells)``
+    (cells None if the object changes nothing), or None if it splits a navigable region."""
+    res = st.res
+    rad = int(math.ceil(radius / res + 0.5)) + 1
+    h, w = st.shape
+    a0, b0 = max(i0 - rad, 0), max(j0 - rad, 0)
+    a1, b1 = min(i0 + fp.shape[0] + rad, h), min(j0 + fp.shape[1] + rad, w)
+    free = np.ones((a1 - a0, b1 - b0), dtype=np.uint8)
+    free[i0 - a0:i0 - a0 + fp.shape[0], j0 - b0:j0 - b0 + fp.shape[1]][fp] = 0
+    dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    old = nav[a0:a1, b0:b1]
+    cand_new = old & ((dist - 0.5) * res >= radius)
+    if np.array_equal(cand_new, old):
+        return (a0, a1, b0, b1), None
+    p0, q0 = max(a0 - 2, 0), max(b0 - 2, 0)
+    p1, q1 = min(a1 + 2, h), min(b1 + 2, w)
+    n0 = nav[p0:p1, q0:q1]
+    n1 = n0.copy()
+    n1[a0 - p0:a1 - p0, b0 - q0:b1 - q0] = cand_new
+    if _split(n0, n1):
+        return None
+    return (a0, a1, b0, b1), cand_new
+
+
 def _try(st: _State, room: _RoomCtx, c: _Cand) -> bool:
     """Run every check on a candidate; on success add it to the state and return True."""
     res, agent = st.res, st.agent
@@ -253,30 +284,25 @@ def _try(st: _State, room: _RoomCtx, c: _Cand) -> bool:
         return _reject(st, "outside")
     if c.rule in WALL_RULES and not _back_on_wall(st, c):
         return _reject(st, "wall")
-    win, new = (0, 0, 0, 0), None
+    win, new, agent_new = (0, 0, 0, 0), None, None
     if c.z_min < agent.height:
-        rad = int(math.ceil(st.walk / res + 0.5)) + 1
-        h, w = st.shape
-        a0, b0 = max(i0 - rad, 0), max(j0 - rad, 0)
-        a1, b1 = min(i0 + fp.shape[0] + rad, h), min(j0 + fp.shape[1] + rad, w)
-        free = np.ones((a1 - a0, b1 - b0), dtype=np.uint8)
-        free[i0 - a0:i0 - a0 + fp.shape[0], j0 - b0:j0 - b0 + fp.shape[1]][fp] = 0
-        dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-        old = st.nav[a0:a1, b0:b1]
-        cand_new = old & ((dist - 0.5) * res >= st.walk)
-        if not np.array_equal(cand_new, old):
-            p0, q0 = max(a0 - 2, 0), max(b0 - 2, 0)
-            p1, q1 = min(a1 + 2, h), min(b1 + 2, w)
-            n0 = st.nav[p0:p1, q0:q1]
-            n1 = n0.copy()
-            n1[a0 - p0:a1 - p0, b0 - q0:b1 - q0] = cand_new
-            if _split(n0, n1):
+        update = _connected_update(st, st.nav, st.walk, i0, j0, fp)
+        if update is None:
+            return _reject(st, "disconnect")
+        if st.agent_nav is not None:
+            agent_update = _connected_update(st, st.agent_nav, agent.radius, i0, j0, fp)
+            if agent_update is None:
                 return _reject(st, "disconnect")
-            win, new = (a0, a1, b0, b1), cand_new
+            agent_new = agent_update if agent_update[1] is not None else None
+        win, new = update
+        if new is not None:
             for g in st.goals:
                 r0, r1, c0, c1 = g.window
+                a0, a1, b0, b1 = win
                 if r0 < a1 and a0 < r1 and c0 < b1 and b0 < c1 and not st.goal_ok(g, win, new):
                     return _reject(st, "goal_blocked")
+        else:
+            win = (0, 0, 0, 0)
     goal = None
     if 0 <= c.furn.category < NUM_GOAL_CLASSES:
         goal = st.goal_zone(c, room.rid)
@@ -286,6 +312,9 @@ def _try(st: _State, room: _RoomCtx, c: _Cand) -> bool:
     if new is not None:
         a0, a1, b0, b1 = win
         st.nav[a0:a1, b0:b1] = new
+    if agent_new is not None:
+        (a0, a1, b0, b1), cells = agent_new
+        st.agent_nav[a0:a1, b0:b1] = cells
     if goal is not None:
         st.goals.append(goal)
     inst = ObjectInstance(id=st.next_id, category=c.furn.category, center=(c.cx, c.cy),

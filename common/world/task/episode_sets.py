@@ -261,10 +261,16 @@ def _episode(c: Candidate, split: str, protocol: Protocol, k: int,
 # ---- file header --------------------------------------------------------------------------
 
 
+#: header fields a file may lack, with the value files written before them were made for:
+#: ``walkway_radius`` None is world version 1 (before the placement kept walkways).
+_OPTIONAL_SETTINGS = {"walkway_radius": None}
+
+
 def _settings(config: SSAGConfig) -> dict[str, Any]:
     a, t = config.env.agent, config.env.task
     return {"geodesic_version": GEODESIC_VERSION, "agent_radius": a.radius,
-            "agent_height": a.height, "success_distance": t.success_distance}
+            "agent_height": a.height, "success_distance": t.success_distance,
+            "walkway_radius": config.world.placement.walkway_radius}
 
 
 def episode_set_meta(protocol: Protocol, split: str, sources: Sequence[str], seed: int,
@@ -285,7 +291,7 @@ def check_episode_set(meta: dict[str, Any], path: str, episodes: Sequence[Episod
     run would play (``KeyError`` if it has none of that name)."""
     where = f"episode file {path}"
     for key in ("protocol", "scenes", *_settings(config)):
-        if key not in meta:
+        if key not in meta and key not in _OPTIONAL_SETTINGS:
             raise EpisodeFileError(f"{where}: field 'meta.{key}' is missing (not a standard "
                                    "episode set; write one with python -m common.world "
                                    "episode-set)")
@@ -293,9 +299,12 @@ def check_episode_set(meta: dict[str, Any], path: str, episodes: Sequence[Episod
         raise EpisodeFileError(f"{where}: field 'meta.protocol' {meta['protocol']!r} is not one "
                                f"of {sorted(PROTOCOLS)}")
     for key, value in _settings(config).items():
-        if meta[key] != value:
-            raise EpisodeFileError(f"{where}: field 'meta.{key}' is {meta[key]!r} but this run "
-                                   f"uses {value!r}; regenerate the file ({meta.get('command')})")
+        made_for = meta.get(key, _OPTIONAL_SETTINGS.get(key))
+        if made_for != value:
+            raise EpisodeFileError(f"{where}: field 'meta.{key}' is {made_for!r} but this run "
+                                   f"uses {value!r}; run with the file's setting (e.g. --set "
+                                   f"world.placement.walkway_radius=null for a world-1 file) or "
+                                   f"regenerate the file ({meta.get('command')})")
     hashes = meta["scenes"]
     if not isinstance(hashes, dict):
         raise EpisodeFileError(f"{where}: field 'meta.scenes' must be an object")
