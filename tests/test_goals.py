@@ -92,34 +92,6 @@ def test_eq12_two_rooms_by_hand() -> None:
     np.testing.assert_array_equal(heat, heat_rev)
 
 
-def test_outside_value_of_the_rooms_not_yet_on_the_map_by_hand() -> None:
-    """Houses of 2 bedrooms, a bathroom, kitchen, living room and corridor on average; the map
-    holds 0.7 bedroom, 0.1 bathroom, 0.5 dining room, 0.5 kitchen and 0.2 living room
-    (TWO_ROOM_PROBS summed). Left: 1.3, 0.9, 0 (dining, floored at 0.2·0), 0.5, 0.8, 1, 0 of
-    4.5, so the bed's value outside rooms is (0.9·1.3 + 0.05·0.9 + 0.02·0.5 + 0.2·0.8 +
-    0.05·1) / 4.5; by frequency alone (2·0.9 + 0.05 + 0.02 + 0.2 + 0.05) / 6."""
-    from common.goals.heatmap import outside_value, unseen_room_types
-
-    table = table_with_bed_row(BED_ROW)
-    mean = np.array([2.0, 1.0, 0.0, 1.0, 1.0, 1.0, 0.0])
-    np.testing.assert_allclose(unseen_room_types(TWO_ROOM_PROBS, mean),
-                               np.array([1.3, 0.9, 0.0, 0.5, 0.8, 1.0, 0.0]) / 4.5)
-    heat = semantic_heatmap(two_room_labels(), TWO_ROOM_PROBS, table, BED,
-                            room_ids=np.array([3, 7]), outside="remaining",
-                            rooms_per_house=mean)
-    np.testing.assert_allclose(heat[:, 4:6], 1.435 / 4.5, rtol=1e-6)
-    np.testing.assert_allclose(heat[:, 0:4], 0.675, rtol=1e-6)  # rooms keep Eq. (12)
-    assert outside_value(table, BED, "frequency", 1e-3, rooms_per_house=mean) \
-        == pytest.approx(2.12 / 6)
-    # a map that holds more bedrooms than the mean keeps a floor of 0.2 · 2 for bedrooms
-    many = np.array([[1.0, 0, 0, 0, 0, 0, 0]] * 3)
-    assert unseen_room_types(many, mean)[0] == pytest.approx(0.4 / (0.4 + 4.0))
-    with pytest.raises(ValueError, match="needs rooms_per_house and room_probs"):
-        outside_value(table, BED, "remaining", 1e-3)
-    with pytest.raises(ValueError, match="rooms_per_house: expected 7 counts"):
-        unseen_room_types(TWO_ROOM_PROBS, np.zeros(7))
-
-
 def test_eq12_huge_room_ids_take_the_sorted_path() -> None:
     lab = two_room_labels()
     big = 1 << 30

@@ -79,8 +79,6 @@ class ModularAgent:
         self.perception = SSAGPerception(config.perception, config.env.sensor,
                                          cooccurrence.matrix)
         self.p_obj_room = object_given_room(cooccurrence, config.goals.object_given_room)
-        #: the training houses' mean count of rooms per type (``goals.outside_room``)
-        self.rooms_per_house = cooccurrence.rooms_per_type / max(len(cooccurrence.scenes), 1)
         self.res = float(config.perception.mapping.resolution)
         self.planner = LocalPlanner(config.planning, config.env.agent, self.res)
         self.seed = int(seed)
@@ -347,8 +345,7 @@ class ModularAgent:
             sel = poe_goal(grid, graph.labels, probs, self.p_obj_room, self.goal,
                            self.perception.map.pose, self.res, self.config.goals,
                            room_ids=graph.room_ids, rng=self.rng,
-                           retired=self._retired_mask(), passable=visited,
-                           rooms_per_house=self.rooms_per_house)
+                           retired=self._retired_mask(), passable=visited)
             if self.config.goals.selection == "argmax" and sel.goal_cell is not None:
                 self._memo = _SelectionMemo(grid, graph, probs, cell, self.retired, visited,
                                             sel)

@@ -15,7 +15,7 @@ from common.config.base import Strict
 PoolingMode = Literal["max", "mean"]
 GoalSelectionMode = Literal["argmax", "sample"]
 ObjectGivenRoom = Literal["presence", "room_given_object"]
-OutsideRoomValue = Literal["marginal", "eps", "frequency", "remaining"]
+OutsideRoomValue = Literal["marginal", "eps"]
 
 
 class GoalConfig(Strict):

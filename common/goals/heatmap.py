@@ -16,10 +16,7 @@ cell ``g``:
   favours room types that are common in the training scenes, not only those that hold ``k``.
 * Cells in no room (label 0: unknown space, doorways the segmentation cut) get ``outside``:
   ``"marginal"`` = Eq. (12) with a uniform room type distribution, ``mean_c P(o_goal |
-  room_c)``; ``"eps"`` = ``ε``; (ours) ``"frequency"`` = Eq. (12) with the room types as
-  frequent as in the training houses; ``"remaining"`` = Eq. (12) with the types of the rooms
-  not yet on the map (:func:`unseen_room_types`): the training houses' mean count of each type
-  less the count the map already holds.
+  room_c)``; ``"eps"`` = ``ε``.
 """
 
 from __future__ import annotations
@@ -98,47 +95,16 @@ def room_goal_probability(room_probs: np.ndarray, object_given_room: np.ndarray,
     return p @ table[check_goal(goal)]
 
 
-#: ``"remaining"``: a type's share never falls below this fraction of its mean count
-UNSEEN_FLOOR = 0.2
-
-
-def unseen_room_types(room_probs: np.ndarray, rooms_per_house: np.ndarray) -> np.ndarray:
-    """``P(room type c | a room not yet on the map)`` (7,) float64 (ours): the training
-    houses' mean count of rooms of type ``c`` (``rooms_per_house``) less the expected count on
-    the map, ``Σ_i P(room_c | R_i)``, floored at :data:`UNSEEN_FLOOR` times the mean count and
-    normalised. A house whose bedroom is on the map is less likely to hide another."""
-    mean = np.asarray(rooms_per_house, dtype=np.float64)
-    if mean.shape != (NUM_ROOM_CLASSES,) or not np.isfinite(mean).all() or (mean < 0).any() \
-            or mean.sum() <= 0:
-        raise ValueError(f"rooms_per_house: expected {NUM_ROOM_CLASSES} counts >= 0 with a "
-                         f"positive sum, got {mean.tolist()}")
-    seen = check_room_probs(room_probs).sum(axis=0) if len(room_probs) else np.zeros_like(mean)
-    left = np.maximum(mean - seen, UNSEEN_FLOOR * mean)
-    return left / left.sum()
-
-
 def outside_value(object_given_room: np.ndarray, goal: int, outside: OutsideRoomValue,
-                  eps: float, *, room_probs: np.ndarray | None = None,
-                  rooms_per_house: np.ndarray | None = None) -> float:
-    """Heatmap value of cells in no room (module docstring); ``"frequency"`` needs
-    ``rooms_per_house``, ``"remaining"`` that and ``room_probs`` too."""
+                  eps: float) -> float:
+    """Heatmap value of cells in no room (module docstring)."""
     if outside == "marginal":
         return float(check_object_given_room(object_given_room)[check_goal(goal)].mean())
-    if outside in ("frequency", "remaining"):
-        if rooms_per_house is None or (outside == "remaining" and room_probs is None):
-            raise ValueError(f"outside {outside!r} needs rooms_per_house"
-                             + (" and room_probs" if outside == "remaining" else ""))
-        row = check_object_given_room(object_given_room)[check_goal(goal)]
-        if outside == "frequency":
-            mean = np.asarray(rooms_per_house, dtype=np.float64)
-            return float(row @ (mean / mean.sum()))
-        return float(row @ unseen_room_types(room_probs, rooms_per_house))
     if outside == "eps":
         if not (math.isfinite(eps) and 0 < eps <= 1):
             raise ValueError(f"eps: must be in (0, 1], got {eps}")
         return float(eps)
-    raise ValueError(f"outside: unknown {outside!r}; expected 'marginal', 'eps', 'frequency' "
-                     "or 'remaining'")
+    raise ValueError(f"outside: unknown {outside!r}; expected 'marginal' or 'eps'")
 
 
 def _check_labels(labels: np.ndarray) -> np.ndarray:
@@ -169,7 +135,7 @@ def _check_room_ids(room_ids: np.ndarray | None, n: int) -> np.ndarray:
 def semantic_heatmap(labels: np.ndarray, room_probs: np.ndarray,
                      object_given_room: np.ndarray, goal: int, *,
                      room_ids: np.ndarray | None = None, outside: OutsideRoomValue = "marginal",
-                     eps: float = 1e-3, rooms_per_house: np.ndarray | None = None) -> np.ndarray:
+                     eps: float = 1e-3) -> np.ndarray:
     """Eq. (12) painted over each room's cells: float32 ``H×W``.
 
     ``labels`` int ``H×W`` (0 = no room); row ``i`` of ``room_probs`` belongs to room id
@@ -179,8 +145,7 @@ def semantic_heatmap(labels: np.ndarray, room_probs: np.ndarray,
     labels = _check_labels(labels)
     values = room_goal_probability(room_probs, object_given_room, goal)
     ids = _check_room_ids(room_ids, values.shape[0])
-    fill = outside_value(object_given_room, goal, outside, eps, room_probs=room_probs,
-                         rooms_per_house=rooms_per_house)
+    fill = outside_value(object_given_room, goal, outside, eps)
     top = int(labels.max()) if labels.size else 0
     if top <= _LUT_MAX_ID:
         lut = np.full(top + 1, np.nan, dtype=np.float32)

@@ -278,7 +278,7 @@ def argmax_block_without(selection: GoalSelection, expert: str, eps: float,
 
 def _semantic_cells(labels: np.ndarray, room_probs: np.ndarray,
                     object_given_room: np.ndarray, goal: int, room_ids: np.ndarray | None,
-                    config: GoalConfig, res: float, rooms_per_house: np.ndarray | None = None
+                    config: GoalConfig, res: float
                     ) -> tuple[np.ndarray, float, np.ndarray | None]:
     """The semantic cell expert of rule 2, its value outside rooms and the cells it is pooled
     over (``heatmap_rooms_only``: the room cells; else ``None``, all): Eq. (12) painted over
@@ -287,10 +287,8 @@ def _semantic_cells(labels: np.ndarray, room_probs: np.ndarray,
     the largest room value within r (its own room's included), so a frontier just outside a
     room (its doorway, the corridor it was seen from) carries the room's value."""
     heat = semantic_heatmap(labels, room_probs, object_given_room, goal, room_ids=room_ids,
-                            outside=config.outside_room, eps=config.eps,
-                            rooms_per_house=rooms_per_house)
-    fill = outside_value(object_given_room, goal, config.outside_room, config.eps,
-                         room_probs=room_probs, rooms_per_house=rooms_per_house)
+                            outside=config.outside_room, eps=config.eps)
+    fill = outside_value(object_given_room, goal, config.outside_room, config.eps)
     if config.semantic_floor > 0:
         floor = config.semantic_floor * outside_value(object_given_room, goal, "marginal",
                                                       config.eps)
@@ -331,8 +329,7 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
              policy: np.ndarray | None = None,
              rng: np.random.Generator | None = None,
              retired: np.ndarray | None = None,
-             passable: np.ndarray | None = None,
-             rooms_per_house: np.ndarray | None = None) -> GoalSelection:
+             passable: np.ndarray | None = None) -> GoalSelection:
     """Select a long-term goal by Eq. (11) (module docstring).
 
     ``grid`` (19, S, S); ``labels`` int (S, S) rooms (0 = none) with ``room_probs`` (n, 7)
@@ -344,8 +341,7 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
     bool (S, S): an agent's retired cells, counted as explored (``retired_are_explored``) or
     only taken out of the frontier;
     ``passable`` bool (S, S): cells never blocked for the reachability of rule 1 (the agent's
-    own path, ``PlanningConfig.visited_traversable``); ``rooms_per_house`` (7,) the training
-    houses' mean room count per type, for ``outside_room`` ``"frequency"`` / ``"remaining"``.
+    own path, ``PlanningConfig.visited_traversable``).
     """
     size = check_grid(grid)
     res = check_resolution(resolution)
@@ -365,7 +361,7 @@ def poe_goal(grid: np.ndarray, labels: np.ndarray, room_probs: np.ndarray,
     else:
         geo_cells = geometric_expert(frontier, config.eps)
     heat_cells, fill, room_cells = _semantic_cells(labels, room_probs, object_given_room, goal,
-                                                   room_ids, config, res, rooms_per_house)
+                                                   room_ids, config, res)
     experts = {
         "policy": pi,
         "semantic": (pool_to_grid(heat_cells, g, config.pooling, room_cells, fill)
