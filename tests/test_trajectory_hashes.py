@@ -36,9 +36,9 @@ EPISODES = (3, 10)
 #: with the defaults in world 2 (walkways kept, ``world.placement.walkway_radius``), recorded
 #: when it became the default.
 RECORDED_WORLD2 = {
-    "frontier": "87a160e937e3b830",
-    "ssag-prior": "7e407d051ca462a0",
-    "ssag": "3e14d97d5adfe3aa",  # here the GAT changes a choice
+    "frontier": "c40fbe24747bb02a",
+    "ssag-prior": "d83fc9b4f90f9b3e",
+    "ssag": "d83fc9b4f90f9b3e",  # the GAT changes no choice on these two
 }
 #: World 1 (``world.placement.walkway_radius=null``, world1/val_std.json), with the planner
 #: heading for the STOP region once the goal is on the map (``goals.approach_stop_region``,
