@@ -528,6 +528,32 @@ def test_oracle_room_search_goes_to_the_bedroom_first_for_a_bed():
     assert r.stopped and r.metrics["success"] == 1.0, r.metrics
 
 
+@pytest.mark.parametrize("knows", ["area", "uniform"])
+def test_oracle_room_search_values_rooms_by_their_size_or_not_at_all(knows):
+    """The two-room house: the living room has 20.0 m² (bin 16-25 m²), the bedroom 15.4 m²
+    (bin 11-16 m²). With ``room_types=area`` each room is worth P(bed | type) averaged over
+    P(type | its bin) of the packaged counts, whatever its true type; with ``uniform`` 1."""
+    from common.agents.agent import Truth
+    from common.categories import object_index
+    from common.ssag.room_sizes import load_room_sizes, type_given_area
+
+    over = [*QUIET, f"agents.oracle_room_search.room_types={knows}"]
+    env = make(QUIET)
+    ep = episode(env, 2.5, 2.5, math.pi, goal="bed")
+    obs, info = env.reset(seed=0, options={"episode": ep})
+    agent = make_agent("oracle-room-search", load_config(overrides=over))
+    agent.reset(obs, Truth(env.scene, env.goal_field, info["pose"]))
+    if knows == "uniform":
+        assert agent.room_value == {1: 1.0, 2: 1.0}
+        return
+    counts = load_room_sizes()
+    bed = agent.p_obj_room[object_index("bed")]
+    assert agent.room_value[1] == pytest.approx(float(bed @ type_given_area(counts, 20.0)))
+    assert agent.room_value[2] == pytest.approx(float(bed @ type_given_area(counts, 15.4)))
+    # a bedroom-sized room is worth more for a bed (0.73 of 11-16 m² rooms are bedrooms)
+    assert agent.room_value[2] > 2 * agent.room_value[1]
+
+
 def test_oracle_graph_needs_truth_and_finds_the_bed():
     cfg = load_config(overrides=QUIET)
     agent = make_agent("oracle-graph", cfg)

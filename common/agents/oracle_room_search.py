@@ -14,6 +14,11 @@ than A_min (``segmentation.min_room_area``) are skipped. With no room left it ch
 ``oracle-layout`` does. Everything else (map, detection, approach, look before STOP, planner)
 is the ``ssag`` agent's. The score is ours: the presence table of Eq. (12) over a distance
 discount, a greedy room order, not an optimal tour.
+
+``agents.oracle_room_search.room_types`` says what it knows of the types: ``"true"`` (the
+above), ``"area"`` (``P(o_goal present | type)`` averaged over ``P(type | the room's floor
+area)`` of the training houses, :mod:`common.ssag.room_sizes`: places and sizes true, types
+only as sizes predict them) or ``"uniform"`` (every room worth the same).
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import numpy as np
 from common.agents.agent import Truth
 from common.agents.oracle_graph import OracleLayoutAgent
 from common.mapping.channels import EXPLORED
+from common.ssag.room_sizes import load_room_sizes, type_given_area
 
 #: A room is searched once this share of its cells is explored on the agent's map.
 SEARCHED_SHARE = 0.6
@@ -42,13 +48,26 @@ class OracleRoomSearchAgent(OracleLayoutAgent):
             raise ValueError("oracle-room-search is privileged: it needs the episode's Truth")
         graph, probs = self.true_graph(truth)
         self.room_labels = graph.labels
-        self.room_value = {int(i): float(self.p_obj_room[self.goal, int(np.argmax(p))])
-                           for i, p in zip(graph.room_ids, probs, strict=True)}
         #: room id → (rows, cols) of its cells, found once per episode
-        self.room_cells = {i: np.nonzero(self.room_labels == i) for i in self.room_value}
+        self.room_cells = {int(i): np.nonzero(self.room_labels == i) for i in graph.room_ids}
+        self.room_value = self._room_values(graph.room_ids, probs)
         self.room_cell = {i: inmost_cell(self.room_labels == i) for i in self.room_value}
         self.searched: set[int] = set()
         self.target_room: int | None = None
+
+    def _room_values(self, room_ids: np.ndarray, probs: np.ndarray) -> dict[int, float]:
+        """Room id → P(o_goal present) by ``room_types`` (module docstring)."""
+        knows = self.config.agents.oracle_room_search.room_types
+        row = self.p_obj_room[self.goal]
+        if knows == "uniform":
+            return {int(i): 1.0 for i in room_ids}
+        if knows == "true":
+            return {int(i): float(row[int(np.argmax(p))])
+                    for i, p in zip(room_ids, probs, strict=True)}
+        counts = load_room_sizes()
+        cell_area = self.res * self.res
+        return {int(i): float(row @ type_given_area(counts, self.room_cells[int(i)][0].size
+                                                    * cell_area)) for i in room_ids}
 
     def _update_searched(self) -> None:
         explored = self.perception.map.grid[EXPLORED] > 0.5

@@ -24,7 +24,11 @@ from typing import Any
 
 from pydantic import Field, ValidationError
 
-from common.config.agents import AgentsConfig, OraclePathConfig  # noqa: F401
+from common.config.agents import (  # noqa: F401
+    AgentsConfig,
+    OraclePathConfig,
+    OracleRoomSearchConfig,
+)
 from common.config.base import (  # noqa: F401
     PROJECT_ROOT,
     ConfigError,

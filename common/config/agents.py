@@ -4,6 +4,8 @@ are in :class:`~common.config.navigation.GoalConfig`."""
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from common.config.base import Strict
@@ -24,10 +26,22 @@ class OraclePathConfig(Strict):
                                   "among equal headings the smaller turn wins")
 
 
+class OracleRoomSearchConfig(Strict):
+    """``oracle-room-search`` (:mod:`common.agents.oracle_room_search`, ours): which knowledge
+    of the true rooms' types it searches by. The rooms' places and sizes are always true."""
+
+    # "true": the rooms' true types; "area": only what each room's floor area says of its type
+    # (P(type | area) over the training houses, common.ssag.room_sizes); "uniform": every room
+    # worth the same (nearest room first).
+    room_types: Literal["true", "area", "uniform"] = Field(
+        "true", description="the room-type knowledge of each room's value")
+
+
 class AgentsConfig(Strict):
     """The agents and their harness (``common/agents/``)."""
 
     oracle_path: OraclePathConfig = OraclePathConfig()
+    oracle_room_search: OracleRoomSearchConfig = OracleRoomSearchConfig()
     # benchmark_episodes(min_start_distance > 0): episodes drawn per scene before keeping the
     # first ones far enough from the goal.
     long_episode_candidates: int = Field(24, ge=1, le=1000, description="episodes drawn per "

@@ -4,6 +4,9 @@
   co-occurrence matrix M (§3.2.2) with the counts behind them;
 * ``cooccurrence --write [--split train]``: estimate M from the scenes of a split (never
   ``test``) and write the packaged data file (``common/ssag/data/cooccurrence.json``);
+* ``room-sizes --write [--split train]`` / ``room-sizes``: count room types per floor-area bin
+  over a split's scenes and write / print the packaged file
+  (``common/ssag/data/room_type_by_area.json``, :mod:`common.ssag.room_sizes`);
 * ``show SCENE --episode N --step T --out graph.png``: play episode N of the scene for T steps
   with a random exploring agent, then draw the semantic map, the room segmentation and the room
   graph over it with each node's top room types.
@@ -46,6 +49,32 @@ def cmd_cooccurrence(args: argparse.Namespace) -> int:
         except CooccurrenceError as e:
             sys.exit(f"error: {e}")
         print(format_cooccurrence(cooc, "presence" if args.presence else "room_given_object"))
+    return 0
+
+
+def cmd_room_sizes(args: argparse.Namespace) -> int:
+    from common.categories import ROOM_CLASSES
+    from common.ssag import room_sizes as rs
+
+    path = Path(args.path) if args.path else rs.DEFAULT_PATH
+    if args.write:
+        if args.split == "test":
+            sys.exit("error: --split test: the test split is never used to estimate priors")
+        _, cat = catalog_from_args(args)
+        scenes, _ = cat.load_many(cat.refs(args.split), progress=True)
+        if not scenes:
+            sys.exit(f"error: no scenes loaded from split {args.split!r}")
+        rs.write_room_sizes(path, rs.count_room_types_by_area(scenes), args.split, len(scenes))
+        print(f"wrote {path} from {len(scenes)} {args.split} scenes")
+    try:
+        counts = rs.load_room_sizes(path)
+    except rs.RoomSizesError as e:
+        sys.exit(f"error: {e}")
+    print("area (m²)  rooms  " + "  ".join(f"{t[:8]:>8}" for t in ROOM_CLASSES))
+    for b in range(rs.NUM_AREA_BINS):
+        lo, hi = rs.AREA_EDGES_M2[b], rs.AREA_EDGES_M2[b + 1]
+        p = rs.type_given_area(counts, lo)
+        print(f"{lo:4.0f}-{hi:<4.0f} {counts[b].sum():6d}  " + "  ".join(f"{v:8.2f}" for v in p))
     return 0
 
 
@@ -98,6 +127,12 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--write", action="store_true", help="estimate from --split and write")
     s.add_argument("--path", default=None, help=f"data file (default {DEFAULT_PATH})")
     s.set_defaults(func=cmd_cooccurrence)
+
+    s = sub.add_parser("room-sizes", help="show or (re)count room types per floor-area bin")
+    add_scene_args(s, default_split="train")
+    s.add_argument("--write", action="store_true", help="count over --split and write")
+    s.add_argument("--path", default=None, help="data file (default: the packaged one)")
+    s.set_defaults(func=cmd_room_sizes)
 
     s = sub.add_parser("show", help="draw the semantic map, rooms and graph of an episode")
     add_scene_args(s, default_split="all")
