@@ -24,18 +24,20 @@ furniture module) with fresh sizes, and keeps the first candidate that passes ev
 4. **Against the wall** where the rule says so: a point ``wall_gap + res/2`` behind the back
    face lies in a wall (or non-floor) cell.
 5. **Connectivity**: for objects that block motion (``z_min < agent.height``), the navigable map
-   ``scene.navigable_map(r, agent.height)`` (``r`` the agent's radius, or the wider
-   ``walkway_radius`` of the config, ours) is updated exactly on a crop around the
+   ``scene.navigable_map(r, agent.height)`` (``r`` the wider ``walkway_radius`` of the config,
+   ours, world version 2; and always the agent's radius too, so a walkway never lets furniture
+   cut off floor the agent could reach) is updated exactly on a crop around the
    object (distance transform of the new footprint: a cell stays navigable iff it is farther
    than the radius from it, as in ``navigable_map``), and within that crop (grown by 2 cells)
    every 4- and 8-connected navigable region must stay in one piece. This is sufficient for the
    whole house: paths leaving the crop cross its unchanged border. It is conservative: a split
-   that the house would reconnect through another door is rejected too.
+   that the house would reconnect through another door is rejected too. Each map is checked
+   the same way.
 6. **Goal reachability**: every goal-class object (first six classes; placed or already in the
-   scene and reachable) keeps a navigable cell of its own room within ``goal_reach`` (1.0 m, the
-   success distance) straight-line of its footprint — the check runs for the new object and for
-   every earlier one near it. Restricting to the object's room is stricter than asked, and keeps
-   the cell on the object's side of the wall.
+   scene and reachable) keeps a navigable cell (of the walkway's map) of its own room within
+   ``goal_reach`` (1.0 m, the success distance) straight-line of its footprint — the check
+   runs for the new object and for every earlier one near it. Restricting to the object's
+   room is stricter than asked, and keeps the cell on the object's side of the wall.
 7. **Room fill**: floor-standing objects cover at most ``max_fill`` of the room's floor.
 
 A supported object (rule ``on``) gets ``z_min`` equal to its support's ``z_max`` and a footprint
