@@ -65,3 +65,12 @@ def test_the_file_round_trips_and_refuses_what_is_wrong(tmp_path) -> None:
 def test_the_packaged_counts_load_and_say_bedroom_for_a_bedroom_sized_room() -> None:
     p = type_given_area(load_room_sizes(), 12.0)
     assert int(np.argmax(p)) == room_index("bedroom")
+
+
+def test_the_command_shows_the_packaged_counts_and_never_counts_the_test_split(capsys) -> None:
+    from common.ssag.__main__ import main
+
+    assert main(["room-sizes"]) == 0
+    assert "bedroom" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="test split is never used"):
+        main(["room-sizes", "--write", "--split", "test"])

@@ -31,15 +31,21 @@ from common.ssag.cooccurrence import (
 )
 
 
+def _prior_scenes(args: argparse.Namespace) -> tuple[list, list]:
+    """The loaded and rejected scenes of ``--split`` to estimate a prior from (never test)."""
+    if args.split == "test":
+        sys.exit("error: --split test: the test split is never used to estimate priors")
+    _, cat = catalog_from_args(args)
+    scenes, rejected = cat.load_many(cat.refs(args.split), progress=True)
+    if not scenes:
+        sys.exit(f"error: no scenes loaded from split {args.split!r}")
+    return scenes, rejected
+
+
 def cmd_cooccurrence(args: argparse.Namespace) -> int:
     path = Path(args.path) if args.path else DEFAULT_PATH
     if args.write:
-        if args.split == "test":
-            sys.exit("error: --split test: the test split is never used to estimate priors")
-        _, cat = catalog_from_args(args)
-        scenes, rejected = cat.load_many(cat.refs(args.split), progress=True)
-        if not scenes:
-            sys.exit(f"error: no scenes loaded from split {args.split!r}")
+        scenes, rejected = _prior_scenes(args)
         write_cooccurrence(path, estimate_cooccurrence(scenes, split=args.split))
         print(f"wrote {path} from {len(scenes)} {args.split} scenes "
               f"({len(rejected)} rejected)")
@@ -58,12 +64,7 @@ def cmd_room_sizes(args: argparse.Namespace) -> int:
 
     path = Path(args.path) if args.path else rs.DEFAULT_PATH
     if args.write:
-        if args.split == "test":
-            sys.exit("error: --split test: the test split is never used to estimate priors")
-        _, cat = catalog_from_args(args)
-        scenes, _ = cat.load_many(cat.refs(args.split), progress=True)
-        if not scenes:
-            sys.exit(f"error: no scenes loaded from split {args.split!r}")
+        scenes, _ = _prior_scenes(args)
         rs.write_room_sizes(path, rs.count_room_types_by_area(scenes), args.split, len(scenes))
         print(f"wrote {path} from {len(scenes)} {args.split} scenes")
     try:

@@ -296,13 +296,11 @@ def _try(st: _State, room: _RoomCtx, c: _Cand) -> bool:
             agent_new = agent_update if agent_update[1] is not None else None
         win, new = update
         if new is not None:
+            a0, a1, b0, b1 = win
             for g in st.goals:
                 r0, r1, c0, c1 = g.window
-                a0, a1, b0, b1 = win
                 if r0 < a1 and a0 < r1 and c0 < b1 and b0 < c1 and not st.goal_ok(g, win, new):
                     return _reject(st, "goal_blocked")
-        else:
-            win = (0, 0, 0, 0)
     goal = None
     if 0 <= c.furn.category < NUM_GOAL_CLASSES:
         goal = st.goal_zone(c, room.rid)
