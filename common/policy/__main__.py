@@ -67,15 +67,12 @@ def _network(cfg):
 
 def _round0(cfg, cache_dir, progress: bool):
     """Round 0's decision states: ``episodes`` episodes for each of ``data_seeds`` (default
-    ``[seed]``), the seed-i set's episode ids moved up by i · episodes so that none collide
-    (rounds start at multiples of 10⁶, which 9 seeds × 10⁵ episodes stay below)."""
-    from common.policy.pretrain_data import DecisionSet, cached_decision_set
+    ``[seed]``), :func:`~common.policy.pretrain_data.seeded_decision_states`."""
+    from common.policy.pretrain_data import seeded_decision_states
 
     pcfg = cfg.policy.pretrain
-    sets = [cached_decision_set(cfg, pcfg.episodes, s, 0, None, cache_dir,
-                                progress=progress).renumbered(i * pcfg.episodes)
-            for i, s in enumerate(pcfg.data_seeds or [pcfg.seed])]
-    return sets[0] if len(sets) == 1 else DecisionSet.join(sets, meta=sets[0].meta)
+    return seeded_decision_states(cfg, pcfg.episodes, pcfg.data_seeds or [pcfg.seed],
+                                  cache_dir, progress=progress)
 
 
 def _train(cfg, name: str, ds, out: Path, net, extra: dict, progress: bool) -> Path:

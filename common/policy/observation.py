@@ -43,7 +43,7 @@ if TYPE_CHECKING:
     from common.ssag.perception import SSAGPerception
 
 __all__ = ["CRITIC_DIM", "POSE_DIM", "PolicyBatch", "PolicyObservation", "build_observation",
-           "collate", "critic_features", "map_channels", "max_pool_map",
+           "collate", "critic_features", "global_view", "map_channels", "max_pool_map",
            "observation_from_perception"]
 
 POSE_DIM = 4
@@ -118,6 +118,12 @@ def _local_window(grid: np.ndarray, cell: tuple[int, int], crop: int) -> np.ndar
 
 def _quantise(v: np.ndarray) -> np.ndarray:
     return np.rint(np.clip(v, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def global_view(grid: np.ndarray, k: int) -> np.ndarray:
+    """The GLOBAL view of ``PolicyObservation.maps`` (its channels ``0..18``): the map ``grid``
+    (19, S, S) max-pooled onto ``k×k`` blocks and quantised, uint8 (19, k, k)."""
+    return _quantise(max_pool_map(grid, k))
 
 
 @dataclass(frozen=True, eq=False)

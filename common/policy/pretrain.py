@@ -61,8 +61,8 @@ from common.policy.observation import PolicyBatch
 from common.policy.pretrain_data import DecisionSet
 
 __all__ = ["HIT_METRES", "PretrainHistory", "cross_entropy", "dihedral", "dihedral_pose",
-           "evaluate", "fit", "holdout_split", "log_priors", "logit_chunks", "sequence_logits",
-           "sequence_loss", "state_batch", "targets"]
+           "evaluate", "fit", "holdout_split", "log_priors", "logit_chunks", "regret_summary",
+           "sequence_logits", "sequence_loss", "state_batch", "targets"]
 
 #: A greedy pick within this many metres of an oracle's counts as a hit.
 HIT_METRES = 0.5
@@ -245,7 +245,9 @@ def _greedy_regrets(ds: DecisionSet, flat: np.ndarray, logits: Tensor | None,
     return out
 
 
-def _summary(pairs: list[tuple[float, float]]) -> dict[str, float]:
+def regret_summary(pairs: list[tuple[float, float]]) -> dict[str, float]:
+    """Mean (an off-path pick counted as :data:`UNREACHABLE_REGRET`), median and hit rate of
+    ``(horizon regret, detour regret)`` pairs, and their share off every true path."""
     if not pairs:
         return {"regret_m": math.nan, "states": 0}
     r, detour = np.asarray(pairs, dtype=np.float64).T
@@ -289,7 +291,7 @@ def evaluate(net: PolicyNetwork | None, ds: DecisionSet, seqs: list[np.ndarray],
     pairs: list[tuple[float, float]] = []
     for logits, flat in chunks if chunks is not None else logit_chunks(net, ds, seqs, batch):
         pairs += _greedy_regrets(ds, flat, logits, use_poe, map_size, interval)
-    return _summary(pairs)
+    return regret_summary(pairs)
 
 
 def cross_entropy(net: PolicyNetwork | None, ds: DecisionSet, seqs: list[np.ndarray],

@@ -56,7 +56,7 @@ from common.ssag.node_features import NODE_DIM
 DATA_VERSION = 2
 
 __all__ = ["DATA_VERSION", "DecisionSet", "PretrainDataError", "cached_decision_set",
-           "collect_episode", "data_key"]
+           "collect_episode", "data_key", "seeded_decision_states"]
 
 
 class PretrainDataError(ValueError):
@@ -477,3 +477,18 @@ def cached_decision_set(config: SSAGConfig, episodes: int, seed: int = 0, round_
         raise PretrainDataError(f"round {round_}: {episodes} episodes gave no decision state")
     return parts[0] if len(parts) == 1 else DecisionSet.join(
         parts, meta=json.dumps({"version": DATA_VERSION, "grid": g}))
+
+
+def seeded_decision_states(config: SSAGConfig, episodes: int, seeds: list[int],
+                           cache_dir: str | os.PathLike[str] | None = None,
+                           workers: int | None = None, progress: bool = True) -> DecisionSet:
+    """Round 0's states of ``episodes`` episodes for each collection seed of ``seeds``
+    (:func:`cached_decision_set`), the i-th seed's episode ids moved up by i · episodes so
+    that none collide (rounds start at multiples of 10⁶, which 9 seeds × 10⁵ episodes stay
+    below)."""
+    if not seeds:
+        raise ValueError("seeds: at least one collection seed")
+    sets = [cached_decision_set(config, episodes, s, 0, None, cache_dir, workers,
+                                progress=progress).renumbered(i * episodes)
+            for i, s in enumerate(seeds)]
+    return sets[0] if len(sets) == 1 else DecisionSet.join(sets, meta=sets[0].meta)

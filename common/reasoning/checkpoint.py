@@ -12,18 +12,15 @@ from __future__ import annotations
 
 import json
 import os
-import pickle
-import tempfile
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import torch
 from pydantic import ValidationError
 
 from common.config import ReasoningConfig
 from common.reasoning.model import RoomTypeGAT
+from common.torch_files import read_format_file, write_atomically
 
 FORMAT = "ssag.reasoning/1"
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "data" / "gat_default.pt"
@@ -49,23 +46,13 @@ class LoadedReasoner:
 def save_checkpoint(path: str | os.PathLike[str], model: RoomTypeGAT,
                     metrics: dict[str, Any] | None = None) -> None:
     """Write ``model`` (its weights and config) and ``metrics`` atomically to ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     blob = {
         "format": FORMAT,
         "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
         "config": model.config.model_dump_json(),
         "metrics": json.dumps(metrics or {}),
     }
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".pt.tmp")
-    os.close(fd)
-    try:
-        torch.save(blob, tmp)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    write_atomically(path, blob)
 
 
 def load_checkpoint(path: str | os.PathLike[str]) -> LoadedReasoner:
@@ -73,21 +60,9 @@ def load_checkpoint(path: str | os.PathLike[str]) -> LoadedReasoner:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist")
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-    except (RuntimeError, OSError, EOFError, ValueError, zipfile.BadZipFile,
-            pickle.UnpicklingError) as e:
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise CheckpointError(f"checkpoint {path} cannot be read as a torch file "
-                              f"(weights_only=True): {first}") from None
-    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
-        raise CheckpointError(f"checkpoint {path} is not a reasoner checkpoint: format "
-                              f"{got!r}, expected {FORMAT!r}")
-    for key, kind in (("state_dict", dict), ("config", str), ("metrics", str)):
-        if not isinstance(blob.get(key), kind):
-            raise CheckpointError(f"checkpoint {path}: field {key!r} missing or not a "
-                                  f"{kind.__name__}")
+    blob = read_format_file(path, "checkpoint", FORMAT, "reasoner checkpoint",
+                            {"state_dict": dict, "config": str, "metrics": str},
+                            CheckpointError)
     try:
         config = ReasoningConfig.model_validate_json(blob["config"])
     except ValidationError as e:
