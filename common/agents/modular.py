@@ -418,8 +418,12 @@ class IntervalDecisionAgent(ModularAgent):
     implement :meth:`_decide`."""
 
     def _needs_new_goal(self, rebuilt: bool, pose) -> bool:
-        self._decide_now = rebuilt or not self.config.policy.decide_at_interval
+        self._decide_now = rebuilt or not self.decides_at_interval()
         return super()._needs_new_goal(rebuilt, pose)
+
+    def decides_at_interval(self) -> bool:
+        """Whether only graph rebuilds are decisions (``PolicyConfig.decide_at_interval``)."""
+        return self.config.policy.decide_at_interval
 
     def _select(self, truth: Truth | None) -> tuple[int, int] | None:
         if not getattr(self, "_decide_now", True):

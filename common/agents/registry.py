@@ -18,7 +18,10 @@ warm start's privileged target (the ceiling of a perfectly learned π_θ,
 :mod:`common.agents.oracle_decision`);
 ``oracle-reachable``: the ``ssag`` PoE's choice among the truly reachable blocks only;
 ``ssag-ppo`` / ``semexp``: a trained policy with / without the graph stream and
-PoE (``policy.checkpoint``, default the packaged warm start of :mod:`common.policy.defaults`).
+PoE (``policy.checkpoint``, default the packaged warm start of :mod:`common.policy.defaults`);
+``ssag-potential``: decides by a learned goal-distance potential (``potential.checkpoint``,
+default the packaged network, :mod:`common.agents.potential_agent`); ``oracle-potential``: the
+same rule with the true distances (privileged: its ceiling).
 """
 
 from __future__ import annotations
@@ -140,6 +143,25 @@ def _policy_agent(semexp: bool):
     return factory
 
 
+def _potential_agent(oracle: bool):
+    """``ssag-potential`` (the learned goal-distance network of ``potential.checkpoint``, or
+    the packaged one) or ``oracle-potential`` (true distances, no network)."""
+
+    def factory(cfg: SSAGConfig, seed: int) -> Agent:
+        from common.agents.potential_agent import OraclePotentialAgent, PotentialAgent
+
+        if oracle:
+            return OraclePotentialAgent(cfg, load_cooccurrence(), "poe",
+                                        GATRoomTypes.from_config(cfg), seed=seed)
+        from common.potential.checkpoint import load_potential
+
+        net = load_potential(cfg.potential.checkpoint, cfg.goals.goal_grid_size)
+        return PotentialAgent(cfg, load_cooccurrence(), "poe", GATRoomTypes.from_config(cfg),
+                              seed=seed, network=net)
+
+    return factory
+
+
 #: name → factory(config, seed).
 AGENTS: dict[str, Callable[[SSAGConfig, int], Agent]] = {
     "random-actions": _random_actions,
@@ -157,6 +179,8 @@ AGENTS: dict[str, Callable[[SSAGConfig, int], Agent]] = {
     "oracle-reachable": _modular(OracleReachableAgent, "poe", GATRoomTypes.from_config),
     "ssag-ppo": _policy_agent(semexp=False),
     "semexp": _policy_agent(semexp=True),
+    "ssag-potential": _potential_agent(oracle=False),
+    "oracle-potential": _potential_agent(oracle=True),
 }
 
 

@@ -68,6 +68,7 @@ from common.config.perception import (  # noqa: F401
     SegmentationConfig,
     SegmentationMode,
 )
+from common.config.potential import PotentialConfig, PotentialTrainingConfig  # noqa: F401
 from common.config.reasoning import (  # noqa: F401
     ReasoningConfig,
     ReasoningDatasetConfig,
@@ -102,6 +103,7 @@ class SSAGConfig(Strict):
     planning: PlanningConfig = PlanningConfig()
     reasoning: ReasoningConfig = ReasoningConfig()
     policy: PolicyConfig = PolicyConfig()
+    potential: PotentialConfig = PotentialConfig()
     reward: RewardConfig = RewardConfig()
     ppo: PPOConfig = PPOConfig()
     transport: TransportConfig = TransportConfig()

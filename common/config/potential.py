@@ -1,0 +1,83 @@
+"""The learned goal-distance potential (:mod:`common.potential`, ours, after PONI).
+
+PONI (Ramakrishnan et al. 2022) learns, by supervision on training-scene maps and without RL,
+per-cell "potentials" of where an object is from a partial map. Here a fully convolutional
+network predicts, for every block of the G×G goal grid and every goal category, the TRUE
+geodesic distance from the block's goal cell to the category's success region; the
+``ssag-potential`` agent then takes the block with the least predicted remaining distance
+after one decision interval. The paper has no such stage: every default here is ours or
+PONI's, said beside it.
+"""
+
+from __future__ import annotations
+
+from pydantic import Field, field_validator
+
+from common.config.base import Strict
+
+
+class PotentialTrainingConfig(Strict):
+    """``python -m common.potential train``: data (decision states of TRAIN episodes,
+    :mod:`common.policy.pretrain_data`, the warm start's cache) and the fit."""
+
+    episodes: int = Field(400, ge=1, le=100_000, description="TRAIN episodes of decision "
+                          "states")
+    seed: int = Field(0, ge=0, description="collection seed (the episodes) and weight seed")
+    data_seeds: list[int] = Field(default_factory=list, max_length=9, description="collection "
+                                  "seeds, each giving its own `episodes` starts ([] = [seed])")
+    epochs: int = Field(8, ge=1, le=1000, description="passes over the training states")
+    batch_size: int = Field(32, ge=1, le=4096, description="states per gradient step")
+    lr: float = Field(1e-3, gt=0, le=1.0, description="Adam learning rate (PONI's 1e-3)")
+    weight_decay: float = Field(1e-5, ge=0, le=1.0, description="AdamW weight decay")
+    holdout: float = Field(0.15, gt=0, lt=1, description="share of TRAIN scenes held out to "
+                           "choose the epoch (by scene name hash)")
+    augment: bool = Field(True, description="each batch under one of the 8 symmetries of "
+                          "the square")
+
+    @field_validator("data_seeds")
+    @classmethod
+    def _distinct(cls, v: list[int]) -> list[int]:
+        if any(s < 0 for s in v) or len(set(v)) < len(v):
+            raise ValueError(f"data_seeds must be distinct seeds >= 0, got {v}")
+        return v
+
+
+class PotentialConfig(Strict):
+    """The goal-distance network and the agent's rule (module docstring)."""
+
+    checkpoint: str | None = Field(None, min_length=1, description="goal-distance network "
+                                   "file (None: the packaged one, common/potential/data)")
+    width: int = Field(48, ge=4, le=1024, description="channels of every block-level layer")
+    # residual 3×3 convolutions on the G×G grid; with the default the receptive field is
+    # 1 + 2·(1+2+4+8+1+2) = 37 blocks: every block sees the whole 24 m map
+    dilations: tuple[int, ...] = Field((1, 2, 4, 8, 1, 2), min_length=1, max_length=32,
+                                       description="dilation of each residual block")
+    distance_cap: float = Field(20.0, gt=0, le=1000, description="m; targets (and "
+                                "predictions) are min(distance, cap); a cell on no true path "
+                                "counts as the cap")
+    interval_distance: float = Field(5.0, ge=0, le=100, description="m, L: the path one "
+                                     "decision interval covers (as policy.pretrain's)")
+    # 1.0 (measured on val_long2 with the first network: SR 0.890 -> 0.940, SPL 0.547 -> 0.570
+    # against 0)
+    expert_weight: float = Field(1.0, ge=0, le=1000, description="m per nat, λ: the PoE "
+                                 "experts' log weight (Eq. 11) subtracted from the predicted "
+                                 "remaining distance (0: the distance alone)")
+    commitment: float = Field(2.0, ge=0, le=100, description="m: the previous decision's "
+                              "block counts this much nearer (hysteresis against turning back "
+                              "and forth)")
+    # False (measured: oracle-potential on val_long2 SPL 0.595 at the interval only): decide
+    # whenever a long-term goal is needed, also when the last one is reached
+    decide_at_interval: bool = Field(False, description="decide only at graph rebuilds (the "
+                                     "nearest frontier in between), as ssag-ppo does")
+
+    @field_validator("dilations")
+    @classmethod
+    def _positive(cls, v: tuple[int, ...]) -> tuple[int, ...]:
+        if any(d < 1 for d in v):
+            raise ValueError(f"every dilation must be >= 1, got {v}")
+        return v
+
+    training: PotentialTrainingConfig = PotentialTrainingConfig()
+
+
+__all__ = ["PotentialConfig", "PotentialTrainingConfig"]

@@ -1,0 +1,249 @@
+"""Training of the goal-distance network (:mod:`common.potential.model`) by supervision from
+TRAIN scenes (PONI's recipe: regression of potentials on frontier blocks, no RL).
+
+Data: the warm start's decision states (:mod:`common.policy.pretrain_data`: partial maps of
+TRAIN episodes driven by the ``ssag`` PoE, one state per decision and every 5 steps between,
+while no goal is on the map), with the TRUE distance from every block's goal cell to the
+episode's success region (``d_goal``, :func:`common.policy.labels.block_distances`).
+
+Targets (:func:`block_targets`): ``min(d_goal, cap)`` on every block the agent could choose
+(``selectable``; a cell on no true path counts as ``cap``) and on every other block whose goal
+cell has a finite distance; no target elsewhere. Loss: the Huber loss (δ = 1 m) over those
+blocks, each state weighing the same; only the state's own goal category is supervised.
+Augmentation: one of the 8 symmetries of the square per batch (maps and targets alike).
+
+Model choice (:func:`evaluate_states`) on the states of held-out TRAIN scenes: the receding-
+horizon regret (m) of :func:`common.potential.decision.choose_block` with the predicted
+distance and the straight-line distance from the agent to each block centre (the stored path
+lengths are true ones, which the agent does not have), against the ``ssag`` PoE's own pick on
+the same states (``baseline``); the epoch with the lowest mean regret is kept. ``mae_m``: mean
+absolute error on the selectable blocks with a finite distance. Both against ``constant_*``,
+the best constant prediction's (:func:`constant_baseline`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+from tqdm import tqdm
+
+from common.config import SSAGConfig
+from common.goals.poe import block_edges
+from common.mapping.channels import NUM_CHANNELS
+from common.policy.labels import regret
+from common.policy.pretrain import dihedral, evaluate, holdout_split, regret_summary
+from common.policy.pretrain_data import DecisionSet
+from common.potential.decision import choose_block
+from common.potential.model import GoalDistanceNet
+
+__all__ = ["PotentialHistory", "block_targets", "centre_distances", "constant_baseline",
+           "evaluate_states", "fit", "history_dict", "plot_history", "predict_states",
+           "score_predictions"]
+
+#: Huber loss threshold, metres.
+HUBER_METRES = 1.0
+
+
+def block_targets(ds: DecisionSet, cap: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(y, mask)`` (N, G²): targets in metres and where they are defined (module
+    docstring)."""
+    dg = ds.d_goal.astype(np.float32)
+    finite = np.isfinite(dg)
+    mask = ds.selectable | finite
+    y = np.where(finite, np.minimum(dg, cap), cap).astype(np.float32)
+    return np.where(mask, y, 0.0).astype(np.float32), mask
+
+
+def _global_views(ds: DecisionSet, idx: np.ndarray) -> Tensor:
+    return torch.from_numpy(np.ascontiguousarray(ds.maps[idx, :NUM_CHANNELS]))
+
+
+@torch.no_grad()
+def predict_states(net: GoalDistanceNet, ds: DecisionSet, idx: np.ndarray,
+                   batch: int = 64) -> np.ndarray:
+    """(len(idx), G²) predicted distances (m) for each state's own goal."""
+    out = []
+    for k in range(0, len(idx), batch):
+        part = idx[k:k + batch]
+        d = net.for_goals(_global_views(ds, part), torch.from_numpy(ds.goal[part]))
+        out.append(d.reshape(len(part), -1).numpy())
+    return np.concatenate(out) if out else np.zeros((0, ds.selectable.shape[1]), np.float32)
+
+
+def centre_distances(ds: DecisionSet, i: int, map_size: int, resolution: float) -> np.ndarray:
+    """(G²,) straight-line distance (m) from state ``i``'s agent cell to every block centre:
+    what the agent's map says of ``d_agent`` without its walls (the stored one is the TRUE
+    path, which the agent does not have)."""
+    edges = block_edges(map_size, ds.grid_size)
+    centre = (edges[:-1] + edges[1:] - 1) / 2.0
+    r, c = (float(v) for v in ds.cell[i])
+    rr, cc = np.meshgrid(centre, centre, indexing="ij")
+    return (np.hypot(rr - r, cc - c) * resolution).ravel()
+
+
+def evaluate_states(net: GoalDistanceNet, ds: DecisionSet, idx: np.ndarray, interval: float,
+                    map_size: int, resolution: float) -> dict[str, float]:
+    """Held-out figures of ``net`` on states ``idx`` (module docstring):
+    :func:`score_predictions` of its predictions."""
+    return score_predictions(predict_states(net, ds, idx), ds, idx, interval, map_size,
+                             resolution, net.config.distance_cap)
+
+
+def score_predictions(pred: np.ndarray, ds: DecisionSet, idx: np.ndarray, interval: float,
+                      map_size: int, resolution: float, cap: float) -> dict[str, float]:
+    """Regret and error of predicted distances ``pred`` (len(idx), G²) on states ``idx``. The
+    rule chooses with ``pred`` and :func:`centre_distances` for ``d_agent`` (nothing
+    privileged); the regret is scored with the true distances, a pick on no true path counted
+    as the PoE baseline's are (:func:`~common.policy.pretrain.regret_summary`)."""
+    da, dg = ds.d_agent.astype(np.float32), ds.d_goal.astype(np.float32)
+    pairs, errors = [], []
+    for row, i in enumerate(idx):
+        sel = ds.selectable[i]
+        b = choose_block(pred[row], centre_distances(ds, i, map_size, resolution), sel,
+                         interval)
+        if b is not None:
+            r = regret(b, np.where(sel, da[i], np.inf), dg[i], interval)
+            if not math.isnan(r):
+                pairs.append((r, regret(b, da[i], dg[i])))
+        ok = sel & np.isfinite(dg[i])
+        errors.append(np.abs(pred[row][ok] - np.minimum(dg[i][ok], cap)))
+    err = np.concatenate(errors) if errors else np.zeros(0)
+    out = regret_summary(pairs)
+    out["mae_m"] = float(err.mean()) if err.size else math.nan
+    return out
+
+
+def constant_baseline(ds: DecisionSet, train: np.ndarray, held: np.ndarray, y: np.ndarray,
+                      mask: np.ndarray, interval: float, map_size: int, resolution: float,
+                      cap: float) -> dict[str, float]:
+    """:func:`score_predictions` of the best constant prediction, the median training target:
+    what a network that reads nothing scores (its rule takes the nearest block)."""
+    const = float(np.median(y[train][mask[train]])) if mask[train].any() else 0.0
+    pred = np.full((len(held), ds.selectable.shape[1]), const, dtype=np.float32)
+    return score_predictions(pred, ds, held, interval, map_size, resolution, cap)
+
+
+def _loss(net: GoalDistanceNet, ds: DecisionSet, idx: np.ndarray, y: np.ndarray,
+          mask: np.ndarray, transform: tuple[bool, bool, bool] | None) -> Tensor:
+    g = ds.grid_size
+    maps = _global_views(ds, idx)
+    yt = torch.from_numpy(y[idx]).reshape(-1, g, g)
+    mt = torch.from_numpy(mask[idx]).reshape(-1, g, g).float()
+    if transform is not None and any(transform):
+        maps, yt, mt = (dihedral(t, transform).contiguous() for t in (maps, yt, mt))
+    pred = net.for_goals(maps, torch.from_numpy(ds.goal[idx]))
+    per_block = torch.nn.functional.huber_loss(pred, yt, reduction="none", delta=HUBER_METRES)
+    per_state = (per_block * mt).sum((1, 2)) / mt.sum((1, 2)).clamp_min(1.0)
+    return per_state.mean()
+
+
+@dataclass
+class PotentialHistory:
+    """Per-epoch figures of :func:`fit`."""
+
+    epochs: list[dict[str, float]] = field(default_factory=list)
+    baseline: dict[str, float] = field(default_factory=dict)
+    best_epoch: int = -1
+    states: dict[str, int] = field(default_factory=dict)
+
+
+def fit(net: GoalDistanceNet, ds: DecisionSet, config: SSAGConfig,
+        progress: bool = True) -> PotentialHistory:
+    """Train ``net`` in place on ``ds`` (module docstring); keeps the best epoch's weights."""
+    pcfg = config.potential
+    tcfg = pcfg.training
+    y, mask = block_targets(ds, pcfg.distance_cap)
+    train_seqs, held_seqs = holdout_split(ds, tcfg.holdout)
+    if not train_seqs:
+        train_seqs, held_seqs = held_seqs, []
+    train = np.concatenate(train_seqs)
+    train = train[mask[train].any(axis=1)]
+    held_list = held_seqs or train_seqs
+    held = np.concatenate(held_list)
+    torch.manual_seed(tcfg.seed)
+    gen = np.random.default_rng(tcfg.seed)
+    opt = torch.optim.AdamW(net.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
+    hist = PotentialHistory(states={"train": int(len(train)), "held_out": int(len(held))})
+    mapping = config.perception.mapping
+    map_size = mapping.map_size_cells
+    hist.baseline = evaluate(None, ds, held_list, config.policy.use_poe, map_size,
+                             pcfg.interval_distance)
+    hist.baseline.update({f"constant_{k}": v for k, v in constant_baseline(
+        ds, train, held, y, mask, pcfg.interval_distance, map_size, mapping.resolution,
+        pcfg.distance_cap).items()})
+    best: tuple[float, dict[str, Tensor] | None] = (math.inf, None)
+    for epoch in range(tcfg.epochs):
+        t0 = time.perf_counter()
+        net.train()
+        order = gen.permutation(train)
+        losses = []
+        bar = tqdm(range(0, len(order), tcfg.batch_size), desc=f"potential epoch {epoch}",
+                   unit="batch", disable=not progress, leave=False)
+        for k in bar:
+            transform = tuple(bool(b) for b in gen.integers(0, 2, 3)) if tcfg.augment \
+                else None
+            loss = _loss(net, ds, order[k:k + tcfg.batch_size], y, mask, transform)
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
+            opt.step()
+            losses.append(float(loss.detach()))
+            bar.set_postfix_str(f"loss {np.mean(losses):.3f}")
+        net.eval()
+        row = {"epoch": epoch, "train_loss": float(np.mean(losses)),
+               "seconds": time.perf_counter() - t0}
+        row.update({f"holdout_{k}": v for k, v in
+                    evaluate_states(net, ds, held, pcfg.interval_distance, map_size,
+                                    mapping.resolution).items()})
+        hist.epochs.append(row)
+        tqdm.write(json.dumps(row))
+        if row["holdout_regret_m"] < best[0]:
+            best = (row["holdout_regret_m"],
+                    {k: v.detach().clone() for k, v in net.state_dict().items()})
+            hist.best_epoch = epoch
+    if best[1] is not None:
+        net.load_state_dict(best[1])
+    return hist
+
+
+def history_dict(hist: PotentialHistory, extra: dict[str, Any]) -> dict[str, Any]:
+    return {"baseline_ssag_poe": hist.baseline, "best_epoch": hist.best_epoch,
+            "states": hist.states, "epochs": hist.epochs, **extra}
+
+
+def plot_history(hist: PotentialHistory, path: str | Path, title: str) -> None:
+    """Train loss, held-out error and held-out regret per epoch (with the PoE's regret)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = [r["epoch"] for r in hist.epochs]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    ax[0].plot(ep, [r["train_loss"] for r in hist.epochs], marker="o", label="train Huber")
+    ax[0].plot(ep, [r["holdout_mae_m"] for r in hist.epochs], marker="o",
+               label="held-out MAE (m)")
+    ax[0].axhline(hist.baseline.get("constant_mae_m", math.nan), color="gray", ls=":",
+                  label="constant prediction (MAE)")
+    ax[0].set(xlabel="epoch", title="goal-distance error")
+    ax[0].legend()
+    ax[1].plot(ep, [r["holdout_regret_m"] for r in hist.epochs], marker="o",
+               label="predicted distance")
+    ax[1].axhline(hist.baseline.get("regret_m", math.nan), color="gray", ls="--",
+                  label="ssag PoE")
+    ax[1].axhline(hist.baseline.get("constant_regret_m", math.nan), color="gray", ls=":",
+                  label="constant prediction")
+    ax[1].set(xlabel="epoch", ylabel="m", title="held-out regret after one interval")
+    ax[1].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
