@@ -263,3 +263,11 @@ def test_packaged_network_loads_with_weights_only_and_fits_the_default_agent():
     assert net.metrics["data_seeds"] == [0, 1]  # TRAIN episodes of both collection seeds
     maps = torch.zeros((1, NUM_CHANNELS, net.map_size, net.map_size), dtype=torch.uint8)
     assert net(maps).shape == (1, 6, net.grid, net.grid)
+
+
+def test_train_command_refuses_zero_threads(capsys):
+    from common.potential.__main__ import main
+
+    with pytest.raises(SystemExit):
+        main(["train", "--out", "unused", "--threads", "0"])
+    assert "--threads" in capsys.readouterr().err

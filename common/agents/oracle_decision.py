@@ -56,23 +56,35 @@ class OracleDecisionAgent(IntervalDecisionAgent):
     def _labels(self, truth: Truth | None):
         """The PoE selection, every block's goal cell and its true distances from the agent
         (``inf`` for unselectable blocks) and to the success region."""
-        from common.mapping.frames import map_from_world
-        from common.policy.labels import block_cells, block_distances
-        from common.world.sim.noise import Pose
+        from common.policy.labels import block_cells
 
-        start = getattr(self, "start_truth", None)
-        if start is None or truth is None:
-            raise ValueError("oracle-decision is privileged: it needs the episode's Truth")
+        if truth is None:
+            raise ValueError(f"{self.name} is privileged: it needs the episode's Truth")
         per = self.perception
         m = per.map
         sel = self._poe_selection(truth)
         cells = block_cells(m.grid, sel, m.pose, per.resolution, self.config.goals,
                             self._retired_explored())
-        frame = map_from_world(Pose(*start.pose), m.size, m.resolution)
-        pcfg = self.config.policy.pretrain
-        d_agent, d_goal = block_distances(cells, frame, truth.goal_field, truth.pose[:2],
-                                          pcfg.snap)
+        d_agent, d_goal = true_block_distances(self, cells, truth)
         return sel, cells, np.where(sel.selectable.ravel(), d_agent, np.inf), d_goal
+
+
+def true_block_distances(agent, cells: np.ndarray, truth: Truth | None
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """``(d_agent, d_goal)`` (G²,) TRUE distances of a privileged modular ``agent``'s block
+    goal ``cells`` (:func:`common.policy.labels.block_distances`, its map frame from the
+    episode's start truth, ``policy.pretrain.snap``); a clear error without the truth."""
+    from common.mapping.frames import map_from_world
+    from common.policy.labels import block_distances
+    from common.world.sim.noise import Pose
+
+    start = getattr(agent, "start_truth", None)
+    if start is None or truth is None:
+        raise ValueError(f"{agent.name} is privileged: it needs the episode's Truth")
+    m = agent.perception.map
+    frame = map_from_world(Pose(*start.pose), m.size, m.resolution)
+    return block_distances(cells, frame, truth.goal_field, truth.pose[:2],
+                           agent.config.policy.pretrain.snap)
 
 
 class OracleReachableAgent(OracleDecisionAgent):

@@ -38,10 +38,9 @@ import torch
 
 from common.agents.agent import Truth
 from common.agents.modular import IntervalDecisionAgent
-from common.goals.frontier import cell_classes
 from common.goals.poe import GoalSelection, pool_to_grid
 from common.policy.actions import expert_log_prior
-from common.policy.labels import block_cells
+from common.policy.labels import block_cells, candidate_traversable
 from common.policy.observation import global_view
 from common.potential.decision import choose_block, map_distances
 from common.potential.model import GoalDistanceNet
@@ -85,8 +84,8 @@ class PotentialAgent(IntervalDecisionAgent):
         goals = self.config.goals
         sel = self._poe_selection(truth)
         explored = self._retired_explored()
-        cells = block_cells(m.grid, sel, m.pose, per.resolution, goals, explored)
-        _, _, traversable = cell_classes(m.grid, per.resolution, goals.clearance, explored)
+        traversable = candidate_traversable(m.grid, m.pose, per.resolution, goals, explored)
+        cells = block_cells(m.grid, sel, m.pose, per.resolution, goals, explored, traversable)
         d_agent = map_distances(traversable, m.agent_cell, cells, per.resolution)
         # a goal cell already within reach would be retired at once, deciding again
         d_agent[d_agent < goals.ltg_reached] = np.inf
@@ -135,16 +134,8 @@ class OraclePotentialAgent(PotentialAgent):
     privileged: ClassVar[bool] = True
 
     def goal_distances(self, cells: np.ndarray, truth: Truth | None) -> np.ndarray:
-        from common.mapping.frames import map_from_world
-        from common.policy.labels import block_distances
-        from common.world.sim.noise import Pose
+        from common.agents.oracle_decision import true_block_distances
 
-        start = getattr(self, "start_truth", None)
-        if start is None or truth is None:
-            raise ValueError("oracle-potential is privileged: it needs the episode's Truth")
-        m = self.perception.map
-        frame = map_from_world(Pose(*start.pose), m.size, m.resolution)
-        _, d_goal = block_distances(cells, frame, truth.goal_field, truth.pose[:2],
-                                    self.config.policy.pretrain.snap)
+        _, d_goal = true_block_distances(self, cells, truth)
         cap = self.config.potential.distance_cap
         return np.where(np.isfinite(d_goal), np.minimum(d_goal, cap), cap).astype(np.float32)

@@ -50,7 +50,8 @@ from common.mapping.frames import MapFrame
 from common.world.raster import disk
 from common.world.task.geodesic import GoalField, geodesic_distance
 
-__all__ = ["BIG_DISTANCE", "TargetKind", "block_cells", "block_distances", "detour_target",
+__all__ = ["BIG_DISTANCE", "TargetKind", "block_cells", "block_distances",
+           "candidate_traversable", "detour_target",
            "horizon_target", "potential_target", "regret", "remaining_distance",
            "target_distribution"]
 
@@ -60,18 +61,31 @@ TargetKind = Literal["horizon", "detour", "potential"]
 BIG_DISTANCE = 1e4
 
 
+def candidate_traversable(grid: np.ndarray, agent: PositionLike, resolution: float,
+                          config: GoalConfig,
+                          also_explored: np.ndarray | None = None) -> np.ndarray:
+    """bool (S, S): the traversable cells a block's goal cell may fall back on (reachable
+    from the agent with ``config.reachable_only``), as :func:`block_cells` uses them."""
+    _, blocked, traversable = cell_classes(grid, resolution, config.clearance, also_explored)
+    if config.reachable_only:
+        traversable &= reachable_mask(blocked, agent_cell(agent, resolution, grid.shape[1]),
+                                      resolution)
+    return traversable
+
+
 def block_cells(grid: np.ndarray, selection: GoalSelection, agent: PositionLike,
                 resolution: float, config: GoalConfig,
-                also_explored: np.ndarray | None = None) -> np.ndarray:
+                also_explored: np.ndarray | None = None,
+                traversable: np.ndarray | None = None) -> np.ndarray:
     """(G², 2) int64 map cells ``(row, col)`` of every block's goal cell (module docstring),
-    ``(-1, -1)`` for a block without a candidate; row-major blocks."""
+    ``(-1, -1)`` for a block without a candidate; row-major blocks. ``traversable``: the
+    :func:`candidate_traversable` of the same inputs, when the caller has it already."""
     g = selection.distribution.shape[0]
     size = grid.shape[1]
     frontier = selection.frontier if selection.frontier is not None \
         else np.zeros((size, size), dtype=bool)
-    _, blocked, traversable = cell_classes(grid, resolution, config.clearance, also_explored)
-    if config.reachable_only:
-        traversable &= reachable_mask(blocked, agent_cell(agent, resolution, size), resolution)
+    if traversable is None:
+        traversable = candidate_traversable(grid, agent, resolution, config, also_explored)
     out = np.full((g * g, 2), -1, dtype=np.int64)
     for i in range(g):
         for j in range(g):

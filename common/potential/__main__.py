@@ -70,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_train)
     args = parser.parse_args(argv)
+    if args.threads < 1:
+        parser.error(f"--threads: must be >= 1, got {args.threads}")
     return args.func(args)
 
 

@@ -16,7 +16,9 @@ Model choice (:func:`evaluate_states`) on the states of held-out TRAIN scenes: t
 horizon regret (m) of :func:`common.potential.decision.choose_block` with the predicted
 distance and the straight-line distance from the agent to each block centre (the stored path
 lengths are true ones, which the agent does not have), against the ``ssag`` PoE's own pick on
-the same states (``baseline``); the epoch with the lowest mean regret is kept. ``mae_m``: mean
+the same states (``baseline``); the epoch with the lowest mean regret is kept. It chooses among
+all selectable blocks: the stored states do not say which hold a frontier cell, the agent's
+own candidates (:func:`common.agents.potential_agent.frontier_blocks`). ``mae_m``: mean
 absolute error on the selectable blocks with a finite distance. Both against ``constant_*``,
 the best constant prediction's (:func:`constant_baseline`).
 """
