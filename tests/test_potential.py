@@ -130,6 +130,33 @@ def test_network_is_translation_equivariant_by_whole_blocks():
     assert not torch.allclose(a[:, 3:11, 3:11], b[:, 3:11, 3:11], atol=1e-3)
 
 
+def test_test_time_symmetries_make_the_prediction_equivariant():
+    """Averaged over all 8 symmetries of the square, the prediction of a transformed map is
+    the transformed prediction (for every symmetry; 4 holds for its own group of 4), while
+    the plain network is not; 1 is the plain forward pass; 3 is refused."""
+    from common.policy.pretrain import dihedral
+    from common.potential.model import SYMMETRIES
+
+    torch.manual_seed(0)
+    net = GoalDistanceNet(small_config(), 40, 8).eval()
+    maps = torch.randint(0, 256, (2, NUM_CHANNELS, 40, 40), dtype=torch.uint8)
+    goal = torch.tensor([1, 4])
+    with torch.no_grad():
+        assert torch.equal(net.for_goals(maps, goal, 1), net.for_goals(maps, goal))
+        for k, group in ((8, SYMMETRIES), (4, SYMMETRIES[:4])):
+            base = net.for_goals(maps, goal, k)
+            for t in group:
+                moved = net.for_goals(dihedral(maps, t).contiguous(), goal, k)
+                torch.testing.assert_close(moved, dihedral(base, t), rtol=1e-5, atol=1e-5)
+        t = SYMMETRIES[2]
+        plain = net.for_goals(dihedral(maps, t).contiguous(), goal)
+        assert not torch.allclose(plain, dihedral(net.for_goals(maps, goal), t), atol=1e-4)
+    with pytest.raises(ValueError, match="symmetries"):
+        net.for_goals(maps, goal, 3)
+    with pytest.raises(ValueError, match="symmetries"):
+        load_config(overrides=["potential.symmetries=3"])
+
+
 def test_block_targets_by_hand():
     rows = synthetic_rows(1, g=2)
     rows[0]["d_goal"] = np.array([np.inf, 2.0, 30.0, np.inf])
@@ -230,6 +257,42 @@ def test_oracle_potential_needs_truth_and_finds_the_bed():
     assert agent.last_block is None
 
 
+def test_oracle_error_share_scales_the_networks_own_errors(tmp_path):
+    """oracle-potential with ``oracle_error_share`` β takes ``true + β (network − true)``: at
+    β = 1 the network's prediction, at 0 the truth, at 0.5 their mean, on the same map; its
+    factory loads the network only for β > 0."""
+    from common.agents.agent import Truth
+    from common.agents.harness import run_episode
+    from common.agents.potential_agent import PotentialAgent
+    from common.agents.registry import make_agent
+    from common.policy.labels import block_cells
+    from tests.test_env import QUIET, episode, make
+
+    torch.manual_seed(0)
+    path = tmp_path / "p.pt"
+    save_potential(path, GoalDistanceNet(small_config(), 120, 24))
+    over = [*QUIET, f"potential.checkpoint={path}"]
+    assert make_agent("oracle-potential", load_config(overrides=over)).network is None
+    cfg = load_config(overrides=over + ["potential.oracle_error_share=0.5"])
+    agent = make_agent("oracle-potential", cfg)
+    assert agent.network is not None
+    env = make(QUIET)
+    run_episode(env, agent, episode(make(QUIET), 2.0, 2.5, 0.0, goal="bed"))
+    per = agent.perception
+    cells = block_cells(per.map.grid, agent.selection, per.map.pose, per.resolution,
+                        cfg.goals, None)
+    truth = Truth(env.scene, env.goal_field, (env.pose.x, env.pose.y, env.pose.yaw))
+    d = {}
+    for share in (0.0, 0.5, 1.0):
+        agent.config = cfg.model_copy(update={"potential": cfg.potential.model_copy(
+            update={"oracle_error_share": share})})
+        d[share] = agent.goal_distances(cells, truth)
+    predicted = PotentialAgent.goal_distances(agent, cells, truth)
+    np.testing.assert_allclose(d[1.0], predicted, rtol=1e-6)
+    np.testing.assert_allclose(d[0.5], (d[0.0] + predicted) / 2, rtol=1e-5, atol=1e-5)
+    assert not np.allclose(d[0.0], predicted)
+
+
 def test_ssag_potential_acts_on_its_network(tmp_path):
     """A network file of the right grid drives the agent through an episode; its decision
     distances are the network's predictions for the episode's goal."""
@@ -271,3 +334,108 @@ def test_train_command_refuses_zero_threads(capsys):
     with pytest.raises(SystemExit):
         main(["train", "--out", "unused", "--threads", "0"])
     assert "--threads" in capsys.readouterr().err
+
+
+# ---- DAgger: states the ssag-potential agent drives to ------------------------------------------
+
+
+def test_potential_driven_collection_records_its_decisions_without_changing_them(tmp_path):
+    """Two-room house: the DAgger collector's ssag-potential (recording its decisions) plays
+    the same trajectory as the benchmark's agent on the same network, and keeps one decision
+    state per decision it took, each with the PoE experts and the true distances."""
+    from common.agents.harness import run_episode
+    from common.agents.registry import make_agent
+    from common.policy.pretrain_data import collect_episode, driving_agent
+    from tests.test_env import QUIET, make
+
+    over = [*QUIET, "env.task.max_steps=60", "policy.pretrain.state_every=0"]
+    torch.manual_seed(0)
+    path = tmp_path / "p.pt"
+    save_potential(path, GoalDistanceNet(small_config(), 120, 24))
+    cfg = load_config(overrides=over + [f"potential.checkpoint={path}"])
+    agent = driving_agent(cfg, str(path), "potential")
+    assert agent.name == "ssag-potential" and agent.record_decisions
+    states = collect_episode(make(over), agent, cfg, seed=0, k=0)
+    assert states and all(s["decision"] for s in states)
+    assert all(np.isfinite(s["log_w"]).any() for s in states)
+    assert all(np.isfinite(s["d_goal"][s["selectable"]]).any() for s in states)
+    steps = [s["step"] for s in states]
+    assert steps == sorted(steps) and steps[0] == 0  # the first decision is at the start
+    # the same episode through the benchmark's loop, an agent that records nothing
+    env = make(over)
+    env.reset(seed=int(np.random.SeedSequence([0, 0]).generate_state(1)[0]))
+    plain = make_agent("ssag-potential", cfg)
+    res = run_episode(make(over), plain, env.episode)
+    assert not plain.record_decisions and plain.last_decision is None
+    assert len(res.trajectory) == agent.steps + 1
+    np.testing.assert_array_equal(plain.perception.map.grid, agent.perception.map.grid)
+
+
+def test_driver_keys_and_refusals():
+    """Another driver, another network rule or another potential file give another cache
+    key; the ssag-ppo driver's key does not read the potential settings (its cached files stay
+    valid)."""
+    from common.policy.pretrain_data import cached_decision_set, data_key, driving_agent
+
+    base = load_config()
+    other = load_config(overrides=["potential.expert_weight=0.5"])
+    path = "common/potential/data/potential_default.pt"
+    assert data_key(base, 0, None) == data_key(other, 0, None)
+    pot = data_key(base, 0, path, "potential")
+    assert pot != data_key(base, 0, path) and pot != data_key(other, 0, path, "potential")
+    with pytest.raises(ValueError, match="driver 'potential' needs"):
+        driving_agent(base, None, "potential")
+    with pytest.raises(ValueError, match="driver: unknown 'random'"):
+        cached_decision_set(base, 1, driver="random")
+
+
+def test_dagger_round_is_driven_by_the_last_rounds_network(tmp_path, monkeypatch):
+    """``train`` with one DAgger round: round 1's episodes are collected by the ssag-potential
+    driver on round 0's network file, with the DAgger seeds, and the fit runs on both rounds'
+    states; the metrics record both rounds and the driver's figures on its own states."""
+    import json as json_
+
+    from common.policy import pretrain_data
+    from common.potential.__main__ import main
+
+    calls: list[tuple[str, str | None, int]] = []
+
+    class FakeAgent:
+        seed = 0
+
+    def make_runner(config, weights, driver="policy"):
+        agent = FakeAgent()
+        agent.driven_by = (driver, weights)
+        return {"config": config, "env": None, "agent": agent}
+
+    def fake_episode(env, agent, config, seed, k):
+        calls.append((*agent.driven_by, seed))
+        rows = beacon_rows(3, seed=100 * seed + k)
+        for r in rows:
+            r["scene"] = f"s{seed}-{k}"
+        return rows
+
+    monkeypatch.setattr(pretrain_data, "collect_episode", fake_episode)
+    monkeypatch.setattr(pretrain_data, "_make_runner", make_runner)
+    out = tmp_path / "out"
+    sets = ["policy.pretrain.chunk_episodes=2", "potential.width=8",
+            "potential.dilations=[1]", "potential.training.episodes=3",
+            "potential.training.epochs=1", "potential.training.dagger_rounds=1",
+            "potential.training.dagger_epochs=1", "potential.training.dagger_seeds=[4]",
+            "potential.training.holdout=0.5", "perception.mapping.map_size_cells=480",
+            "policy.map_input_size=20", "goals.goal_grid_size=4"]
+    args = ["train", "--out", str(out), "--workers", "1", "--cache-dir", str(tmp_path / "c"),
+            "--no-progress", "--threads", "1"]
+    for s in sets:
+        args += ["--set", s]
+    assert main(args) == 0
+    driver = str(out / "potential_round0.pt")
+    assert calls == [("policy", None, 0)] * 3 + [("potential", driver, 4)] * 3
+    metrics = json_.loads((out / "potential_default.metrics.json").read_text())
+    net = load_potential(out / "potential_default.pt", grid=4)
+    rounds = net.metrics["dagger_rounds"]
+    assert [r["round"] for r in rounds] == [0, 1] and rounds[1]["states"] == 18
+    own = rounds[1]["driver_on_own_states"]
+    assert set(own) == {"network", "ssag_poe", "constant"}
+    assert math.isfinite(own["network"]["regret_m"])
+    assert metrics["dagger_rounds"] == rounds

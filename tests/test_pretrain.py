@@ -206,7 +206,7 @@ def test_cached_decision_set_resumes_and_regenerates_bad_chunks(tmp_path, monkey
 
     monkeypatch.setattr(pretrain_data, "collect_episode", fake_episode)
     monkeypatch.setattr(pretrain_data, "_make_runner",
-                        lambda config, weights: {"config": config, "env": None,
+                        lambda config, weights, driver="policy": {"config": config, "env": None,
                                                  "agent": type("A", (), {"seed": 0})()})
     cfg = load_config(overrides=["policy.pretrain.chunk_episodes=2"])
     ds = pretrain_data.cached_decision_set(cfg, 5, cache_dir=tmp_path, workers=1,
@@ -240,7 +240,7 @@ def test_round0_of_several_data_seeds_joins_their_own_episodes_apart(tmp_path, m
 
     monkeypatch.setattr(pretrain_data, "collect_episode", fake_episode)
     monkeypatch.setattr(pretrain_data, "_make_runner",
-                        lambda config, weights: {"config": config, "env": None,
+                        lambda config, weights, driver="policy": {"config": config, "env": None,
                                                  "agent": type("A", (), {"seed": 0})()})
     over = ["policy.pretrain.chunk_episodes=2", "policy.pretrain.workers=1",
             "policy.pretrain.episodes=3"]

@@ -38,10 +38,11 @@ import torch
 
 from common.agents.agent import Truth
 from common.agents.modular import IntervalDecisionAgent
+from common.agents.policy_agent import DecisionState
 from common.goals.poe import GoalSelection, pool_to_grid
 from common.policy.actions import expert_log_prior
 from common.policy.labels import block_cells, candidate_traversable
-from common.policy.observation import global_view
+from common.policy.observation import global_view, observation_from_perception
 from common.potential.decision import choose_block, map_distances
 from common.potential.model import GoalDistanceNet
 
@@ -53,9 +54,14 @@ class PotentialAgent(IntervalDecisionAgent):
 
     name: ClassVar[str] = "ssag-potential"
 
-    def __init__(self, *args, network: GoalDistanceNet | None = None, **kwargs) -> None:
+    def __init__(self, *args, network: GoalDistanceNet | None = None,
+                 record_decisions: bool = False, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.network = network
+        self.record_decisions = bool(record_decisions)
+        #: with ``record_decisions``, what the last decision saw (the DAgger collector's
+        #: states, :mod:`common.policy.pretrain_data`); else None
+        self.last_decision: DecisionState | None = None
         #: the last decision's (G²,) predicted or true goal distances, for inspection
         self.last_goal_distances: np.ndarray | None = None
         #: the last decision's block (its commitment bonus), None before the first
@@ -64,6 +70,7 @@ class PotentialAgent(IntervalDecisionAgent):
     def reset(self, obs, truth: Truth | None) -> None:
         super().reset(obs, truth)
         self.last_goal_distances, self.last_block = None, None
+        self.last_decision = None
 
     def _retire(self, cell: tuple[int, int]) -> None:
         """A long-term goal retired while still out of reach was unreachable on the map: its
@@ -97,6 +104,12 @@ class PotentialAgent(IntervalDecisionAgent):
         block = choose_block(d_goal, d_agent, frontier_blocks(sel), pcfg.interval_distance,
                              log_w, pcfg.expert_weight, self.last_block, pcfg.commitment)
         self.last_block = block
+        if self.record_decisions:
+            if log_w is None:
+                log_w = expert_log_prior(sel, goals.eps, self.config.policy)
+            obs = observation_from_perception(per, self.goal, self.config.policy)
+            self.last_decision = DecisionState(obs, sel, log_w.astype(np.float32), explored,
+                                               -1 if block is None else block)
         if block is None:
             return self._frontier_goal()
         return int(cells[block, 0]), int(cells[block, 1])
@@ -108,7 +121,8 @@ class PotentialAgent(IntervalDecisionAgent):
         maps = torch.from_numpy(global_view(self.perception.map.grid, self.network.map_size))
         maps = maps[None]
         with torch.no_grad():
-            d = self.network.for_goals(maps, torch.tensor([self.goal]))
+            d = self.network.for_goals(maps, torch.tensor([self.goal]),
+                                       self.config.potential.symmetries)
         return d.reshape(-1).numpy().astype(np.float32)
 
 
@@ -128,7 +142,9 @@ def frontier_blocks(selection: GoalSelection) -> np.ndarray:
 class OraclePotentialAgent(PotentialAgent):
     """The rule of :class:`PotentialAgent` with each block's TRUE distance to the goal
     (privileged; a cell on no true path counts as ``potential.distance_cap``, as in the
-    network's training targets)."""
+    network's training targets). With ``potential.oracle_error_share`` = β > 0 (and a
+    network) it takes ``true + β · (predicted − true)``: the network's own errors, scaled by
+    β, between the ceiling (0) and ``ssag-potential`` (1)."""
 
     name: ClassVar[str] = "oracle-potential"
     privileged: ClassVar[bool] = True
@@ -138,4 +154,9 @@ class OraclePotentialAgent(PotentialAgent):
 
         _, d_goal = true_block_distances(self, cells, truth)
         cap = self.config.potential.distance_cap
-        return np.where(np.isfinite(d_goal), np.minimum(d_goal, cap), cap).astype(np.float32)
+        true = np.where(np.isfinite(d_goal), np.minimum(d_goal, cap), cap).astype(np.float32)
+        share = self.config.potential.oracle_error_share
+        if share == 0:
+            return true
+        predicted = super().goal_distances(cells, truth)
+        return (true + np.float32(share) * (predicted - true)).astype(np.float32)

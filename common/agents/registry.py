@@ -149,12 +149,13 @@ def _potential_agent(oracle: bool):
 
     def factory(cfg: SSAGConfig, seed: int) -> Agent:
         from common.agents.potential_agent import OraclePotentialAgent, PotentialAgent
-
-        if oracle:
-            return OraclePotentialAgent(cfg, load_cooccurrence(), "poe",
-                                        GATRoomTypes.from_config(cfg), seed=seed)
         from common.potential.checkpoint import load_potential
 
+        if oracle:  # the network only to scale its errors (potential.oracle_error_share)
+            net = load_potential(cfg.potential.checkpoint, cfg.goals.goal_grid_size) \
+                if cfg.potential.oracle_error_share > 0 else None
+            return OraclePotentialAgent(cfg, load_cooccurrence(), "poe",
+                                        GATRoomTypes.from_config(cfg), seed=seed, network=net)
         net = load_potential(cfg.potential.checkpoint, cfg.goals.goal_grid_size)
         return PotentialAgent(cfg, load_cooccurrence(), "poe", GATRoomTypes.from_config(cfg),
                               seed=seed, network=net)

@@ -33,12 +33,22 @@ class PotentialTrainingConfig(Strict):
                            "choose the epoch (by scene name hash)")
     augment: bool = Field(True, description="each batch under one of the 8 symmetries of "
                           "the square")
+    # DAgger (Ross et al. 2011): round r's states are visited by ssag-potential driving with
+    # round r-1's network, labelled with the same true distances, added to all before, and the
+    # network is trained on them all from round r-1's weights
+    dagger_rounds: int = Field(0, ge=0, le=9, description="DAgger rounds after the fit on "
+                               "the ssag-PoE-driven states (0: none)")
+    dagger_seeds: list[int] = Field(default_factory=list, max_length=9, description="collection "
+                                    "seeds of every DAgger round, each giving `episodes` "
+                                    "starts ([] = the round-0 seeds: the same starts)")
+    dagger_epochs: int = Field(4, ge=1, le=1000, description="epochs of each DAgger round's "
+                               "fit (from the last round's weights)")
 
-    @field_validator("data_seeds")
+    @field_validator("data_seeds", "dagger_seeds")
     @classmethod
     def _distinct(cls, v: list[int]) -> list[int]:
         if any(s < 0 for s in v) or len(set(v)) < len(v):
-            raise ValueError(f"data_seeds must be distinct seeds >= 0, got {v}")
+            raise ValueError(f"must be distinct seeds >= 0, got {v}")
         return v
 
 
@@ -62,6 +72,17 @@ class PotentialConfig(Strict):
     expert_weight: float = Field(1.0, ge=0, le=1000, description="m per nat, λ: the PoE "
                                  "experts' log weight (Eq. 11) subtracted from the predicted "
                                  "remaining distance (0: the distance alone)")
+    # 1 (measured on the packaged network's 1,744 held-out round-0 states, paired: 2, 4 and 8
+    # change the mean regret by +0.13 [+0.00, +0.26], +0.06 [-0.08, +0.20] and +0.09
+    # [-0.04, +0.23] m; no gain for their forward passes)
+    symmetries: int = Field(1, description="test-time augmentation: the agent's prediction "
+                            "is the mean over this many of the 8 symmetries of the square (1, "
+                            "2, 4 or 8; each costs one more forward pass)")
+    oracle_error_share: float = Field(0.0, ge=0.0, le=1.0, description="oracle-potential "
+                                      "only: d = true + share · (network − true), the "
+                                      "network's own errors scaled down (0: the truth, 1: "
+                                      "ssag-potential's prediction), to measure what a better "
+                                      "network would pay")
     commitment: float = Field(2.0, ge=0, le=100, description="m: the previous decision's "
                               "block counts this much nearer (hysteresis against turning back "
                               "and forth)")
@@ -69,6 +90,14 @@ class PotentialConfig(Strict):
     # whenever a long-term goal is needed, also when the last one is reached
     decide_at_interval: bool = Field(False, description="decide only at graph rebuilds (the "
                                      "nearest frontier in between), as ssag-ppo does")
+
+    @field_validator("symmetries")
+    @classmethod
+    def _group(cls, v: int) -> int:
+        if v not in (1, 2, 4, 8):
+            raise ValueError(f"must be 1, 2, 4 or 8 (a group of the square's symmetries), "
+                             f"got {v}")
+        return v
 
     @field_validator("dilations")
     @classmethod

@@ -6,7 +6,10 @@ with the ``ssag-ppo`` agent itself (:class:`~common.agents.policy_agent.PolicyAg
 in round 0 with a UNIFORM π_θ (actor weights zero, graph stream = the configured reasoner),
 which is the ``ssag`` agent's PoE (``ssag-prior``'s with ``policy.use_graph_stream=false``,
 Table 2's "w/o GAT"); in DAgger round ``r > 0`` with the policy trained on the rounds
-before (so the states are the ones the learner visits). Every policy decision is a state: one
+before (so the states are the ones the learner visits). With ``driver="potential"`` the
+``ssag-potential`` agent drives instead (:class:`~common.agents.potential_agent.
+PotentialAgent` with the goal-distance network of the weights file: the DAgger rounds of
+:mod:`common.potential`), and its decisions are the states. Every policy decision is a state: one
 per graph rebuild (every ``graph_interval`` = 25 steps) while the goal is not on the map,
 whatever the driving agent then does, i.e. exactly the states ``ssag-ppo`` decides in, in
 order, so the GRU is trained on the sequences it sees. Between decisions, every
@@ -55,7 +58,11 @@ from common.ssag.node_features import NODE_DIM
 #: Bump when anything that changes stored decision sets changes (collection, labels, layout).
 DATA_VERSION = 2
 
-__all__ = ["DATA_VERSION", "DecisionSet", "PretrainDataError", "cached_decision_set",
+#: The agents that can drive a collection: ``ssag-ppo`` (a policy file or the uniform π_θ)
+#: and ``ssag-potential`` (a goal-distance network file).
+DRIVERS = ("policy", "potential")
+
+__all__ = ["DATA_VERSION", "DRIVERS", "DecisionSet", "PretrainDataError", "cached_decision_set",
            "collect_episode", "data_key", "seeded_decision_states"]
 
 
@@ -316,8 +323,9 @@ class _DecisionStates(EpisodeHooks):
 
 
 def collect_episode(env, agent, config: SSAGConfig, seed: int, k: int) -> list[dict[str, Any]]:
-    """Play episode ``k`` with ``agent`` (a greedy PolicyAgent) through the benchmark's episode
-    loop and return its decision states with labels (module docstring)."""
+    """Play episode ``k`` with ``agent`` (a greedy PolicyAgent, or a PotentialAgent recording
+    its decisions) through the benchmark's episode loop and return its decision states with
+    labels (module docstring)."""
     hooks = _DecisionStates(config, k)
     run = EpisodeRun(env, agent, keep_trajectory=False, hooks=hooks,
                      seed=int(np.random.SeedSequence([seed, k]).generate_state(1)[0]))
@@ -354,24 +362,44 @@ def driver_network(config: SSAGConfig, weights: str | None):
 _WORKER: dict[str, Any] = {}
 
 
-def _make_runner(config: SSAGConfig, weights: str | None) -> dict[str, Any]:
+def driving_agent(config: SSAGConfig, weights: str | None, driver: str = "policy"):
+    """The collecting agent (:data:`DRIVERS`): a greedy ``ssag-ppo`` on
+    :func:`driver_network`, or ``ssag-potential`` on the goal-distance network file
+    ``weights`` recording its decisions."""
     from common.agents.policy_agent import PolicyAgent
-    from common.compute_threads import limit_compute_threads
     from common.ssag.cooccurrence import load_cooccurrence
+
+    if driver == "policy":
+        return PolicyAgent(config, load_cooccurrence(), network=driver_network(config, weights),
+                           sample=False)
+    if driver != "potential":
+        raise ValueError(f"driver: unknown {driver!r}; expected one of {DRIVERS}")
+    if weights is None:
+        raise ValueError("driver 'potential' needs a goal-distance network file")
+    from common.agents.potential_agent import PotentialAgent
+    from common.agents.room_types import GATRoomTypes
+    from common.potential.checkpoint import load_potential
+
+    net = load_potential(weights, config.goals.goal_grid_size)
+    return PotentialAgent(config, load_cooccurrence(), "poe", GATRoomTypes.from_config(config),
+                          network=net, record_decisions=True)
+
+
+def _make_runner(config: SSAGConfig, weights: str | None,
+                 driver: str = "policy") -> dict[str, Any]:
+    from common.compute_threads import limit_compute_threads
     from common.world.sim.env import ObjectNavEnv
 
     limit_compute_threads(1)
     cfg = config.model_copy(update={"policy": config.policy.model_copy(
         update={"use_poe": True})})
     env = ObjectNavEnv(cfg, split="train")
-    agent = PolicyAgent(cfg, load_cooccurrence(), network=driver_network(cfg, weights),
-                        sample=False)
-    return {"config": cfg, "env": env, "agent": agent}
+    return {"config": cfg, "env": env, "agent": driving_agent(cfg, weights, driver)}
 
 
-def _worker_init(config_json: str, weights: str | None) -> None:
+def _worker_init(config_json: str, weights: str | None, driver: str) -> None:
     _WORKER.clear()
-    _WORKER.update(_make_runner(SSAGConfig.model_validate_json(config_json), weights))
+    _WORKER.update(_make_runner(SSAGConfig.model_validate_json(config_json), weights, driver))
 
 
 def _worker_episode(args: tuple[int, int]) -> list[dict[str, Any]]:
@@ -385,7 +413,8 @@ def _file_digest(path: str | os.PathLike[str]) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
-def data_key(config: SSAGConfig, seed: int, weights: str | None) -> str:
+def data_key(config: SSAGConfig, seed: int, weights: str | None,
+             driver: str = "policy") -> str:
     """Hash of everything that shapes collected states (not how many are collected)."""
     from common.reasoning.checkpoint import reasoner_digest
 
@@ -407,24 +436,32 @@ def data_key(config: SSAGConfig, seed: int, weights: str | None) -> str:
         h.update(b"\0")
     if not config.policy.use_graph_stream:  # PoE experts from the heuristic prior, not the GAT
         h.update(b"prior-room-types\0")
+    if driver != "policy":  # (the policy driver's keys stay those of the files already cached)
+        h.update(f"driver={driver}\0".encode())
+        h.update(config.potential.model_dump_json(exclude={"training", "checkpoint"}).encode())
     return h.hexdigest()[:16]
 
 
 def cached_decision_set(config: SSAGConfig, episodes: int, seed: int = 0, round_: int = 0,
                         weights: str | None = None,
                         cache_dir: str | os.PathLike[str] | None = None,
-                        workers: int | None = None, progress: bool = True) -> DecisionSet:
-    """Episodes ``0 .. episodes − 1`` of round ``round_`` (driven by ``weights``, None =
-    uniform π_θ), read from / written to ``<cache_dir>/policy/train-r<round>-s<seed>-
-    e<first>-<last>-<key>.npz`` chunks (module docstring); episode ids in the set are
-    ``round_ · 10⁶ + k``."""
+                        workers: int | None = None, progress: bool = True,
+                        driver: str = "policy", channels: int | None = None) -> DecisionSet:
+    """Episodes ``0 .. episodes − 1`` of round ``round_`` (driven by ``driver`` on
+    ``weights``, None = uniform π_θ), read from / written to ``<cache_dir>/policy/
+    train-r<round>-s<seed>-e<first>-<last>-<key>.npz`` chunks (module docstring); episode ids
+    in the set are ``round_ · 10⁶ + k``. ``channels``: keep only the first ``channels`` map
+    channels in memory (the files keep all; the goal-distance network reads the 19 of the
+    global map, half the memory)."""
     from common.policy.observation import map_channels
 
     pcfg = config.policy.pretrain
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     root = Path(cache_dir) if cache_dir is not None else config.world.cache_dir
-    key = data_key(config, seed, weights)
+    if driver not in DRIVERS:
+        raise ValueError(f"driver: unknown {driver!r}; expected one of {DRIVERS}")
+    key = data_key(config, seed, weights, driver)
     g = config.goals.goal_grid_size
     k_ = config.policy.map_input_size
     shape = (map_channels(config.policy), k_, k_)
@@ -436,7 +473,8 @@ def cached_decision_set(config: SSAGConfig, episodes: int, seed: int = 0, round_
         paths[first] = root / "policy" / f"train-r{round_}-s{seed}-e{first}-{last}-{key}.npz"
         if paths[first].exists():
             try:
-                sets[first] = DecisionSet.load(paths[first], g, shape)
+                sets[first] = _first_channels(DecisionSet.load(paths[first], g, shape),
+                                              channels)
             except PretrainDataError as e:
                 tqdm.write(f"regenerating: {e}")
     todo = [f for f in paths if f not in sets]
@@ -457,18 +495,20 @@ def cached_decision_set(config: SSAGConfig, episodes: int, seed: int = 0, round_
         if done[f] == min(f + step, episodes) - f:
             meta = json.dumps({"version": DATA_VERSION, "grid": g, "key": key,
                                "round": round_, "first": f, "seed": seed})
-            sets[f] = DecisionSet.concat(pending.pop(f), meta=meta, map_shape=shape, grid=g)
-            sets[f].save(paths[f])
+            full = DecisionSet.concat(pending.pop(f), meta=meta, map_shape=shape, grid=g)
+            full.save(paths[f])
+            sets[f] = _first_channels(full, channels)
 
     if jobs and workers <= 1:
-        runner = _make_runner(config, weights)
+        runner = _make_runner(config, weights, driver)
         for s, k in jobs:
             runner["agent"].seed = k
             take(k, collect_episode(runner["env"], runner["agent"], runner["config"], s, k))
     elif jobs:
         with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
                                  initializer=_worker_init,
-                                 initargs=(config.model_dump_json(), weights)) as pool:
+                                 initargs=(config.model_dump_json(), weights,
+                                           driver)) as pool:
             for (_, k), states in zip(jobs, pool.map(_worker_episode, jobs), strict=True):
                 take(k, states)
     bar.close()
@@ -479,16 +519,27 @@ def cached_decision_set(config: SSAGConfig, episodes: int, seed: int = 0, round_
         parts, meta=json.dumps({"version": DATA_VERSION, "grid": g}))
 
 
+def _first_channels(ds: DecisionSet, channels: int | None) -> DecisionSet:
+    if channels is None or channels >= ds.maps.shape[1]:
+        return ds
+    return replace(ds, maps=np.ascontiguousarray(ds.maps[:, :channels]))
+
+
 def seeded_decision_states(config: SSAGConfig, episodes: int, seeds: list[int],
                            cache_dir: str | os.PathLike[str] | None = None,
-                           workers: int | None = None, progress: bool = True) -> DecisionSet:
-    """Round 0's states of ``episodes`` episodes for each collection seed of ``seeds``
+                           workers: int | None = None, progress: bool = True,
+                           round_: int = 0, weights: str | None = None,
+                           driver: str = "policy",
+                           channels: int | None = None) -> DecisionSet:
+    """Round ``round_``'s states (driven by ``driver`` on ``weights``; round 0: the uniform
+    π_θ) of ``episodes`` episodes for each collection seed of ``seeds``
     (:func:`cached_decision_set`), the i-th seed's episode ids moved up by i · episodes so
     that none collide (rounds start at multiples of 10⁶, which 9 seeds × 10⁵ episodes stay
     below)."""
     if not seeds:
         raise ValueError("seeds: at least one collection seed")
-    sets = [cached_decision_set(config, episodes, s, 0, None, cache_dir, workers,
-                                progress=progress).renumbered(i * episodes)
+    sets = [cached_decision_set(config, episodes, s, round_, weights, cache_dir, workers,
+                                progress=progress, driver=driver,
+                                channels=channels).renumbered(i * episodes)
             for i, s in enumerate(seeds)]
     return sets[0] if len(sets) == 1 else DecisionSet.join(sets, meta=sets[0].meta)

@@ -28,8 +28,9 @@ from torch import Tensor, nn
 from common.categories import NUM_GOAL_CLASSES
 from common.config import PotentialConfig
 from common.mapping.channels import NUM_CHANNELS
+from common.policy.pretrain import dihedral
 
-__all__ = ["GoalDistanceNet"]
+__all__ = ["SYMMETRIES", "GoalDistanceNet"]
 
 
 class _Residual(nn.Module):
@@ -68,7 +69,37 @@ class GoalDistanceNet(nn.Module):
         out = self.head(self.body(self.stem(x)))
         return self.config.distance_cap * torch.sigmoid(out)
 
-    def for_goals(self, maps: Tensor, goal: Tensor) -> Tensor:
-        """(B, G, G): each state's prediction for its own goal category ``goal`` (B,)."""
-        d = self.forward(maps)
+    def for_goals(self, maps: Tensor, goal: Tensor, symmetries: int = 1) -> Tensor:
+        """(B, G, G): each state's prediction for its own goal category ``goal`` (B,); with
+        ``symmetries`` > 1 the mean over the first ``symmetries`` of the 8 symmetries of the
+        square (:data:`SYMMETRIES`: the map transformed, the prediction transformed back),
+        test-time augmentation matching the training's."""
+        if symmetries not in (1, 2, 4, 8):
+            raise ValueError(f"symmetries must be 1, 2, 4 or 8, got {symmetries}")
+        total = None
+        for t in SYMMETRIES[:symmetries]:
+            d = _undo(self.forward(dihedral(maps, t).contiguous()), t)
+            total = d if total is None else total + d
+        assert total is not None
+        d = total / symmetries
         return d[torch.arange(d.shape[0]), goal.long()]
+
+
+#: The 8 symmetries of the square as (transpose, flip rows, flip columns), in the order test-
+#: time augmentation takes them: identity, the two mirrors' composition (a half turn) and the
+#: transpose first, so that 2 and 4 are each closed sets (groups).
+SYMMETRIES: tuple[tuple[bool, bool, bool], ...] = (
+    (False, False, False), (False, True, True), (True, False, False), (True, True, True),
+    (False, True, False), (False, False, True), (True, True, False), (True, False, True))
+
+
+def _undo(t: Tensor, s: tuple[bool, bool, bool]) -> Tensor:
+    """The inverse of :func:`~common.policy.pretrain.dihedral` ``s``."""
+    transpose, flip_rows, flip_cols = s
+    if flip_cols:
+        t = t.flip(-1)
+    if flip_rows:
+        t = t.flip(-2)
+    if transpose:
+        t = t.transpose(-1, -2)
+    return t

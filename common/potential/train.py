@@ -4,7 +4,9 @@ TRAIN scenes (PONI's recipe: regression of potentials on frontier blocks, no RL)
 Data: the warm start's decision states (:mod:`common.policy.pretrain_data`: partial maps of
 TRAIN episodes driven by the ``ssag`` PoE, one state per decision and every 5 steps between,
 while no goal is on the map), with the TRUE distance from every block's goal cell to the
-episode's success region (``d_goal``, :func:`common.policy.labels.block_distances`).
+episode's success region (``d_goal``, :func:`common.policy.labels.block_distances`); after
+each DAgger round (``potential.training.dagger_rounds``, :mod:`common.potential.__main__`)
+also the states ``ssag-potential`` drove to with the last round's network, labelled alike.
 
 Targets (:func:`block_targets`): ``min(d_goal, cap)`` on every block the agent could choose
 (``selectable``; a cell on no true path counts as ``cap``) and on every other block whose goal
@@ -47,8 +49,8 @@ from common.potential.decision import choose_block
 from common.potential.model import GoalDistanceNet
 
 __all__ = ["PotentialHistory", "block_targets", "centre_distances", "constant_baseline",
-           "evaluate_states", "fit", "history_dict", "plot_history", "predict_states",
-           "score_predictions"]
+           "evaluate_states", "fit", "held_out_figures", "history_dict", "plot_history",
+           "predict_states", "score_predictions"]
 
 #: Huber loss threshold, metres.
 HUBER_METRES = 1.0
@@ -70,12 +72,13 @@ def _global_views(ds: DecisionSet, idx: np.ndarray) -> Tensor:
 
 @torch.no_grad()
 def predict_states(net: GoalDistanceNet, ds: DecisionSet, idx: np.ndarray,
-                   batch: int = 64) -> np.ndarray:
-    """(len(idx), G²) predicted distances (m) for each state's own goal."""
+                   batch: int = 64, symmetries: int = 1) -> np.ndarray:
+    """(len(idx), G²) predicted distances (m) for each state's own goal (``symmetries``:
+    :meth:`~common.potential.model.GoalDistanceNet.for_goals`)."""
     out = []
     for k in range(0, len(idx), batch):
         part = idx[k:k + batch]
-        d = net.for_goals(_global_views(ds, part), torch.from_numpy(ds.goal[part]))
+        d = net.for_goals(_global_views(ds, part), torch.from_numpy(ds.goal[part]), symmetries)
         out.append(d.reshape(len(part), -1).numpy())
     return np.concatenate(out) if out else np.zeros((0, ds.selectable.shape[1]), np.float32)
 
@@ -158,8 +161,9 @@ class PotentialHistory:
 
 
 def fit(net: GoalDistanceNet, ds: DecisionSet, config: SSAGConfig,
-        progress: bool = True) -> PotentialHistory:
-    """Train ``net`` in place on ``ds`` (module docstring); keeps the best epoch's weights."""
+        progress: bool = True, epochs: int | None = None) -> PotentialHistory:
+    """Train ``net`` in place on ``ds`` (module docstring) for ``epochs`` (default
+    ``potential.training.epochs``), from its present weights; keeps the best epoch's."""
     pcfg = config.potential
     tcfg = pcfg.training
     y, mask = block_targets(ds, pcfg.distance_cap)
@@ -182,7 +186,7 @@ def fit(net: GoalDistanceNet, ds: DecisionSet, config: SSAGConfig,
         ds, train, held, y, mask, pcfg.interval_distance, map_size, mapping.resolution,
         pcfg.distance_cap).items()})
     best: tuple[float, dict[str, Tensor] | None] = (math.inf, None)
-    for epoch in range(tcfg.epochs):
+    for epoch in range(tcfg.epochs if epochs is None else epochs):
         t0 = time.perf_counter()
         net.train()
         order = gen.permutation(train)
@@ -214,6 +218,25 @@ def fit(net: GoalDistanceNet, ds: DecisionSet, config: SSAGConfig,
     if best[1] is not None:
         net.load_state_dict(best[1])
     return hist
+
+
+def held_out_figures(net: GoalDistanceNet, ds: DecisionSet,
+                    config: SSAGConfig) -> dict[str, dict[str, float]]:
+    """``net``, the ``ssag`` PoE and the best constant on the held-out scenes' states of
+    ``ds`` (:func:`evaluate_states`): what a DAgger round measures of the last network on the
+    states it visits itself, before it is trained on them."""
+    pcfg = config.potential
+    mapping = config.perception.mapping
+    y, mask = block_targets(ds, pcfg.distance_cap)
+    train_seqs, held_seqs = holdout_split(ds, pcfg.training.holdout)
+    held_seqs = held_seqs or train_seqs
+    held = np.concatenate(held_seqs)
+    train = np.concatenate(train_seqs) if train_seqs else held
+    args = (pcfg.interval_distance, mapping.map_size_cells, mapping.resolution)
+    return {"network": evaluate_states(net, ds, held, *args),
+            "ssag_poe": evaluate(None, ds, held_seqs, config.policy.use_poe,
+                                 mapping.map_size_cells, pcfg.interval_distance),
+            "constant": constant_baseline(ds, train, held, y, mask, *args, pcfg.distance_cap)}
 
 
 def history_dict(hist: PotentialHistory, extra: dict[str, Any]) -> dict[str, Any]:
