@@ -374,7 +374,7 @@ def test_potential_driven_collection_records_its_decisions_without_changing_them
 def test_driver_keys_and_refusals():
     """Another driver, another network rule or another potential file give another cache
     key; the ssag-ppo driver's key does not read the potential settings (its cached files stay
-    valid)."""
+    valid), nor does the potential driver's read settings that do not change its driving."""
     from common.policy.pretrain_data import cached_decision_set, data_key, driving_agent
 
     base = load_config()
@@ -383,6 +383,11 @@ def test_driver_keys_and_refusals():
     assert data_key(base, 0, None) == data_key(other, 0, None)
     pot = data_key(base, 0, path, "potential")
     assert pot != data_key(base, 0, path) and pot != data_key(other, 0, path, "potential")
+    # what the driver does is keyed (test-time symmetries), an oracle-only setting is not
+    sym = load_config(overrides=["potential.symmetries=4"])
+    share = load_config(overrides=["potential.oracle_error_share=0.5"])
+    assert data_key(sym, 0, path, "potential") != pot
+    assert data_key(share, 0, path, "potential") == pot
     with pytest.raises(ValueError, match="driver 'potential' needs"):
         driving_agent(base, None, "potential")
     with pytest.raises(ValueError, match="driver: unknown 'random'"):

@@ -438,8 +438,16 @@ def data_key(config: SSAGConfig, seed: int, weights: str | None,
         h.update(b"prior-room-types\0")
     if driver != "policy":  # (the policy driver's keys stay those of the files already cached)
         h.update(f"driver={driver}\0".encode())
-        h.update(config.potential.model_dump_json(exclude={"training", "checkpoint"}).encode())
+        h.update(config.potential.model_dump_json(include=_POTENTIAL_DRIVING).encode())
+        if config.potential.symmetries != 1:  # (keys of files collected before it stay valid)
+            h.update(f"symmetries={config.potential.symmetries}\0".encode())
     return h.hexdigest()[:16]
+
+
+#: The ``potential.*`` settings that shape what a ``potential`` driver does (the network
+#: itself is hashed as its file); a new one that does must be added here or as above.
+_POTENTIAL_DRIVING = {"width", "dilations", "distance_cap", "interval_distance",
+                      "expert_weight", "commitment", "decide_at_interval"}
 
 
 def cached_decision_set(config: SSAGConfig, episodes: int, seed: int = 0, round_: int = 0,
