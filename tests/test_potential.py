@@ -134,8 +134,7 @@ def test_test_time_symmetries_make_the_prediction_equivariant():
     """Averaged over all 8 symmetries of the square, the prediction of a transformed map is
     the transformed prediction (for every symmetry; 4 holds for its own group of 4), while
     the plain network is not; 1 is the plain forward pass; 3 is refused."""
-    from common.policy.pretrain import dihedral
-    from common.potential.model import SYMMETRIES
+    from common.policy.square_symmetries import SYMMETRIES, dihedral
 
     torch.manual_seed(0)
     net = GoalDistanceNet(small_config(), 40, 8).eval()

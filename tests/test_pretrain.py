@@ -457,7 +457,7 @@ def test_local_all_refuses_a_wrong_init_from_before_starting_anything(tmp_path, 
 
 
 def test_dihedral_augmentation_moves_map_pose_and_grid_together():
-    from common.policy.pretrain import dihedral, dihedral_pose
+    from common.policy.square_symmetries import dihedral, dihedral_pose
 
     k = 8
     agent, ahead = (1, 2), (1, 3)  # facing +x (yaw 0): the cell ahead is one column east

@@ -17,8 +17,9 @@ against
 * ``objective = "policy"``: π_θ alone (masked), later multiplied with the experts when acting.
 
 Augmentation (``augment``): each batch is seen under one of the 8 symmetries of the square
-(:func:`dihedral`): maps, pose, PoE log weights and targets alike (the map and the goal grid
-share the 480-cell frame, 20 cells per block); room-graph features are left as they are.
+(:func:`~common.policy.square_symmetries.dihedral`): maps, pose, PoE log weights and targets
+alike (the map and the goal grid share the 480-cell frame, 20 cells per block); room-graph
+features are left as they are.
 
 Model choice (:func:`evaluate`): on the states of held-out TRAIN scenes (``holdout``), the
 receding-horizon regret (m, :func:`common.policy.labels.regret` with ``interval_distance``:
@@ -59,8 +60,9 @@ from common.policy.labels import regret, target_distribution
 from common.policy.network import PolicyNetwork
 from common.policy.observation import PolicyBatch
 from common.policy.pretrain_data import DecisionSet
+from common.policy.square_symmetries import dihedral, dihedral_pose
 
-__all__ = ["HIT_METRES", "PretrainHistory", "cross_entropy", "dihedral", "dihedral_pose",
+__all__ = ["HIT_METRES", "PretrainHistory", "cross_entropy",
            "evaluate", "fit", "holdout_split", "log_priors", "logit_chunks", "regret_summary",
            "sequence_logits", "sequence_loss", "state_batch", "targets"]
 
@@ -119,33 +121,6 @@ def holdout_split(ds: DecisionSet, share: float) -> tuple[list[np.ndarray], list
         u = int(hashlib.sha256(name.encode()).hexdigest()[:8], 16) / 16 ** 8
         (held if u < share else train).append(seq)
     return train, held
-
-
-def dihedral(t: Tensor, transform: tuple[bool, bool, bool]) -> Tensor:
-    """One of the 8 symmetries of the square on the last two axes of ``t``: transpose
-    (rows ↔ columns), then flip the rows, then the columns, each when its flag is set."""
-    transpose, flip_rows, flip_cols = transform
-    if transpose:
-        t = t.transpose(-1, -2)
-    if flip_rows:
-        t = t.flip(-2)
-    if flip_cols:
-        t = t.flip(-1)
-    return t
-
-
-def dihedral_pose(pose: Tensor, transform: tuple[bool, bool, bool]) -> Tensor:
-    """The pose vector ``(x, y, sin yaw, cos yaw)`` (x = column, y = row, normalised to the
-    map side) under :func:`dihedral`'s map symmetry."""
-    x, y, s, c = pose.unbind(1)
-    transpose, flip_rows, flip_cols = transform
-    if transpose:
-        x, y, s, c = y, x, c, s
-    if flip_rows:
-        y, s = 1.0 - y, -s
-    if flip_cols:
-        x, c = 1.0 - x, -c
-    return torch.stack([x, y, s, c], dim=1)
 
 
 def _augmented(batch: PolicyBatch, transform: tuple[bool, bool, bool] | None) -> PolicyBatch:

@@ -28,9 +28,9 @@ from torch import Tensor, nn
 from common.categories import NUM_GOAL_CLASSES
 from common.config import PotentialConfig
 from common.mapping.channels import NUM_CHANNELS
-from common.policy.pretrain import dihedral
+from common.policy.square_symmetries import SYMMETRIES, dihedral, undo_dihedral
 
-__all__ = ["SYMMETRIES", "GoalDistanceNet"]
+__all__ = ["GoalDistanceNet"]
 
 
 class _Residual(nn.Module):
@@ -78,28 +78,8 @@ class GoalDistanceNet(nn.Module):
             raise ValueError(f"symmetries must be 1, 2, 4 or 8, got {symmetries}")
         total = None
         for t in SYMMETRIES[:symmetries]:
-            d = _undo(self.forward(dihedral(maps, t).contiguous()), t)
+            d = undo_dihedral(self.forward(dihedral(maps, t).contiguous()), t)
             total = d if total is None else total + d
         assert total is not None
         d = total / symmetries
         return d[torch.arange(d.shape[0]), goal.long()]
-
-
-#: The 8 symmetries of the square as (transpose, flip rows, flip columns), in the order test-
-#: time augmentation takes them: identity, the two mirrors' composition (a half turn) and the
-#: transpose first, so that 2 and 4 are each closed sets (groups).
-SYMMETRIES: tuple[tuple[bool, bool, bool], ...] = (
-    (False, False, False), (False, True, True), (True, False, False), (True, True, True),
-    (False, True, False), (False, False, True), (True, True, False), (True, False, True))
-
-
-def _undo(t: Tensor, s: tuple[bool, bool, bool]) -> Tensor:
-    """The inverse of :func:`~common.policy.pretrain.dihedral` ``s``."""
-    transpose, flip_rows, flip_cols = s
-    if flip_cols:
-        t = t.flip(-1)
-    if flip_rows:
-        t = t.flip(-2)
-    if transpose:
-        t = t.transpose(-1, -2)
-    return t

@@ -43,8 +43,9 @@ from common.config import SSAGConfig
 from common.goals.poe import block_edges
 from common.mapping.channels import NUM_CHANNELS
 from common.policy.labels import regret
-from common.policy.pretrain import dihedral, evaluate, holdout_split, regret_summary
+from common.policy.pretrain import evaluate, holdout_split, regret_summary
 from common.policy.pretrain_data import DecisionSet
+from common.policy.square_symmetries import dihedral
 from common.potential.decision import choose_block
 from common.potential.model import GoalDistanceNet
 
