@@ -32,7 +32,9 @@ from common.mapping.projection import (
 )
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+# not cached: numba's cache is keyed on THIS file only, so a cached build would keep stale
+# copies of the helpers it inlines from common.mapping.projection after they change
+@njit(cache=False, fastmath=FASTMATH, inline="always")
 def _scatter_ref(drow: np.ndarray, lrow: np.ndarray, crow: np.ndarray, ycv: float,
                  cells: np.ndarray, codes: np.ndarray, grid: np.ndarray, ch_obstacle: int,
                  ch_explored: int, ch_sem0: int, fill: bool, params: np.ndarray) -> int:
@@ -72,7 +74,7 @@ def _scatter_ref(drow: np.ndarray, lrow: np.ndarray, crow: np.ndarray, ycv: floa
     return n_sem
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=False, fastmath=FASTMATH)
 def project_frame_reference(depth: np.ndarray, labels: np.ndarray, conf: np.ndarray,
                   rows: np.ndarray, yc: np.ndarray, col0: int, step: int, xc: np.ndarray,
                   px: float, py: float, yaw: float, params: np.ndarray, grid: np.ndarray,

@@ -29,7 +29,9 @@ from common.world.sim.render_kernels import (
 )
 
 
-@njit(cache=True, fastmath=FASTMATH)
+# not cached: numba's cache is keyed on THIS file only, so a cached build would keep stale
+# copies of the helpers it inlines from render_kernels after they change
+@njit(cache=False, fastmath=FASTMATH)
 def render_frame_reference(
     info,  # int8 (gh, gw): -2 solid, -1 free without room, >= 0 room type; padded grid
     res,  # metres per cell

@@ -9,7 +9,7 @@ id with their counts, exactly; the references below are written with ``np.nonzer
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from common.world.sim.detector import _scan
@@ -184,6 +184,7 @@ def _furnished_renderer():
 
 @settings(max_examples=40, deadline=None)
 @given(st.floats(0.25, 3.4), st.floats(0.25, 2.9), st.floats(-7.0, 7.0), st.booleans())
+@example(0.5, 2.25, 1.0, False)  # the camera on a low box's far edge: s_out = 0 (it crashed)
 def test_render_equals_the_reference_kernel_pixel_for_pixel(x, y, yaw, rgb) -> None:
     """Floor, ceiling, walls (skirting included), boxes and fog: the colour tables give
     exactly the colours the column kernel shaded pixel by pixel, and the same depth/ids."""

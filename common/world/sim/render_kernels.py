@@ -243,6 +243,10 @@ def _draw_box(k, objs, obj_ids, x, y, dx, dy, s_wall, s_max, cam_h, focal, row_y
         v0 = max(v0, int(math.floor(_row_at(max(z1 / s_in, z1 / s_out), height, focal))) - 1)
         v1 = min(v1, int(math.ceil(_row_at(min(z0 / s_in, z0 / s_out), height, focal))) + 1)
     else:
+        if s_out <= 0.0 and (z1 < 0.0 or z0 > 0.0):
+            # the camera on the footprint's far edge, above or below the box: every row
+            # would meet its top or bottom face beyond s_out (and z / s_out is no number)
+            return
         if z1 < 0.0:
             v0 = max(v0, int(math.floor(_row_at(z1 / s_out, height, focal))) - 1)
         if z0 > 0.0:
