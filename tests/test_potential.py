@@ -443,3 +443,4 @@ def test_dagger_round_is_driven_by_the_last_rounds_network(tmp_path, monkeypatch
     assert set(own) == {"network", "ssag_poe", "constant"}
     assert math.isfinite(own["network"]["regret_m"])
     assert metrics["dagger_rounds"] == rounds
+    assert (out / ".states-round1.maps.npy").exists()  # round 1's maps, memory-mapped

@@ -192,6 +192,27 @@ def test_decision_set_round_trip_and_refusals(tmp_path):
     np.testing.assert_array_equal(joined.graph(9)["edge_index"], ds.graph(4)["edge_index"])
 
 
+def test_join_with_maps_on_disk_equals_the_join_in_memory(tmp_path):
+    """``maps_file``: the joined maps are the same bytes, memory-mapped read-only from that
+    file, the other arrays as in memory; a second join replaces the file; maps of another
+    shape are refused."""
+    a = DecisionSet.concat(synthetic_rows(3, seed=1), meta=meta())
+    b = DecisionSet.concat(synthetic_rows(4, seed=2), meta=meta())
+    path = tmp_path / "m" / "maps.npy"
+    mem = DecisionSet.join([a, b], meta=meta())
+    disk = DecisionSet.join([a, b], meta=meta(), maps_file=path)
+    assert isinstance(disk.maps, np.memmap) and not disk.maps.flags.writeable
+    np.testing.assert_array_equal(disk.maps, mem.maps)
+    for name in ("goal", "d_goal", "x", "edge_index", "node_ptr", "scene"):
+        np.testing.assert_array_equal(getattr(disk, name), getattr(mem, name))
+    again = DecisionSet.join([b, a], meta=meta(), maps_file=path)
+    np.testing.assert_array_equal(again.maps, DecisionSet.join([b, a]).maps)
+    assert not list(path.parent.glob("*.tmp"))
+    small = DecisionSet.concat(synthetic_rows(2, k=8), meta=meta())
+    with pytest.raises(PretrainDataError, match="one shape"):
+        DecisionSet.join([a, small], maps_file=tmp_path / "bad.npy")
+
+
 def test_cached_decision_set_resumes_and_regenerates_bad_chunks(tmp_path, monkeypatch):
     from common.policy import pretrain_data
 

@@ -190,12 +190,19 @@ class DecisionSet:
                    edge_ptr=z(1, np.int64), meta=meta)
 
     @classmethod
-    def join(cls, sets: list[DecisionSet], meta: str = "{}") -> DecisionSet:
-        """The states of ``sets`` one after the other."""
+    def join(cls, sets: list[DecisionSet], meta: str = "{}",
+             maps_file: str | os.PathLike[str] | None = None) -> DecisionSet:
+        """The states of ``sets`` one after the other. With ``maps_file`` the joined maps (by
+        far the largest array) are written to that ``.npy`` file and read back memory-mapped,
+        read-only, so that a set larger than the memory can be trained on (the page cache
+        holds what fits); an existing file is replaced."""
         if not sets:
             raise PretrainDataError("no decision sets to join")
         arrays: dict[str, np.ndarray] = {}
         for name in (*_STATE, "x", "edge_attr"):
+            if name == "maps" and maps_file is not None:
+                arrays[name] = _maps_on_disk([s.maps for s in sets], Path(maps_file))
+                continue
             arrays[name] = np.concatenate([getattr(s, name) for s in sets])
         arrays["edge_index"] = np.concatenate([s.edge_index for s in sets], axis=1)
         for ptr in ("node_ptr", "edge_ptr"):
@@ -525,6 +532,25 @@ def cached_decision_set(config: SSAGConfig, episodes: int, seed: int = 0, round_
         raise PretrainDataError(f"round {round_}: {episodes} episodes gave no decision state")
     return parts[0] if len(parts) == 1 else DecisionSet.join(
         parts, meta=json.dumps({"version": DATA_VERSION, "grid": g}))
+
+
+def _maps_on_disk(parts: list[np.ndarray], path: Path) -> np.ndarray:
+    """``parts`` concatenated into the ``.npy`` file ``path`` (written beside it, then moved
+    over it), returned memory-mapped read-only."""
+    shape = (sum(len(p) for p in parts), *parts[0].shape[1:])
+    if any(p.shape[1:] != parts[0].shape[1:] or p.dtype != np.uint8 for p in parts):
+        raise PretrainDataError("maps to join must all be uint8 of one shape")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    out = np.lib.format.open_memmap(tmp, mode="w+", dtype=np.uint8, shape=shape)
+    row = 0
+    for p in parts:
+        out[row:row + len(p)] = p
+        row += len(p)
+    out.flush()
+    del out
+    os.replace(tmp, path)
+    return np.load(path, mmap_mode="r")
 
 
 def _first_channels(ds: DecisionSet, channels: int | None) -> DecisionSet:

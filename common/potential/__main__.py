@@ -11,7 +11,9 @@ decides in, labelled with the same true distances), measures the network on thos
 held-out scenes before it learns them (``dagger_rounds`` in the metrics: regret of the
 network, the ``ssag`` PoE and the constant), adds them to all states before, and trains on all
 ``dagger_epochs`` more epochs from its present weights. ``--init-from FILE`` takes round 0's
-network from a file instead of fitting it (the same states, fitted before).
+network from a file instead of fitting it (the same states, fitted before). From round 1 on,
+the maps of all states are kept in ``DIR/.states-round<r>.maps.npy``, memory-mapped (19
+channels × 120² B per state: 1,600 episodes are ≈ 8 GB).
 
 The packaged network is remade by (6 min of collection and 21 min of training on the 2
 cores)::
@@ -79,8 +81,12 @@ def cmd_train(args: argparse.Namespace) -> int:
                                      weights=str(driver), driver="potential", **collect)
         t_data += time.perf_counter() - t0
         visited = held_out_figures(net, new, cfg)  # the last network on its own states
-        ds = DecisionSet.join([ds, new], meta=ds.meta)
+        # the joined maps on disk, memory-mapped: every round adds a set's worth of maps
+        ds = DecisionSet.join([ds, new], meta=ds.meta,
+                              maps_file=out / f".states-round{r}.maps.npy")
         del new
+        if r > 1:  # the last round's file (still mapped until its set is gone: safe)
+            (out / f".states-round{r - 1}.maps.npy").unlink(missing_ok=True)
         t1 = time.perf_counter()
         hist = fit(net, ds, cfg, progress=not args.no_progress, epochs=tcfg.dagger_epochs)
         t_train += time.perf_counter() - t1
