@@ -168,12 +168,7 @@ def fit(net: GoalDistanceNet, ds: DecisionSet, config: SSAGConfig,
     pcfg = config.potential
     tcfg = pcfg.training
     y, mask = block_targets(ds, pcfg.distance_cap)
-    train_seqs, held_seqs = holdout_split(ds, tcfg.holdout)
-    if not train_seqs:
-        train_seqs, held_seqs = held_seqs, []
-    train = np.concatenate(train_seqs)
-    train = train[mask[train].any(axis=1)]
-    held_list = held_seqs or train_seqs
+    train, held_list = _split(ds, mask, tcfg.holdout)
     held = np.concatenate(held_list)
     torch.manual_seed(tcfg.seed)
     gen = np.random.default_rng(tcfg.seed)
@@ -181,11 +176,9 @@ def fit(net: GoalDistanceNet, ds: DecisionSet, config: SSAGConfig,
     hist = PotentialHistory(states={"train": int(len(train)), "held_out": int(len(held))})
     mapping = config.perception.mapping
     map_size = mapping.map_size_cells
-    hist.baseline = evaluate(None, ds, held_list, config.policy.use_poe, map_size,
-                             pcfg.interval_distance)
-    hist.baseline.update({f"constant_{k}": v for k, v in constant_baseline(
-        ds, train, held, y, mask, pcfg.interval_distance, map_size, mapping.resolution,
-        pcfg.distance_cap).items()})
+    refs = _reference_choosers(ds, train, held_list, y, mask, config)
+    hist.baseline = refs["ssag_poe"]
+    hist.baseline.update({f"constant_{k}": v for k, v in refs["constant"].items()})
     best: tuple[float, dict[str, Tensor] | None] = (math.inf, None)
     for epoch in range(tcfg.epochs if epochs is None else epochs):
         t0 = time.perf_counter()
@@ -221,23 +214,42 @@ def fit(net: GoalDistanceNet, ds: DecisionSet, config: SSAGConfig,
     return hist
 
 
+def _split(ds: DecisionSet, mask: np.ndarray, share: float
+           ) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The training states that have a target, and the held-out episode sequences (by scene,
+    :func:`~common.policy.pretrain.holdout_split`; every state when no scene is held out)."""
+    train_seqs, held_seqs = holdout_split(ds, share)
+    if not train_seqs:
+        train_seqs, held_seqs = held_seqs, []
+    train = np.concatenate(train_seqs)
+    return train[mask[train].any(axis=1)], held_seqs or train_seqs
+
+
+def _reference_choosers(ds: DecisionSet, train: np.ndarray, held_list: list[np.ndarray],
+                        y: np.ndarray, mask: np.ndarray,
+                        config: SSAGConfig) -> dict[str, dict[str, float]]:
+    """The ``ssag`` PoE's own pick and the best constant prediction on the held-out states."""
+    pcfg = config.potential
+    mapping = config.perception.mapping
+    return {"ssag_poe": evaluate(None, ds, held_list, config.policy.use_poe,
+                                 mapping.map_size_cells, pcfg.interval_distance),
+            "constant": constant_baseline(ds, train, np.concatenate(held_list), y, mask,
+                                          pcfg.interval_distance, mapping.map_size_cells,
+                                          mapping.resolution, pcfg.distance_cap)}
+
+
 def held_out_figures(net: GoalDistanceNet, ds: DecisionSet,
-                    config: SSAGConfig) -> dict[str, dict[str, float]]:
+                     config: SSAGConfig) -> dict[str, dict[str, float]]:
     """``net``, the ``ssag`` PoE and the best constant on the held-out scenes' states of
     ``ds`` (:func:`evaluate_states`): what a DAgger round measures of the last network on the
     states it visits itself, before it is trained on them."""
-    pcfg = config.potential
     mapping = config.perception.mapping
-    y, mask = block_targets(ds, pcfg.distance_cap)
-    train_seqs, held_seqs = holdout_split(ds, pcfg.training.holdout)
-    held_seqs = held_seqs or train_seqs
-    held = np.concatenate(held_seqs)
-    train = np.concatenate(train_seqs) if train_seqs else held
-    args = (pcfg.interval_distance, mapping.map_size_cells, mapping.resolution)
-    return {"network": evaluate_states(net, ds, held, *args),
-            "ssag_poe": evaluate(None, ds, held_seqs, config.policy.use_poe,
-                                 mapping.map_size_cells, pcfg.interval_distance),
-            "constant": constant_baseline(ds, train, held, y, mask, *args, pcfg.distance_cap)}
+    y, mask = block_targets(ds, config.potential.distance_cap)
+    train, held_list = _split(ds, mask, config.potential.training.holdout)
+    return {"network": evaluate_states(net, ds, np.concatenate(held_list),
+                                       config.potential.interval_distance,
+                                       mapping.map_size_cells, mapping.resolution),
+            **_reference_choosers(ds, train, held_list, y, mask, config)}
 
 
 def history_dict(hist: PotentialHistory, extra: dict[str, Any]) -> dict[str, Any]:
