@@ -162,3 +162,10 @@ def test_an_env_skips_a_scene_without_a_mobile_start(monkeypatch, caplog):
         assert env.episode.scene == good.name
     assert bad.name in env._bad_scenes
     assert any("skipping scene no_mobile_start" in r.getMessage() for r in caplog.records)
+    # the episode of a seed does not depend on what the env played before (it knows the bad
+    # scene now; a fresh env discovers it again): a collector's workers get the same episodes
+    for seed in range(12):
+        fresh = env_module.ObjectNavEnv(SSAGConfig(), scenes=[bad, good], split="test")
+        fresh.reset(seed=seed)
+        env.reset(seed=seed)
+        assert (env.episode.start, env.episode.goal) == (fresh.episode.start, fresh.episode.goal)

@@ -124,7 +124,8 @@ class ObjectNavEnv(gym.Env):
         self._pose_sensor = PoseSensor(env.noise)
         self._renderers: dict[str, Renderer] = {}
         self._navigable: dict[str, np.ndarray] = {}
-        self._bad_scenes: set[str] = set()
+        # unusable scenes -> how many draws of np_random their discovery took
+        self._bad_scenes: dict[str, int] = {}
 
         self.scene: Scene | None = None
         self.episode: Episode | None = None
@@ -156,16 +157,24 @@ class ObjectNavEnv(gym.Env):
         return self._scenes[name]
 
     def _sample_episode(self) -> Episode:
+        """An episode of a scene drawn from the split with ``np_random``. The draws do not
+        depend on what this env played before: a scene found unusable earlier (rejected, no
+        valid goal, no mobile start) is skipped after the same draws its discovery took, so a
+        seeded reset gives the same episode in a fresh env and in one that has played others
+        (a collector's workers, whichever episodes each happens to get)."""
         rng = self.np_random
+        names = self._scene_names
         for _ in range(50):
-            candidates = [n for n in self._scene_names if n not in self._bad_scenes]
-            if not candidates:
+            if len(self._bad_scenes) >= len(names):
                 break
-            name = candidates[int(rng.integers(len(candidates)))]
+            name = names[int(rng.integers(len(names)))]
+            if name in self._bad_scenes:
+                rng.integers(2**31, size=self._bad_scenes[name])  # its discovery's draws
+                continue
             try:
                 scene = self._scene(name)
             except SceneRejected:
-                self._bad_scenes.add(name)
+                self._bad_scenes[name] = 0
                 continue
             goals = scene_goals(scene, self.env_config.agent, self.env_config.task,
                                 self._cache_dir())
@@ -178,14 +187,22 @@ class ObjectNavEnv(gym.Env):
                     )
                 except NoMobileStart as e:
                     log.warning("skipping scene %s: %s", name, e)
-                    self._bad_scenes.add(name)
+                    self._bad_scenes[name] = 1
                     continue
                 return eps[int(rng.integers(len(eps)))]
-            self._bad_scenes.add(name)
+            self._bad_scenes[name] = 0
         raise RuntimeError(f"no scene of split {self.split!r} yields a valid episode")
 
     def _cache_dir(self):
         return self.config.world.cache_dir / "geodesic"
+
+    def goal_field_of(self, goal: int) -> GoalField:
+        """The goal field of category ``goal`` in the present episode's scene (the same cache
+        as the episode's own; privileged: for labels, never for an agent)."""
+        if self.scene is None:
+            raise RuntimeError("goal_field_of: no episode yet (call reset first)")
+        env = self.env_config
+        return goal_field(self.scene, goal, env.agent, env.task, self._cache_dir())
 
     # ---- gymnasium API --------------------------------------------------------------------
 
