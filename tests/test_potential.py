@@ -444,3 +444,123 @@ def test_dagger_round_is_driven_by_the_last_rounds_network(tmp_path, monkeypatch
     assert math.isfinite(own["network"]["regret_m"])
     assert metrics["dagger_rounds"] == rounds
     assert (out / ".states-round1.maps.npy").exists()  # round 1's maps, memory-mapped
+
+
+# ---- every goal's labels (PONI's all-category supervision) --------------------------------------
+
+
+def test_all_goal_labels_keep_the_own_goal_and_label_the_categories_the_scene_has():
+    """Two-room house: with ``policy.pretrain.all_goal_labels`` every state also stores each
+    goal category's distances; the episode's own goal's row is exactly ``d_goal``, a category
+    the scene lacks is NaN, and a present one's values are the min of its success distance
+    around the block's goal cell (never above the distance at the cell itself)."""
+    from common.categories import NUM_GOAL_CLASSES
+    from common.policy.pretrain_data import collect_episode, data_key, driving_agent
+    from common.world.task.geodesic import goal_field
+    from tests.test_env import QUIET, make
+
+    over = [*QUIET, "env.task.max_steps=40", "policy.pretrain.state_every=5",
+            "policy.pretrain.all_goal_labels=true"]
+    cfg = load_config(overrides=over)
+    assert data_key(cfg, 0, None) != data_key(load_config(overrides=over[:-1]), 0, None)
+    env = make(over)
+    states = collect_episode(env, driving_agent(cfg, None), cfg, seed=0, k=0)
+    assert states
+    scene, a = env.scene, env.env_config
+    present = [goal_field(scene, c, a.agent, a.task).success_region.any()
+               for c in range(NUM_GOAL_CLASSES)]
+    assert any(present) and not all(present)
+    ds = DecisionSet.concat(states)
+    assert ds.d_goal_all.shape == (ds.size, NUM_GOAL_CLASSES, ds.selectable.shape[1])
+    own = ds.d_goal_all[np.arange(ds.size), ds.goal]
+    np.testing.assert_array_equal(own, ds.d_goal)
+    for c in range(NUM_GOAL_CLASSES):
+        d = ds.d_goal_all[:, c].astype(np.float32)
+        assert np.isnan(d).all() != present[c]
+        if present[c]:
+            assert (d[ds.selectable] >= 0).all() and np.isfinite(d[ds.selectable]).any()
+
+
+def test_decision_sets_keep_join_and_refuse_every_goal_labels(tmp_path):
+    from common.categories import NUM_GOAL_CLASSES
+    from common.policy.pretrain_data import PretrainDataError
+
+    rows = synthetic_rows(4)
+    labelled = [dict(r, d_goal_all=np.full((NUM_GOAL_CLASSES, 16), 3.0)) for r in rows]
+    ds = DecisionSet.concat(labelled, meta=meta())
+    ds.save(tmp_path / "a.npz")
+    back = DecisionSet.load(tmp_path / "a.npz")
+    np.testing.assert_array_equal(back.d_goal_all, ds.d_goal_all)
+    plain = DecisionSet.concat(synthetic_rows(3), meta=meta())
+    assert plain.d_goal_all is None
+    plain.save(tmp_path / "b.npz")
+    assert DecisionSet.load(tmp_path / "b.npz").d_goal_all is None
+    joined = DecisionSet.join([plain, ds])
+    assert np.isnan(joined.d_goal_all[:3]).all() and (joined.d_goal_all[3:] == 3.0).all()
+    with pytest.raises(PretrainDataError, match="some decision states have it"):
+        DecisionSet.concat([labelled[0], rows[1]], meta=meta())
+    with pytest.raises(PretrainDataError, match="d_goal_all has shape"):
+        DecisionSet.concat([dict(r, d_goal_all=np.zeros((2, 16))) for r in rows], meta=meta())
+
+
+def test_other_goal_targets_by_hand():
+    from common.potential.train import other_goal_targets
+
+    rows = synthetic_rows(1, g=2)
+    rows[0]["goal"] = 0
+    rows[0]["selectable"] = np.array([True, True, False, False])
+    d = np.full((6, 4), np.nan)
+    d[0] = [1.0, 1.0, 1.0, 1.0]  # the own goal: block_targets', not these
+    d[1] = [1.0, np.inf, 30.0, np.inf]
+    rows[0]["d_goal_all"] = d
+    ds = DecisionSet.concat(rows, meta=meta(), map_shape=(38, 16, 16), grid=2)
+    y, mask = other_goal_targets(ds, 20.0)
+    assert not mask[0, 0].any() and not mask[0, 2:].any()
+    assert mask[0, 1].tolist() == [True, True, True, False]
+    assert y[0, 1].tolist() == [1.0, 20.0, 20.0, 0.0]
+
+
+def test_other_goal_labels_teach_a_category_no_episode_searched_for():
+    """Beacon maps whose episodes all search category 0 while the map also shows an object of
+    category 1 elsewhere: with ``other_goals_weight`` the network learns category 1's
+    distances (its error falls well below the untrained one's); without it that head gets no
+    gradient at all. A weight without the labels is refused, naming the setting."""
+    rows = beacon_rows(64, seed=1)
+    other = beacon_rows(64, seed=2)
+    for row, o in zip(rows, other, strict=True):
+        own = row["maps"][SEMANTIC_START + row["goal"]].copy()
+        row["maps"][SEMANTIC_START:] = 0
+        row["maps"][SEMANTIC_START] = own
+        row["maps"][SEMANTIC_START + 1] = o["maps"][SEMANTIC_START + o["goal"]]
+        row["goal"] = 0
+        row["d_goal_all"] = np.stack([row["d_goal"], o["d_goal"],
+                                      *[np.full_like(o["d_goal"], np.nan)] * 4])
+    ds = DecisionSet.concat(rows, meta=meta(), map_shape=(38, 20, 20), grid=4)
+    base = ["potential.width=16", "potential.dilations=[1,2]", "potential.distance_cap=20",
+            "potential.training.batch_size=16", "potential.training.lr=3e-3",
+            "potential.training.weight_decay=0", "potential.training.holdout=0.3",
+            "perception.mapping.map_size_cells=480"]
+    truth = ds.d_goal_all[:, 1].astype(np.float32).reshape(-1, 4, 4)
+    maps = torch.from_numpy(np.ascontiguousarray(ds.maps[:, :NUM_CHANNELS]))
+
+    def trained(weight: float, epochs: int) -> tuple[GoalDistanceNet, float, float]:
+        cfg = load_config(overrides=[*base, f"potential.training.epochs={epochs}",
+                                     f"potential.training.other_goals_weight={weight}"])
+        torch.manual_seed(0)
+        net = GoalDistanceNet(cfg.potential, 20, 4)
+        with torch.no_grad():
+            before = float(np.abs(net(maps)[:, 1].numpy() - truth).mean())
+        fit(net, ds, cfg, progress=False)
+        with torch.no_grad():
+            return net, before, float(np.abs(net(maps)[:, 1].numpy() - truth).mean())
+
+    torch.manual_seed(0)
+    head = GoalDistanceNet(load_config(overrides=base).potential, 20, 4).head.weight[1].clone()
+    net, _, _ = trained(0.0, 1)
+    assert torch.equal(net.head.weight[1], head)
+    _, before, after = trained(1.0, 25)
+    assert after < 0.5 * before, (before, after)
+    cfg = load_config(overrides=[*base, "potential.training.other_goals_weight=1"])
+    plain = DecisionSet.concat(beacon_rows(8), meta=meta(), map_shape=(38, 20, 20), grid=4)
+    with pytest.raises(ValueError, match="other_goals_weight"):
+        fit(GoalDistanceNet(cfg.potential, 20, 4), plain, cfg, progress=False)

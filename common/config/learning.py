@@ -58,6 +58,12 @@ class PretrainConfig(Strict):
                              "decision states only")
     snap: float = Field(0.25, ge=0, le=2, description="m, a candidate cell takes the best "
                         "true distance within this radius (pose drift, agent radius)")
+    # PONI supervises the potentials of every object category on each map; the goal-distance
+    # network (common/potential) has one head per goal category, so one played state can
+    # label all six (README, "A learned goal-distance potential")
+    all_goal_labels: bool = Field(False, description="also store, per state, the true "
+                                  "distance of every block to every goal category's success "
+                                  "region (d_goal_all), not only the episode's goal")
     holdout: float = Field(0.15, ge=0, lt=1, description="share of the train scenes held out "
                            "to choose the epoch (never val/test)")
     epochs: int = Field(12, ge=1, le=10_000)

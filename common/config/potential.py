@@ -33,6 +33,12 @@ class PotentialTrainingConfig(Strict):
                            "choose the epoch (by scene name hash)")
     augment: bool = Field(True, description="each batch under one of the 8 symmetries of "
                           "the square")
+    # PONI supervises every category's potential on each map. A state collected with
+    # policy.pretrain.all_goal_labels also labels the five categories it is not searching for
+    # (their own heads of the one network; categories absent from the scene are not labelled)
+    other_goals_weight: float = Field(0.0, ge=0, le=100, description="weight of the other "
+                                      "goal categories' mean Huber loss beside the episode "
+                                      "goal's (states with d_goal_all only; 0: own goal only)")
     # DAgger (Ross et al. 2011): round r's states are visited by ssag-potential driving with
     # round r-1's network, labelled with the same true distances, added to all before, and the
     # network is trained on them all from round r-1's weights

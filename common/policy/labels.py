@@ -51,9 +51,9 @@ from common.world.raster import disk
 from common.world.task.geodesic import GoalField, geodesic_distance
 
 __all__ = ["BIG_DISTANCE", "TargetKind", "block_cells", "block_distances",
-           "candidate_traversable", "detour_target",
+           "candidate_traversable", "cell_values", "detour_target",
            "horizon_target", "potential_target", "regret", "remaining_distance",
-           "target_distribution"]
+           "snapped_to_success", "target_distribution"]
 
 TargetKind = Literal["horizon", "detour", "potential"]
 
@@ -130,9 +130,23 @@ def block_distances(cells: np.ndarray, frame: MapFrame, goal_field: GoalField,
             win[max(ar - r, 0):ar + r + 1, max(ac - r, 0):ac + r + 1] = True
             src = win & nav if (win & nav).any() else src
     from_agent = _snapped(geodesic_distance(nav, src, res), k)
-    to_goal = _snapped(np.asarray(goal_field.distance_to_success, dtype=np.float32), k)
-    d_agent = np.full(len(cells), np.inf, dtype=np.float32)
-    d_goal = np.full(len(cells), np.inf, dtype=np.float32)
+    return (cell_values(cells, frame, from_agent, res),
+            cell_values(cells, frame, snapped_to_success(goal_field, snap), res))
+
+
+def snapped_to_success(goal_field: GoalField, snap: float) -> np.ndarray:
+    """float32 (H, W): the field's distance to its success region, min-filtered over a disk of
+    ``snap`` m (module docstring): what :func:`block_distances` reads ``d_goal`` from."""
+    return _snapped(np.asarray(goal_field.distance_to_success, dtype=np.float32),
+                    snap / goal_field.resolution)
+
+
+def cell_values(cells: np.ndarray, frame: MapFrame, field: np.ndarray, res: float
+                ) -> np.ndarray:
+    """float32 (G²,): ``field`` (a scene grid of ``res`` m cells) at the scene cell under each
+    block's map goal cell ``cells`` (``inf`` without a cell or off the grid)."""
+    h, w = field.shape
+    out = np.full(len(cells), np.inf, dtype=np.float32)
     ok = cells[:, 0] >= 0
     if ok.any():
         mres = frame.resolution
@@ -140,12 +154,10 @@ def block_distances(cells: np.ndarray, frame: MapFrame, goal_field: GoalField,
         r = np.floor(np.asarray(wy) / res).astype(np.int64)
         c = np.floor(np.asarray(wx) / res).astype(np.int64)
         inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-        da = np.full(len(r), np.inf, dtype=np.float32)
-        dg = np.full(len(r), np.inf, dtype=np.float32)
-        da[inside] = from_agent[r[inside], c[inside]]
-        dg[inside] = to_goal[r[inside], c[inside]]
-        d_agent[ok], d_goal[ok] = da, dg
-    return d_agent, d_goal
+        v = np.full(len(r), np.inf, dtype=np.float32)
+        v[inside] = field[r[inside], c[inside]]
+        out[ok] = v
+    return out
 
 
 def _softmax_over(score: np.ndarray, valid: np.ndarray) -> np.ndarray | None:

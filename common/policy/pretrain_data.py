@@ -25,7 +25,9 @@ distances of every block (:func:`common.policy.labels.block_distances`).
 Storage (:class:`DecisionSet`, compressed ``.npz``, ``allow_pickle=False``): per state
 ``maps`` uint8 (N, C, K, K), ``goal``, ``pose``, ``cell``, ``selectable`` (N, G²) bool,
 ``log_w``, ``d_agent``, ``d_goal`` (N, G²) float16 (inf kept), ``episode``, ``step``, ``scene``,
-``decision`` (N,) bool;
+``decision`` (N,) bool; with ``PretrainConfig.all_goal_labels`` also ``d_goal_all`` (N, 6, G²)
+float16, every goal category's ``d_goal`` (the episode's own row is ``d_goal``; NaN for a
+category the scene lacks; None in sets collected without it);
 graphs as concatenated node / edge arrays with offsets; ``meta`` JSON (version, grid, map
 shape, key). :func:`cached_decision_set` writes chunks of ``chunk_episodes`` episodes under
 ``<cache_dir>/policy/`` named by a hash of everything that shapes them (config, reasoner and
@@ -51,6 +53,7 @@ import numpy as np
 from tqdm import tqdm
 
 from common.agents.harness import EpisodeHooks, EpisodeRun
+from common.categories import NUM_GOAL_CLASSES
 from common.config import SSAGConfig
 from common.ssag.edge_features import EDGE_DIM
 from common.ssag.node_features import NODE_DIM
@@ -97,6 +100,7 @@ class DecisionSet:
     node_ptr: np.ndarray
     edge_ptr: np.ndarray
     meta: str = "{}"
+    d_goal_all: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.goal)
@@ -118,6 +122,9 @@ class DecisionSet:
             p = getattr(self, ptr)
             if p[0] != 0 or (np.diff(p) < 0).any():
                 raise PretrainDataError(f"{ptr} must start at 0 and not decrease")
+        if self.d_goal_all is not None and self.d_goal_all.shape != (n, NUM_GOAL_CLASSES, a):
+            raise PretrainDataError(f"d_goal_all has shape {self.d_goal_all.shape}, expected "
+                                    f"{(n, NUM_GOAL_CLASSES, a)}")
 
     @property
     def size(self) -> int:
@@ -173,7 +180,8 @@ class DecisionSet:
             edge_attr=np.concatenate([np.asarray(p["edge_attr"], np.float32).reshape(-1, EDGE_DIM)
                                       for p in parts]),
             node_ptr=np.concatenate([[0], np.cumsum(nn_)]).astype(np.int64),
-            edge_ptr=np.concatenate([[0], np.cumsum(ne)]).astype(np.int64), meta=meta)
+            edge_ptr=np.concatenate([[0], np.cumsum(ne)]).astype(np.int64), meta=meta,
+            d_goal_all=_all_goal_labels(parts))
 
     @classmethod
     def _empty(cls, map_shape: tuple[int, ...], grid: int, meta: str) -> DecisionSet:
@@ -209,6 +217,11 @@ class DecisionSet:
             offs = np.cumsum([0] + [int(getattr(s, ptr)[-1]) for s in sets[:-1]])
             arrays[ptr] = np.concatenate([[0]] + [getattr(s, ptr)[1:] + o
                                                   for s, o in zip(sets, offs, strict=True)])
+        if any(s.d_goal_all is not None for s in sets):  # unlabelled states: NaN (no label)
+            a = sets[0].selectable.shape[1]
+            arrays["d_goal_all"] = np.concatenate([
+                s.d_goal_all if s.d_goal_all is not None
+                else np.full((s.size, NUM_GOAL_CLASSES, a), np.nan, np.float16) for s in sets])
         return cls(**arrays, meta=meta)
 
     def renumbered(self, offset: int) -> DecisionSet:
@@ -221,6 +234,8 @@ class DecisionSet:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {name: getattr(self, name) for name in (*_STATE, *_GRAPH)}
+        if self.d_goal_all is not None:
+            arrays["d_goal_all"] = self.d_goal_all
         arrays["meta"] = np.array(self.meta)
         fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
         try:
@@ -250,6 +265,8 @@ class DecisionSet:
                         f"decision set {path}: version {meta.get('version')!r}, expected "
                         f"{DATA_VERSION} (written by another code version)")
                 arrays = {n: z[n] for n in (*_STATE, *_GRAPH)}
+                if "d_goal_all" in z.files:
+                    arrays["d_goal_all"] = z["d_goal_all"]
         except PretrainDataError:
             raise
         except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as e:
@@ -266,6 +283,16 @@ class DecisionSet:
             raise PretrainDataError(f"decision set {path}: maps {tuple(ds.maps.shape[1:])}, "
                                     f"expected {tuple(map_shape)} (policy map settings)")
         return ds
+
+
+def _all_goal_labels(parts: list[dict[str, Any]]) -> np.ndarray | None:
+    """The stacked ``d_goal_all`` of per-state dicts: all or none of them must have it."""
+    have = ["d_goal_all" in p for p in parts]
+    if not any(have):
+        return None
+    if not all(have):
+        raise PretrainDataError("d_goal_all: some decision states have it and some not")
+    return np.stack([np.asarray(p["d_goal_all"], np.float16) for p in parts])
 
 
 # ---- collection -------------------------------------------------------------------------------
@@ -288,6 +315,15 @@ class _DecisionStates(EpisodeHooks):
         super().begin(run)
         m = self.config.perception.mapping
         self.frame = map_from_world(Pose(*run.episode.start), m.map_size_cells, m.resolution)
+        self.to_success: list[np.ndarray | None] = []
+        if self.config.policy.pretrain.all_goal_labels:
+            from common.policy.labels import snapped_to_success
+
+            snap = self.config.policy.pretrain.snap
+            for c in range(NUM_GOAL_CLASSES):
+                f = run.env.goal_field_of(c)  # a category absent from the scene: no labels
+                self.to_success.append(snapped_to_success(f, snap)
+                                       if f.success_region.any() else None)
 
     def act(self, run: EpisodeRun):
         from common.policy.observation import observation_from_perception
@@ -319,7 +355,15 @@ class _DecisionStates(EpisodeHooks):
                                  config.policy.pretrain.snap)
         g = obs.graph
         row, col = per.map.agent_cell
-        self.out.append({
+        extra = {}
+        if self.to_success:
+            from common.policy.labels import cell_values
+
+            res = run.env.goal_field.resolution
+            extra["d_goal_all"] = np.stack([
+                np.full(len(cells), np.nan, np.float32) if f is None
+                else cell_values(cells, self.frame, f, res) for f in self.to_success])
+        self.out.append({**extra,
             "maps": obs.maps, "goal": obs.goal, "pose": obs.pose,
             "cell": (row, col), "selectable": selection.selectable.ravel(),
             "log_w": expert_log_prior(selection, config.goals.eps, self.poe_only),
@@ -443,6 +487,8 @@ def data_key(config: SSAGConfig, seed: int, weights: str | None,
         h.update(b"\0")
     if not config.policy.use_graph_stream:  # PoE experts from the heuristic prior, not the GAT
         h.update(b"prior-room-types\0")
+    if config.policy.pretrain.all_goal_labels:  # (keys of files without them stay valid)
+        h.update(b"all-goal-labels\0")
     if driver != "policy":  # (the policy driver's keys stay those of the files already cached)
         h.update(f"driver={driver}\0".encode())
         h.update(config.potential.model_dump_json(include=_POTENTIAL_DRIVING).encode())

@@ -11,7 +11,10 @@ also the states ``ssag-potential`` drove to with the last round's network, label
 Targets (:func:`block_targets`): ``min(d_goal, cap)`` on every block the agent could choose
 (``selectable``; a cell on no true path counts as ``cap``) and on every other block whose goal
 cell has a finite distance; no target elsewhere. Loss: the Huber loss (δ = 1 m) over those
-blocks, each state weighing the same; only the state's own goal category is supervised.
+blocks, each state weighing the same. With ``potential.training.other_goals_weight`` > 0 and
+states collected with ``policy.pretrain.all_goal_labels`` (:func:`other_goal_targets`), every
+other goal category the scene has is supervised alike on its own head, as PONI supervises
+every category's potential on each map: one played state teaches up to six distance maps.
 Augmentation: one of the 8 symmetries of the square per batch (maps and targets alike).
 
 Model choice (:func:`evaluate_states`) on the states of held-out TRAIN scenes: the receding-
@@ -50,8 +53,8 @@ from common.potential.decision import choose_block
 from common.potential.model import GoalDistanceNet
 
 __all__ = ["PotentialHistory", "block_targets", "centre_distances", "constant_baseline",
-           "evaluate_states", "fit", "held_out_figures", "history_dict", "plot_history",
-           "predict_states", "score_predictions"]
+           "evaluate_states", "fit", "held_out_figures", "history_dict", "other_goal_targets",
+           "plot_history", "predict_states", "score_predictions"]
 
 #: Huber loss threshold, metres.
 HUBER_METRES = 1.0
@@ -65,6 +68,21 @@ def block_targets(ds: DecisionSet, cap: float) -> tuple[np.ndarray, np.ndarray]:
     mask = ds.selectable | finite
     y = np.where(finite, np.minimum(dg, cap), cap).astype(np.float32)
     return np.where(mask, y, 0.0).astype(np.float32), mask
+
+
+def other_goal_targets(ds: DecisionSet, cap: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(y, mask)`` (N, 6, G²) of every goal category but each state's own (module
+    docstring), from ``ds.d_goal_all``; None without it. A category is labelled as the own goal
+    is (every selectable block, and every block with a finite distance), unless its
+    distances are NaN (absent from the scene, or a state collected without them)."""
+    if ds.d_goal_all is None:
+        return None
+    d = ds.d_goal_all.astype(np.float32)
+    finite = np.isfinite(d)
+    mask = ~np.isnan(d) & (ds.selectable[:, None, :] | finite)
+    mask[np.arange(ds.size), ds.goal] = False  # the own goal is block_targets'
+    y = np.where(finite & mask, np.minimum(d, cap), np.where(mask, cap, 0.0))
+    return y.astype(np.float32), mask
 
 
 def _global_views(ds: DecisionSet, idx: np.ndarray) -> Tensor:
@@ -138,17 +156,37 @@ def constant_baseline(ds: DecisionSet, train: np.ndarray, held: np.ndarray, y: n
 
 
 def _loss(net: GoalDistanceNet, ds: DecisionSet, idx: np.ndarray, y: np.ndarray,
-          mask: np.ndarray, transform: tuple[bool, bool, bool] | None) -> Tensor:
+          mask: np.ndarray, transform: tuple[bool, bool, bool] | None,
+          others: tuple[np.ndarray, np.ndarray] | None = None,
+          others_weight: float = 0.0) -> Tensor:
+    """The own goal's Huber loss (each state weighing the same), plus ``others_weight`` times
+    the other categories' (:func:`other_goal_targets`; each labelled state-category pair
+    weighing the same)."""
     g = ds.grid_size
     maps = _global_views(ds, idx)
     yt = torch.from_numpy(y[idx]).reshape(-1, g, g)
     mt = torch.from_numpy(mask[idx]).reshape(-1, g, g).float()
+    use_others = others is not None and others_weight > 0
+    if use_others:
+        yo = torch.from_numpy(others[0][idx]).reshape(len(idx), -1, g, g)
+        mo = torch.from_numpy(others[1][idx]).reshape(len(idx), -1, g, g).float()
     if transform is not None and any(transform):
         maps, yt, mt = (dihedral(t, transform).contiguous() for t in (maps, yt, mt))
-    pred = net.for_goals(maps, torch.from_numpy(ds.goal[idx]))
+        if use_others:
+            yo, mo = (dihedral(t, transform).contiguous() for t in (yo, mo))
+    pred_all = net(maps)
+    pred = pred_all[torch.arange(len(idx)), torch.from_numpy(ds.goal[idx]).long()]
     per_block = torch.nn.functional.huber_loss(pred, yt, reduction="none", delta=HUBER_METRES)
     per_state = (per_block * mt).sum((1, 2)) / mt.sum((1, 2)).clamp_min(1.0)
-    return per_state.mean()
+    loss = per_state.mean()
+    if use_others:
+        hub = torch.nn.functional.huber_loss(pred_all, yo, reduction="none",
+                                             delta=HUBER_METRES)
+        n = mo.sum((2, 3))
+        per_pair = (hub * mo).sum((2, 3)) / n.clamp_min(1.0)
+        labelled = (n > 0).float()
+        loss = loss + others_weight * (per_pair * labelled).sum() / labelled.sum().clamp_min(1.0)
+    return loss
 
 
 @dataclass
@@ -168,6 +206,11 @@ def fit(net: GoalDistanceNet, ds: DecisionSet, config: SSAGConfig,
     pcfg = config.potential
     tcfg = pcfg.training
     y, mask = block_targets(ds, pcfg.distance_cap)
+    others = other_goal_targets(ds, pcfg.distance_cap) if tcfg.other_goals_weight > 0 \
+        else None
+    if tcfg.other_goals_weight > 0 and others is None:
+        raise ValueError("potential.training.other_goals_weight > 0 needs decision states "
+                         "with every goal's labels (policy.pretrain.all_goal_labels=true)")
     train, held_list = _split(ds, mask, tcfg.holdout)
     held = np.concatenate(held_list)
     torch.manual_seed(tcfg.seed)
@@ -190,7 +233,8 @@ def fit(net: GoalDistanceNet, ds: DecisionSet, config: SSAGConfig,
         for k in bar:
             transform = tuple(bool(b) for b in gen.integers(0, 2, 3)) if tcfg.augment \
                 else None
-            loss = _loss(net, ds, order[k:k + tcfg.batch_size], y, mask, transform)
+            loss = _loss(net, ds, order[k:k + tcfg.batch_size], y, mask, transform, others,
+                         tcfg.other_goals_weight)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
