@@ -59,7 +59,9 @@ from common.ssag.edge_features import EDGE_DIM
 from common.ssag.node_features import NODE_DIM
 
 #: Bump when anything that changes stored decision sets changes (collection, labels, layout).
-DATA_VERSION = 2
+#: 3: the sampled episode of a seeded reset no longer depends on the env's history (the files
+#: of 2 hold other episodes for the same (seed, k) wherever a worker had met an unusable scene).
+DATA_VERSION = 3
 
 #: The agents that can drive a collection: ``ssag-ppo`` (a policy file or the uniform π_θ)
 #: and ``ssag-potential`` (a goal-distance network file).
