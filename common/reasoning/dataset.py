@@ -44,7 +44,9 @@ from common.ssag.node_features import NODE_DIM
 from common.world.task.episodes import Episode
 
 #: Bump when anything that changes stored graph sets changes (driver, labels, layout).
-DATASET_VERSION = 1
+#: 2: a seeded reset's episode no longer depends on the env's history, so "episode k depends
+#: only on (seed, k)" holds across workers (files of 1 may hold other episodes).
+DATASET_VERSION = 2
 
 SPLITS = ("train", "val", "test")
 
