@@ -37,6 +37,7 @@ oracle's choice), or ``c_choice − min c`` without.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Literal
 
 import cv2
@@ -130,8 +131,9 @@ def block_distances(cells: np.ndarray, frame: MapFrame, goal_field: GoalField,
             win[max(ar - r, 0):ar + r + 1, max(ac - r, 0):ac + r + 1] = True
             src = win & nav if (win & nav).any() else src
     from_agent = _snapped(geodesic_distance(nav, src, res), k)
-    return (cell_values(cells, frame, from_agent, res),
-            cell_values(cells, frame, snapped_to_success(goal_field, snap), res))
+    d_agent, d_goal = cell_values(cells, frame,
+                                  [from_agent, snapped_to_success(goal_field, snap)], res)
+    return d_agent, d_goal
 
 
 def snapped_to_success(goal_field: GoalField, snap: float) -> np.ndarray:
@@ -141,22 +143,23 @@ def snapped_to_success(goal_field: GoalField, snap: float) -> np.ndarray:
                     snap / goal_field.resolution)
 
 
-def cell_values(cells: np.ndarray, frame: MapFrame, field: np.ndarray, res: float
+def cell_values(cells: np.ndarray, frame: MapFrame, fields: Sequence[np.ndarray], res: float
                 ) -> np.ndarray:
-    """float32 (G²,): ``field`` (a scene grid of ``res`` m cells) at the scene cell under each
-    block's map goal cell ``cells`` (``inf`` without a cell or off the grid)."""
-    h, w = field.shape
-    out = np.full(len(cells), np.inf, dtype=np.float32)
+    """float32 (len(fields), G²): each of ``fields`` (scene grids of one shape, ``res`` m
+    cells) at the scene cell under each block's map goal cell ``cells``, the cells mapped into
+    the scene once (``inf`` without a cell or off the grid)."""
+    out = np.full((len(fields), len(cells)), np.inf, dtype=np.float32)
     ok = cells[:, 0] >= 0
-    if ok.any():
+    if ok.any() and len(fields):
+        h, w = fields[0].shape
         mres = frame.resolution
         wx, wy = frame.map_to_world((cells[ok, 1] + 0.5) * mres, (cells[ok, 0] + 0.5) * mres)
         r = np.floor(np.asarray(wy) / res).astype(np.int64)
         c = np.floor(np.asarray(wx) / res).astype(np.int64)
         inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-        v = np.full(len(r), np.inf, dtype=np.float32)
-        v[inside] = field[r[inside], c[inside]]
-        out[ok] = v
+        rows = np.flatnonzero(ok)[inside]
+        for k, f in enumerate(fields):
+            out[k, rows] = f[r[inside], c[inside]]
     return out
 
 

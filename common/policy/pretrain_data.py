@@ -361,10 +361,12 @@ class _DecisionStates(EpisodeHooks):
         if self.to_success:
             from common.policy.labels import cell_values
 
-            res = run.env.goal_field.resolution
-            extra["d_goal_all"] = np.stack([
-                np.full(len(cells), np.nan, np.float32) if f is None
-                else cell_values(cells, self.frame, f, res) for f in self.to_success])
+            present = [c for c, f in enumerate(self.to_success) if f is not None]
+            d_all = np.full((NUM_GOAL_CLASSES, len(cells)), np.nan, np.float32)
+            d_all[present] = cell_values(cells, self.frame,
+                                         [self.to_success[c] for c in present],
+                                         run.env.goal_field.resolution)
+            extra["d_goal_all"] = d_all
         self.out.append({**extra,
             "maps": obs.maps, "goal": obs.goal, "pose": obs.pose,
             "cell": (row, col), "selectable": selection.selectable.ravel(),
